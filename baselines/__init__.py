@@ -1,0 +1,1 @@
+"""Contestants: reference classifiers that use only the public API of :mod:`bimanual_bench`."""
