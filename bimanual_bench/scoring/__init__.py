@@ -1,0 +1,25 @@
+"""The official scorer: one implementation that every table, leaderboard entry and test uses."""
+
+from .framewise import (
+    ScoringError,
+    check_scores,
+    classification_report,
+    confusion_matrix,
+    resolve_top_k,
+    top1,
+)
+from .segmental import CONVENTIONS, edit_score, segment_counts, segmental_f1, segments
+
+__all__ = [
+    "CONVENTIONS",
+    "ScoringError",
+    "check_scores",
+    "classification_report",
+    "confusion_matrix",
+    "edit_score",
+    "resolve_top_k",
+    "segment_counts",
+    "segmental_f1",
+    "segments",
+    "top1",
+]

@@ -1,0 +1,150 @@
+"""Framewise precision, recall and F1 with the paper's top-k rule (Table I of Dreher et al.).
+
+Top-k: if the true class is among the ``k`` highest scores the frame counts as predicted correctly, otherwise as its
+top-1 class. Ranks break ties by the lower action id, so a constant score vector ranks ``idle`` first. Frames whose
+label is ``-1`` (no action associated) are skipped, as in the paper's protocol.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import vocab
+from ..errors import BimanualBenchError
+
+NUM_ACTIONS = len(vocab.ACTIONS)
+
+
+class ScoringError(BimanualBenchError, ValueError):
+    """Predictions or labels that cannot be scored; the message says which and why."""
+
+
+def check_scores(
+    y_true: np.ndarray, y_score: np.ndarray, *, where: str = "predictions"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Validate ``y_true`` int ``[n]`` (−1 or an action id) and ``y_score`` finite float ``[n, 14]``."""
+    y_true = np.asarray(y_true)
+    y_score = np.asarray(y_score)
+    if y_true.ndim != 1 or not np.issubdtype(y_true.dtype, np.integer):
+        raise ScoringError(f"{where}: labels must be a 1-D integer array, got {y_true.dtype} {y_true.shape}")
+    if y_score.shape != (len(y_true), NUM_ACTIONS):
+        raise ScoringError(f"{where}: scores must have shape ({len(y_true)}, {NUM_ACTIONS}), got {y_score.shape}")
+    if not np.issubdtype(y_score.dtype, np.floating) and not np.issubdtype(y_score.dtype, np.integer):
+        raise ScoringError(f"{where}: scores must be numbers, got dtype {y_score.dtype}")
+    bad = ~np.isfinite(y_score).all(axis=1)
+    if bad.any():
+        raise ScoringError(
+            f"{where}: {int(bad.sum())} frames have NaN or infinite scores (first: frame {int(np.argmax(bad))})"
+        )
+    out_of_range = (y_true < -1) | (y_true >= NUM_ACTIONS)
+    if out_of_range.any():
+        k = int(np.argmax(out_of_range))
+        raise ScoringError(
+            f"{where}: label {int(y_true[k])} at frame {k} is not -1 or an action id 0..{NUM_ACTIONS - 1}"
+        )
+    return y_true, y_score
+
+
+def true_class_rank(y_true: np.ndarray, y_score: np.ndarray) -> np.ndarray:
+    """0-based rank of the true class among the scores (ties: lower action id first). ``y_true`` must be ≥ 0."""
+    s = y_score[np.arange(len(y_true)), y_true][:, None]
+    ids = np.arange(y_score.shape[1])[None, :]
+    higher = (y_score > s) | ((y_score == s) & (ids < y_true[:, None]))
+    return higher.sum(axis=1)
+
+
+def top1(y_score: np.ndarray) -> np.ndarray:
+    """Arg-max action per frame; ties go to the lower action id."""
+    return np.argmax(np.asarray(y_score), axis=1)
+
+
+def resolve_top_k(y_true: np.ndarray, y_score: np.ndarray, top_k: int = 1) -> np.ndarray:
+    """Per-frame predictions under the top-k rule: the true class when it ranks < k, else the top-1 class."""
+    y_true = np.asarray(y_true)
+    pred = top1(y_score)
+    if top_k > 1:
+        pred = np.where(true_class_rank(y_true, y_score) < top_k, y_true, pred)
+    return pred
+
+
+def _prf(tp: np.ndarray, n_pred: np.ndarray, n_true: np.ndarray):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        precision = np.where(n_pred > 0, tp / np.maximum(n_pred, 1), 0.0)
+        recall = np.where(n_true > 0, tp / np.maximum(n_true, 1), 0.0)
+        denom = precision + recall
+        f1 = np.where(denom > 0, 2 * precision * recall / np.where(denom > 0, denom, 1), 0.0)
+    return precision, recall, f1
+
+
+def classification_report(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int = 1) -> dict:
+    """Per-class and averaged precision, recall and F1 of scored frames under the top-k rule.
+
+    Parameters
+    ----------
+    y_true : int array ``[n]``
+        Action ids; ``-1`` marks an unlabelled frame, which is skipped.
+    y_score : float array ``[n, 14]``
+        Higher = more likely. Must be finite.
+    top_k : int
+        1 for the paper's "top prediction", 3 for its "top 3 predictions".
+
+    Returns
+    -------
+    dict
+        ``{"per_class": {action: {"precision", "recall", "f1", "support"}}, "micro": {...}, "macro": {...},
+        "weighted": {...}, "top_k": k, "frames": n_scored}``; values are fractions in [0, 1]. A class with no
+        prediction (or no support) gets precision (or recall) 0, like scikit-learn's ``zero_division=0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> scores = np.eye(14)[[0, 1, 1]]
+    >>> classification_report(np.array([0, 1, 2]), scores)["micro"]["f1"]
+    0.6666666666666666
+    """
+    if not isinstance(top_k, int | np.integer) or not 1 <= top_k <= NUM_ACTIONS:
+        raise ScoringError(f"top_k must be an integer in 1..{NUM_ACTIONS}, got {top_k!r}")
+    y_true, y_score = check_scores(y_true, y_score)
+    keep = y_true >= 0
+    y_true, y_score = y_true[keep], y_score[keep]
+    pred = resolve_top_k(y_true, y_score, top_k)
+    n_true = np.bincount(y_true, minlength=NUM_ACTIONS).astype(np.float64)
+    n_pred = np.bincount(pred, minlength=NUM_ACTIONS).astype(np.float64)
+    tp = np.bincount(y_true[pred == y_true], minlength=NUM_ACTIONS).astype(np.float64)
+    precision, recall, f1 = _prf(tp, n_pred, n_true)
+    micro_p, micro_r, micro_f = _prf(tp.sum(), n_pred.sum(), n_true.sum())
+    total = n_true.sum()
+    weights = n_true / total if total else np.zeros(NUM_ACTIONS)
+
+    def avg(w: np.ndarray) -> dict:
+        return {"precision": float(precision @ w), "recall": float(recall @ w), "f1": float(f1 @ w)}
+
+    return {
+        "per_class": {
+            name: {
+                "precision": float(precision[i]),
+                "recall": float(recall[i]),
+                "f1": float(f1[i]),
+                "support": int(n_true[i]),
+            }
+            for i, name in enumerate(vocab.ACTIONS)
+        },
+        "micro": {"precision": float(micro_p), "recall": float(micro_r), "f1": float(micro_f)},
+        "macro": avg(np.full(NUM_ACTIONS, 1.0 / NUM_ACTIONS)),
+        "weighted": avg(weights),
+        "top_k": int(top_k),
+        "frames": int(len(y_true)),
+    }
+
+
+def confusion_matrix(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int = 1, normalize: bool = True) -> np.ndarray:
+    """Confusion matrix ``[14, 14]`` (rows: true class, columns: top-k-resolved prediction), row-normalised."""
+    y_true, y_score = check_scores(y_true, y_score)
+    keep = y_true >= 0
+    y_true, y_score = y_true[keep], y_score[keep]
+    pred = resolve_top_k(y_true, y_score, top_k)
+    counts = np.bincount(y_true * NUM_ACTIONS + pred, minlength=NUM_ACTIONS**2).reshape(NUM_ACTIONS, NUM_ACTIONS)
+    if not normalize:
+        return counts
+    rows = counts.sum(axis=1, keepdims=True)
+    return np.divide(counts, rows, out=np.zeros(counts.shape), where=rows > 0)

@@ -1,0 +1,164 @@
+"""The official scorer: hand-computed examples, scikit-learn parity, both segmental conventions, input checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.metrics import precision_recall_fscore_support
+
+from bimanual_bench.scoring import (
+    ScoringError,
+    classification_report,
+    confusion_matrix,
+    edit_score,
+    resolve_top_k,
+    segmental_f1,
+    segments,
+)
+
+
+def _scores(rows):
+    out = np.zeros((len(rows), 14))
+    for i, row in enumerate(rows):
+        for cls, value in row.items():
+            out[i, cls] = value
+    return out
+
+
+HAND = _scores(
+    [
+        {0: 0.9, 1: 0.1},  # true idle, top-1 idle
+        {3: 0.5, 1: 0.3, 2: 0.1},  # true approach: top-1 lift, approach ranks 2nd -> top-3 hit
+        {4: 0.4, 5: 0.3, 6: 0.2, 7: 0.1, 8: 0.05},  # true retreat (0.0) ranks after 5 -> top-1 place
+        {9: 1.0},  # unlabelled: skipped
+    ]
+)
+TRUE = np.array([0, 1, 2, -1])
+
+
+def test_hand_computed_top1_and_top3():
+    r1 = classification_report(TRUE, HAND, top_k=1)
+    assert r1["frames"] == 3
+    assert r1["per_class"]["idle"] == {"precision": 1.0, "recall": 1.0, "f1": 1.0, "support": 1}
+    assert r1["per_class"]["approach"] == {"precision": 0.0, "recall": 0.0, "f1": 0.0, "support": 1}
+    assert r1["per_class"]["lift"]["precision"] == 0.0 and r1["per_class"]["lift"]["support"] == 0
+    assert r1["micro"]["f1"] == pytest.approx(1 / 3)
+    assert r1["macro"]["f1"] == pytest.approx(1 / 14)
+    assert r1["weighted"]["f1"] == pytest.approx(1 / 3)
+    r3 = classification_report(TRUE, HAND, top_k=3)
+    assert r3["per_class"]["approach"]["f1"] == 1.0
+    assert r3["per_class"]["retreat"]["recall"] == 0.0
+    assert r3["micro"]["f1"] == pytest.approx(2 / 3)
+    assert r3["macro"]["f1"] == pytest.approx(2 / 14)
+    assert resolve_top_k(TRUE[:3], HAND[:3], 3).tolist() == [0, 1, 4]
+
+
+def test_ties_break_by_lower_action_id():
+    flat = np.zeros((3, 14))
+    assert resolve_top_k(np.array([0, 2, 5]), flat, 1).tolist() == [0, 0, 0]
+    # with all scores tied, ids 0, 1, 2 are the top 3: retreat (2) is in, hold (5) is not
+    assert resolve_top_k(np.array([0, 2, 5]), flat, 3).tolist() == [0, 2, 0]
+
+
+@pytest.mark.parametrize("top_k", [1, 3])
+@pytest.mark.parametrize("seed", range(4))
+def test_parity_with_scikit_learn(top_k, seed):
+    rng = np.random.default_rng(seed)
+    n = 3000
+    y_true = rng.integers(-1, 14, size=n)
+    y_true[y_true == 12] = 11  # a class without support
+    y_score = rng.random((n, 14)).round(1)  # many ties
+    report = classification_report(y_true, y_score, top_k=top_k)
+    keep = y_true >= 0
+    pred = resolve_top_k(y_true[keep], y_score[keep], top_k)
+    for average in ("micro", "macro", "weighted"):
+        p, r, f, _ = precision_recall_fscore_support(
+            y_true[keep], pred, labels=list(range(14)), average=average, zero_division=0
+        )
+        assert report[average]["precision"] == pytest.approx(p, abs=1e-12)
+        assert report[average]["recall"] == pytest.approx(r, abs=1e-12)
+        assert report[average]["f1"] == pytest.approx(f, abs=1e-12)
+    p, r, f, s = precision_recall_fscore_support(y_true[keep], pred, labels=list(range(14)), zero_division=0)
+    per = report["per_class"]
+    assert [c["f1"] for c in per.values()] == pytest.approx(f.tolist(), abs=1e-12)
+    assert [c["support"] for c in per.values()] == s.tolist()
+
+
+def test_top_k_rank_matches_argsort():
+    rng = np.random.default_rng(7)
+    y_score = rng.random((500, 14)).round(1)
+    y_true = rng.integers(0, 14, size=500)
+    order = np.argsort(-y_score, axis=1, kind="stable")
+    expected = np.where((order[:, :3] == y_true[:, None]).any(axis=1), y_true, order[:, 0])
+    assert resolve_top_k(y_true, y_score, 3).tolist() == expected.tolist()
+
+
+def test_confusion_matrix_rows_normalised():
+    cm = confusion_matrix(TRUE, HAND, top_k=1)
+    assert cm.shape == (14, 14)
+    assert cm[0, 0] == 1.0 and cm[1, 3] == 1.0 and cm[2, 4] == 1.0
+    assert cm[5].sum() == 0.0  # no support
+    counts = confusion_matrix(TRUE, HAND, top_k=3, normalize=False)
+    assert counts.sum() == 3 and counts[1, 1] == 1
+
+
+@pytest.mark.parametrize(
+    "y_true, y_score, message",
+    [
+        (np.array([0, 1]), np.zeros((2, 13)), "shape"),
+        (np.array([0, 1]), np.array([[np.nan] * 14, [0] * 14]), "NaN or infinite"),
+        (np.array([0, 14]), np.zeros((2, 14)), "label 14 at frame 1"),
+        (np.array([0.0, 1.0]), np.zeros((2, 14)), "integer"),
+    ],
+)
+def test_bad_input_is_rejected(y_true, y_score, message):
+    with pytest.raises(ScoringError, match=message):
+        classification_report(y_true, y_score)
+
+
+def test_segments():
+    labels, starts, ends = segments(np.array([0, 0, 3, 3, 3, 0]))
+    assert (labels.tolist(), starts.tolist(), ends.tolist()) == ([0, 3, 0], [0, 2, 5], [2, 5, 6])
+    assert segments(np.array([0, 0, 3, 3, 3, 0]), background=0)[0].tolist() == [3]
+
+
+SEQ_TRUE = [np.array([0, 0, 0, 0, 1, 1]), np.array([2, 2, 2, 2])]
+SEQ_PRED = [np.array([0, 0, 0, 0, 0, 0]), np.array([2, 2, 3, 3])]
+
+
+def test_segmental_f1_conventions_hand_computed():
+    # sequence A: idle matched (IoU 4/6), approach missed: P 1, R 1/2, F1 2/3
+    # sequence B: retreat matched (IoU 1/2), a spurious lift: P 1/2, R 1, F1 2/3
+    assert segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=0.5, convention="per-sequence") == pytest.approx(2 / 3)
+    # pooled, idle excluded: tp 1 (B), fp 1 (B's lift), fn 1 (A's approach) -> F1 1/2
+    assert segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=0.5, convention="pooled") == pytest.approx(1 / 2)
+    # pooled with every class: tp 2, fp 1, fn 1 -> 2/3
+    assert segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=0.5, convention="pooled", background=None) == pytest.approx(2 / 3)
+    # at IoU 0.6 only sequence A's idle still matches
+    assert segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=0.6, convention="per-sequence") == pytest.approx((2 / 3 + 0) / 2)
+
+
+def test_segmental_f1_greedy_matching_and_unlabelled_frames():
+    # one true segment; the second same-class prediction cannot match it again -> tp 1, fp 2: F1 = 2*(1/3)/(4/3) = 1/2
+    true, pred = [np.array([1] * 6)], [np.array([1, 1, 1, 2, 1, 1])]
+    assert segmental_f1(true, pred, overlap=0.1, convention="per-sequence") == pytest.approx(0.5)
+    # unlabelled true frames are removed from both sequences before segmenting
+    true, pred = [np.array([0, 0, -1, -1, 0, 0])], [np.array([0, 0, 3, 3, 0, 0])]
+    assert segmental_f1(true, pred, overlap=0.5, convention="per-sequence") == 1.0
+
+
+def test_edit_score_hand_computed():
+    # A: pred [idle] vs true [idle, approach]: distance 1 of 2; B: [retreat, lift] vs [retreat]: 1 of 2
+    assert edit_score(SEQ_TRUE, SEQ_PRED) == pytest.approx(0.5)
+    # without idle: A: [] vs [approach] -> 0; B: 1/2
+    assert edit_score(SEQ_TRUE, SEQ_PRED, background=0) == pytest.approx(0.25)
+    assert edit_score([np.array([3, 3, 4])], [np.array([3, 4, 4])]) == 1.0
+
+
+def test_segmental_bad_input():
+    with pytest.raises(ScoringError, match="convention"):
+        segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=0.5, convention="mstcn")
+    with pytest.raises(ScoringError, match="sequence 1"):
+        segmental_f1(SEQ_TRUE, [SEQ_PRED[0], np.array([2, 2])], overlap=0.5, convention="pooled")
+    with pytest.raises(ScoringError, match="2 true sequences but 1"):
+        edit_score(SEQ_TRUE, SEQ_PRED[:1])
