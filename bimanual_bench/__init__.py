@@ -1,9 +1,26 @@
 """bimanual-bench: a benchmark for bimanual action recognition from scene graphs.
 
 The KIT Bimanual Actions dataset (real, from a KIT folder, or simulated) as scene graphs per frame, fixed
-leave-one-subject-out splits, and one official scorer. See the README for the commands.
+leave-one-subject-out splits, a Gymnasium environment, and one official scorer. See the README for the commands.
 """
 
 from __future__ import annotations
 
+import gymnasium as _gym
+
 __version__ = "0.1.0"
+
+from .data import DATASETS, Dataset, load_dataset  # noqa: E402
+
+ENV_IDS: dict[str, str] = {
+    "BimanualBench/BimacsSim-v1": "bimacs-sim-v1",
+    "BimanualBench/BimacsSimMini-v1": "bimacs-sim-mini-v1",
+    "BimanualBench/Bimacs-v1": "bimacs-v1",
+}
+"""Registered Gymnasium ids and the dataset each one serves."""
+
+for _env_id, _dataset in ENV_IDS.items():
+    if _env_id not in _gym.registry:
+        _gym.register(id=_env_id, entry_point="bimanual_bench.env:BimanualActionsEnv", kwargs={"dataset": _dataset})
+
+__all__ = ["DATASETS", "ENV_IDS", "Dataset", "load_dataset", "__version__"]

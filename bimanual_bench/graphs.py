@@ -96,6 +96,7 @@ class GraphBatch:
     node_centroid: np.ndarray  # float32 [V, 3], box centroid in mm (NaN where the box is NaN)
     node_instance: np.ndarray  # int64 [V], global instance id (the same instance across a window's frames)
     node_age: np.ndarray  # int16 [V], 0 for the sample's current frame, k for k frames earlier
+    node_source: np.ndarray  # int64 [V], row of the node in the source's per-instance arrays (SceneGraphs.boxes)
     edge_bits: np.ndarray  # uint16 [E]
     senders: np.ndarray  # int64 [E]
     receivers: np.ndarray  # int64 [E]
@@ -176,12 +177,10 @@ class SceneGraphs:
             [r.instance_ids.astype(np.int64) + inst_base[i] for i, r in enumerate(recordings)]
         )
         boxes = np.concatenate([r.boxes for r in recordings])
+        self.boxes = boxes
         self.centroids = ((boxes[:, 0::2] + boxes[:, 1::2]) / 2).astype(np.float32)
         self.labels = np.concatenate(
-            [
-                r.labels if r.labels is not None else np.full((2, r.num_frames), -1, dtype=np.int16)
-                for r in recordings
-            ],
+            [r.labels if r.labels is not None else np.full((2, r.num_frames), -1, dtype=np.int16) for r in recordings],
             axis=1,
         ).astype(np.int16)
 
@@ -306,6 +305,7 @@ class SceneGraphs:
             node_centroid=self.centroids[node_src],
             node_instance=self.instance_ids[node_src],
             node_age=np.repeat(slot_age, slot_nodes).astype(np.int16),
+            node_source=node_src,
             edge_bits=bits.astype(np.uint16, copy=False),
             senders=senders,
             receivers=receivers,

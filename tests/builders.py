@@ -53,3 +53,32 @@ def make_recording(
         relations=np.concatenate(rel_bits) if rel_bits else np.zeros(0, dtype=np.uint16),
         labels=labels,
     )
+
+
+def tiny_dataset(*, subjects=range(1, 7), takes=(0, 7), tasks=("task_1_k_cooking", "task_8_w_hammering"), seed=0):
+    """A small Dataset of random 5..12-frame recordings with labels, for environment, split and scoring tests."""
+    from bimanual_bench.data import Dataset
+
+    rng = np.random.default_rng(seed)
+    recs = []
+    for s in subjects:
+        for task in tasks:
+            for take in takes:
+                n_frames = int(rng.integers(5, 13))
+                frames, relations = [], []
+                for _ in range(n_frames):
+                    objs = ["RightHand_0", "LeftHand_1", "bowl_2", "whisk_3"][: int(rng.integers(2, 5))]
+                    frames.append(objs)
+                    rel = {}
+                    for i in range(len(objs)):
+                        for j in range(len(objs)):
+                            if i != j and rng.random() < 0.5:
+                                rel[(i, j)] = [str(rng.choice(vocab.RELATIONS))]
+                    relations.append(rel)
+                labels = rng.integers(-1, 14, size=(2, n_frames)).astype(np.int16)
+                m = sum(len(f) for f in frames)
+                boxes = np.sort(rng.normal(0, 300, size=(m, 3, 2)), axis=2).reshape(m, 6)
+                recs.append(
+                    make_recording(frames, relations, key=f"subject_{s}/{task}/take_{take}", labels=labels, boxes=boxes)
+                )
+    return Dataset("tiny-test", tuple(recs), content_hash="0" * 64)

@@ -1,0 +1,184 @@
+"""The array cache: many recordings as one flat ``.npz`` file, written atomically, checked on every load.
+
+A dataset's recordings are packed into a few concatenated arrays (no per-recording files, no pickles) plus a JSON
+header that holds the keys, instance names, raw label key frames and metadata. The header records the cache format
+version and a SHA-256 *content hash* of every array and of the header's content; a load recomputes it, so a
+truncated, corrupted, stale or foreign file is detected (and the caller rebuilds it) instead of being used.
+
+The cache folder is ``$BIMANUAL_BENCH_CACHE`` if set, else ``~/.cache/bimanual-bench``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .errors import BimanualBenchError
+from .recording import Recording, SkippedFrame
+
+FORMAT_VERSION = 1
+CACHE_ENV = "BIMANUAL_BENCH_CACHE"
+
+_ARRAYS = (
+    "fps",
+    "num_frames",
+    "frame_counts",
+    "class_ids",
+    "instance_ids",
+    "boxes",
+    "past_boxes",
+    "certainties",
+    "detector_class",
+    "colours",
+    "relations",
+    "labels",
+)
+
+
+class CacheError(BimanualBenchError):
+    """A cache file that cannot be used (truncated, corrupted, stale or built for something else)."""
+
+
+def cache_dir() -> Path:
+    """The cache folder (created on demand by writers, not here)."""
+    env = os.environ.get(CACHE_ENV)
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "bimanual-bench"
+
+
+def _keyframes_json(kf: tuple | None):
+    return None if kf is None else [list(kf[0]), list(kf[1])]
+
+
+def pack(recordings: Sequence[Recording]) -> tuple[dict[str, np.ndarray], dict]:
+    """Concatenate recordings into flat arrays and a JSON-able header (without its hash)."""
+    arrays = {
+        "fps": np.array([r.fps for r in recordings], dtype=np.float64),
+        "num_frames": np.array([r.num_frames for r in recordings], dtype=np.int64),
+        "frame_counts": np.concatenate([r.counts for r in recordings]).astype(np.int32),
+        "class_ids": np.concatenate([r.class_ids for r in recordings]).astype(np.int8),
+        "instance_ids": np.concatenate([r.instance_ids for r in recordings]).astype(np.int32),
+        "boxes": np.concatenate([r.boxes for r in recordings]).astype(np.float64),
+        "past_boxes": np.concatenate([r.past_boxes for r in recordings]).astype(np.float64),
+        "certainties": np.concatenate([r.certainties for r in recordings]).astype(np.float64),
+        "detector_class": np.concatenate([r.detector_class for r in recordings]).astype(np.int16),
+        "colours": np.concatenate([r.colours for r in recordings]).astype(np.uint8),
+        "relations": np.concatenate([r.relations for r in recordings]).astype(np.uint16),
+        "labels": np.concatenate(
+            [r.labels if r.labels is not None else np.full((2, r.num_frames), -1, np.int16) for r in recordings],
+            axis=1,
+        ).astype(np.int16),
+    }
+    header = {
+        "format_version": FORMAT_VERSION,
+        "recordings": [
+            {
+                "key": r.key,
+                "instance_names": list(r.instance_names),
+                "has_labels": r.labels is not None,
+                "label_keyframes": _keyframes_json(r.label_keyframes),
+                "metadata": r.metadata,
+                "skipped": [[s.frame, s.file, s.reason] for s in r.skipped],
+            }
+            for r in recordings
+        ],
+    }
+    return arrays, header
+
+
+def content_hash(arrays: dict[str, np.ndarray], header: dict) -> str:
+    """SHA-256 over every array (name, dtype, shape, bytes) and the header's recordings, hex."""
+    h = hashlib.sha256()
+    for name in _ARRAYS:
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+        h.update(memoryview(a).cast("B"))
+    h.update(json.dumps(header["recordings"], sort_keys=True, separators=(",", ":")).encode())
+    return h.hexdigest()
+
+
+def unpack(arrays: dict[str, np.ndarray], header: dict) -> list[Recording]:
+    """Recordings (views into the flat arrays) from :func:`pack`'s output."""
+    frames = arrays["num_frames"]
+    frame_starts = np.r_[0, np.cumsum(frames)]
+    counts = arrays["frame_counts"].astype(np.int64)
+    node_starts = np.r_[0, np.cumsum(counts)]
+    pair_starts = np.r_[0, np.cumsum(counts**2)]
+    out = []
+    for r, entry in enumerate(header["recordings"]):
+        f0, f1 = int(frame_starts[r]), int(frame_starts[r + 1])
+        m0, m1 = int(node_starts[f0]), int(node_starts[f1])
+        p0, p1 = int(pair_starts[f0]), int(pair_starts[f1])
+        kf = entry["label_keyframes"]
+        out.append(
+            Recording(
+                key=entry["key"],
+                fps=float(arrays["fps"][r]),
+                frame_offsets=node_starts[f0 : f1 + 1] - m0,
+                class_ids=arrays["class_ids"][m0:m1],
+                instance_ids=arrays["instance_ids"][m0:m1],
+                instance_names=tuple(entry["instance_names"]),
+                boxes=arrays["boxes"][m0:m1],
+                past_boxes=arrays["past_boxes"][m0:m1],
+                certainties=arrays["certainties"][m0:m1],
+                detector_class=arrays["detector_class"][m0:m1],
+                colours=arrays["colours"][m0:m1],
+                relations=arrays["relations"][p0:p1],
+                labels=arrays["labels"][:, f0:f1] if entry["has_labels"] else None,
+                label_keyframes=None if kf is None else (tuple(kf[0]), tuple(kf[1])),
+                metadata=entry["metadata"],
+                skipped=tuple(SkippedFrame(*s) for s in entry["skipped"]),
+            )
+        )
+    return out
+
+
+def write(path: Path, recordings: Sequence[Recording], *, extra: dict | None = None) -> str:
+    """Write recordings to ``path`` atomically (temporary file, then rename); returns the content hash."""
+    arrays, header = pack(recordings)
+    header["extra"] = extra or {}
+    header["content_hash"] = content_hash(arrays, header)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+            np.savez(fh, header=header_bytes, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return header["content_hash"]
+
+
+def read(path: Path, *, expect: dict | None = None) -> tuple[list[Recording], str, dict]:
+    """Load and verify a cache file: ``(recordings, content_hash, extra)``.
+
+    ``expect`` holds ``extra`` header values that must match (e.g. the dataset id and generator version); any
+    mismatch, a wrong format version, a missing array or a content hash that does not match raises
+    :class:`CacheError`.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(z["header"].tobytes().decode())
+            arrays = {name: z[name] for name in _ARRAYS}
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # a truncated or foreign file fails in many ways
+        raise CacheError(f"{path}: unreadable cache file ({type(exc).__name__}: {exc})") from exc
+    if header.get("format_version") != FORMAT_VERSION:
+        raise CacheError(f"{path}: cache format {header.get('format_version')}, expected {FORMAT_VERSION}")
+    for name, value in (expect or {}).items():
+        if header.get("extra", {}).get(name) != value:
+            raise CacheError(f"{path}: built for {name}={header.get('extra', {}).get(name)!r}, expected {value!r}")
+    digest = content_hash(arrays, header)
+    if digest != header.get("content_hash"):
+        raise CacheError(f"{path}: content hash mismatch (file corrupted or modified)")
+    return unpack(arrays, header), digest, header.get("extra", {})

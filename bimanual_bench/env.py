@@ -1,0 +1,224 @@
+"""The Gymnasium environment: one episode = one recording, one step = one frame, both hands scored per step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import vocab
+from .data import Dataset, load_dataset
+from .graphs import GraphBatch, SceneGraphs
+from .splits import SPLITS, SplitError, check_fold
+
+NUM_ACTIONS = len(vocab.ACTIONS)
+NUM_CLASSES = len(vocab.OBJECTS)
+BOX_FEATURES = 7  # x0, x1, y0, y1, z0, z1 in metres, then 1 where the box is finite (else the six are 0)
+_EDGE_BIT = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
+
+
+def _graph_space(include_boxes: bool) -> spaces.Graph:
+    width = NUM_CLASSES + (BOX_FEATURES if include_boxes else 0)
+    low = np.zeros(width, np.float32)
+    high = np.ones(width, np.float32)
+    if include_boxes:
+        low[NUM_CLASSES : NUM_CLASSES + 6], high[NUM_CLASSES : NUM_CLASSES + 6] = -np.inf, np.inf
+    return spaces.Graph(
+        node_space=spaces.Box(low, high, dtype=np.float32),
+        edge_space=spaces.Box(0.0, 1.0, (vocab.NUM_EDGE_FEATURES,), dtype=np.float32),
+    )
+
+
+class _EpisodeGraphs:
+    """Every observation of one recording, precomputed as one flat batch and sliced per step."""
+
+    def __init__(self, graphs: GraphBatch, boxes: np.ndarray | None) -> None:
+        self.batch = graphs
+        nodes = graphs.node_features()
+        if boxes is not None:
+            valid = np.isfinite(boxes).all(axis=1)
+            extra = np.zeros((len(boxes), BOX_FEATURES), np.float32)
+            extra[valid, :6] = boxes[valid] / 1000.0
+            extra[valid, 6] = 1.0
+            nodes = np.concatenate([nodes, extra], axis=1)
+        self.nodes = nodes
+        self.edges = graphs.edge_features()
+        self.links = np.stack([graphs.senders, graphs.receivers], axis=1)
+
+    def observation(self, t: int) -> spaces.GraphInstance:
+        b = self.batch
+        n0, n1 = b.node_offsets[t], b.node_offsets[t + 1]
+        e0, e1 = b.edge_offsets[t], b.edge_offsets[t + 1]
+        # fresh arrays every call: users keep observations, so they must not share memory
+        return spaces.GraphInstance(self.nodes[n0:n1].copy(), self.edges[e0:e1].copy(), self.links[e0:e1] - n0)
+
+
+class BimanualActionsEnv(gym.Env):
+    """Bimanual action recognition on the KIT Bimanual Actions dataset (real or simulated), frame by frame.
+
+    ## Description
+
+    One episode is one recording of a subject performing a kitchen or workshop task with both hands. At every step
+    the agent sees the scene graph of the current frame (the objects and hands tracked in it and the spatial
+    relations between them) and answers with scores for the 14 actions of each hand. The benchmark implements
+    Dreher, Wächter and Asfour, *Learning Object-Action Relations from Bimanual Human Demonstration Using Graph
+    Networks* (RA-L 2020).
+
+    ## Action Space
+
+    ``Box(-inf, inf, (2, 14), float32)``: row 0 scores the subject's right hand, row 1 the left hand; higher = more
+    likely. Top-1 and top-3 predictions follow from the scores (ties go to the lower action id).
+
+    ## Observation Space
+
+    ``Graph``: one node per tracked instance of the frame (hands included) with the one-hot of its 16 classes
+    (``vocab.OBJECTS``), optionally followed by its 3D box in metres and a validity flag (``include_boxes=True``);
+    one edge subject → object per ordered pair with at least one relation, multi-hot over the 15 relations and the
+    temporal bit (``vocab.RELATIONS``, ``vocab.TEMPORAL``); ``edge_links`` hold (subject, object) node indices. Use
+    the :class:`~bimanual_bench.wrappers.TemporalWindow` wrapper for the paper's 10-frame window and
+    :class:`~bimanual_bench.wrappers.Mirror` for the left hand's view. ``info`` holds the recording key, the frame
+    index, the fps and the node instance names.
+
+    ## Rewards
+
+    On the ``train`` and ``validation`` splits: the number of hands (0, 1 or 2) whose top-1 action equals the label
+    of the frame just scored; the labels (−1 = unlabelled) are in ``info["labels"]`` after the step. On the
+    ``test`` split labels are never revealed during an episode: the reward is always 0 and ``info`` holds no labels;
+    scores come only from the official scorer (:func:`bimanual_bench.evaluate`, :func:`bimanual_bench.scoring.score`).
+
+    ## Starting State
+
+    ``reset(options={"recording": key})`` starts the recording ``key`` of the split; without it the split's
+    recordings are visited in their fixed dataset order, one per episode, cycling; a seeded reset restarts that order.
+    The first observation is frame 0. The seed also seeds ``np_random``; the environment itself is deterministic.
+
+    ## Episode End
+
+    The episode terminates after the step that scores the recording's last frame. It is never truncated.
+
+    ## Arguments
+
+    ``gymnasium.make("BimanualBench/BimacsSim-v1", fold=1, split="test", include_boxes=False)``; the real dataset
+    ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>``. ``dataset`` may also be a loaded
+    :class:`~bimanual_bench.data.Dataset`.
+
+    ## Version History
+
+    * v1: first release (datasets ``bimacs-sim-v1``, ``bimacs-sim-mini-v1``, ``bimacs-v1``; fixed
+      leave-one-subject-out folds).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        dataset: str | Dataset = "bimacs-sim-v1",
+        *,
+        fold: int = 1,
+        split: str = "test",
+        root: str | None = None,
+        include_boxes: bool = False,
+    ) -> None:
+        if split not in SPLITS:
+            raise SplitError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
+        self.dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset, root=root)
+        self.fold = check_fold(fold)
+        self.split = split
+        self.include_boxes = include_boxes
+        self.keys = self.dataset.fold(fold).split(split)
+        if not self.keys:
+            raise SplitError(f"{self.dataset.id}: fold {fold} has no {split} recordings")
+        self.observation_space = _graph_space(include_boxes)
+        self.action_space = spaces.Box(-np.inf, np.inf, (2, NUM_ACTIONS), dtype=np.float32)
+        self.window = 1
+        self._episode = 0
+        self._key: str | None = None
+        self._t = 0
+        self._cache: dict[tuple[str, int], _EpisodeGraphs] = {}
+
+    # -- the episode's data ---------------------------------------------------------------------------------------
+    def episode_graphs(self, window: int) -> _EpisodeGraphs:
+        """The current recording's observations for a window length (built once per recording and window)."""
+        assert self._key is not None, "call reset() first"
+        cache_key = (self._key, window)
+        if cache_key not in self._cache:
+            self._cache = {k: v for k, v in self._cache.items() if k[0] == self._key}
+            rec = self.dataset[self._key]
+            graphs = SceneGraphs([rec])
+            batch = graphs.batch(np.arange(rec.num_frames), window=window)
+            boxes = graphs.boxes[batch.node_source] if self.include_boxes else None
+            self._cache[cache_key] = _EpisodeGraphs(batch, boxes)
+        return self._cache[cache_key]
+
+    def _info(self) -> dict[str, Any]:
+        rec = self.dataset[self._key]
+        sl = rec.frame_slice(self._t)
+        return {
+            "recording": self._key,
+            "frame": self._t,
+            "fps": rec.fps,
+            "instance_ids": [rec.instance_names[i] for i in rec.instance_ids[sl]],
+        }
+
+    def current_observation(self) -> spaces.GraphInstance:
+        return self.episode_graphs(self.window).observation(self._t)
+
+    # -- Gymnasium API ----------------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._episode = 0  # a seeded reset restarts the fixed visiting order
+        key = (options or {}).get("recording")
+        if key is None:
+            key = self.keys[self._episode % len(self.keys)]
+            self._episode += 1
+        elif key not in self.keys:
+            raise SplitError(f"{self.dataset.id}: recording {key!r} is not in fold {self.fold}'s {self.split} split")
+        self._key, self._t = key, 0
+        return self.current_observation(), self._info()
+
+    def step(self, action):
+        if self._key is None:
+            raise RuntimeError("call reset() before step()")
+        rec = self.dataset[self._key]
+        if self._t >= rec.num_frames:
+            raise RuntimeError(f"{self._key}: the episode has ended; call reset()")
+        scores = np.asarray(action, dtype=np.float32)
+        if scores.shape != (2, NUM_ACTIONS) or not np.isfinite(scores).all():
+            raise ValueError(
+                f"{self._key}, frame {self._t}: the action must be finite scores of shape (2, {NUM_ACTIONS}) "
+                f"(right hand, left hand), got shape {scores.shape}"
+            )
+        scored = self._t
+        reward = 0.0
+        labels = None
+        if self.split != "test" and rec.labels is not None:
+            labels = rec.labels[:, scored]
+            reward = float(np.sum((labels >= 0) & (np.argmax(scores, axis=1) == labels)))
+        terminated = scored + 1 >= rec.num_frames
+        if not terminated:
+            self._t = scored + 1
+        info = self._info()
+        info["scored_frame"] = scored
+        if labels is not None:
+            info["labels"] = labels.astype(np.int64)
+        obs = self.current_observation()
+        if terminated:
+            self._t = rec.num_frames  # no further step
+            info["frame"] = scored
+        return obs, reward, terminated, False, info
+
+
+def mirror_observation(obs: spaces.GraphInstance) -> spaces.GraphInstance:
+    """The left hand's view of an observation: hand one-hots and the *left of*/*right of* bits swap."""
+    nodes = obs.nodes.copy()
+    nodes[:, [vocab.LEFT_HAND, vocab.RIGHT_HAND]] = nodes[:, [vocab.RIGHT_HAND, vocab.LEFT_HAND]]
+    edges = obs.edges.copy()
+    left, right = vocab.RELATION_ID["left of"], vocab.RELATION_ID["right of"]
+    edges[:, [left, right]] = edges[:, [right, left]]
+    return spaces.GraphInstance(nodes, edges, obs.edge_links)
+
+
+__all__ = ["BimanualActionsEnv", "mirror_observation"]

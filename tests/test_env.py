@@ -1,0 +1,128 @@
+"""The Gymnasium environment and its wrappers on a tiny hand-made dataset."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from builders import tiny_dataset
+from gymnasium.utils.env_checker import check_env
+
+import bimanual_bench  # noqa: F401  (registers the ids)
+from bimanual_bench import vocab
+from bimanual_bench.env import BimanualActionsEnv
+from bimanual_bench.graphs import scene_graph
+from bimanual_bench.splits import SplitError
+from bimanual_bench.wrappers import Mirror, TemporalWindow
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return tiny_dataset()
+
+
+def _env(dataset, **kw):
+    return BimanualActionsEnv(dataset, **kw)
+
+
+@pytest.mark.parametrize("split", ["train", "validation", "test"])
+@pytest.mark.parametrize("wrap", ["none", "window", "mirror", "both", "boxes"])
+@pytest.mark.filterwarnings("ignore:.*Box action space (minimum|maximum) value is:UserWarning")
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
+def test_check_env(dataset, split, wrap):
+    env = _env(dataset, fold=2, split=split, include_boxes=wrap == "boxes")
+    if wrap in ("window", "both"):
+        env = TemporalWindow(env, frames=10)
+    if wrap in ("mirror", "both"):
+        env = Mirror(env)
+    check_env(env, skip_render_check=True)
+
+
+def test_episode_walks_every_frame_and_observations_match_scene_graphs(dataset):
+    env = TemporalWindow(_env(dataset, fold=1, split="train"), frames=3)
+    obs, info = env.reset(options={"recording": "subject_2/task_8_w_hammering/take_0"})
+    rec = dataset["subject_2/task_8_w_hammering/take_0"]
+    frames, rewards = [info["frame"]], []
+    terminated = False
+    while not terminated:
+        expected = scene_graph(rec, frames[-1], window=3)
+        assert np.array_equal(obs.nodes, expected.node_features())
+        assert np.array_equal(obs.edges, expected.edge_features())
+        assert np.array_equal(obs.edge_links[:, 0], expected.senders)
+        assert np.array_equal(obs.edge_links[:, 1], expected.receivers)
+        scores = np.zeros((2, 14), np.float32)
+        scores[0, 3] = scores[1, 5] = 1.0
+        obs, reward, terminated, truncated, info = env.step(scores)
+        assert not truncated
+        labels = rec.labels[:, info["scored_frame"]]
+        assert info["labels"].tolist() == labels.tolist()
+        assert reward == float((labels[0] == 3) + (labels[1] == 5))
+        rewards.append(reward)
+        if not terminated:
+            frames.append(info["frame"])
+    assert frames == list(range(rec.num_frames))
+    with pytest.raises(RuntimeError, match="episode has ended"):
+        env.step(np.zeros((2, 14), np.float32))
+
+
+def test_test_split_never_reveals_labels(dataset):
+    env = _env(dataset, fold=3, split="test")
+    _, info = env.reset()
+    assert info["recording"].startswith("subject_3/")
+    assert "labels" not in info
+    terminated = False
+    while not terminated:
+        _, reward, terminated, _, info = env.step(np.tile(np.eye(14, dtype=np.float32)[0], (2, 1)))
+        assert reward == 0.0 and "labels" not in info
+
+
+def test_recordings_in_fixed_order_and_info(dataset):
+    env = _env(dataset, fold=1, split="validation")
+    seen = [env.reset()[1]["recording"] for _ in range(len(env.keys) + 1)]
+    assert seen[:-1] == list(env.keys) and seen[-1] == env.keys[0]
+    assert all(k.endswith("take_7") and not k.startswith("subject_1/") for k in env.keys)
+    _, info = env.reset(options={"recording": env.keys[1]})
+    rec = dataset[env.keys[1]]
+    assert info["fps"] == rec.fps and info["frame"] == 0
+    assert info["instance_ids"] == [rec.instance_names[i] for i in rec.instance_ids[rec.frame_slice(0)]]
+
+
+def test_mirror_wrapper_swaps_hands_and_sides(dataset):
+    plain = _env(dataset, fold=1, split="train")
+    mirrored = Mirror(_env(dataset, fold=1, split="train"))
+    key = plain.keys[0]
+    a, _ = plain.reset(options={"recording": key})
+    b, _ = mirrored.reset(options={"recording": key})
+    assert np.array_equal(a.nodes[:, vocab.LEFT_HAND], b.nodes[:, vocab.RIGHT_HAND])
+    left, right = vocab.RELATION_ID["left of"], vocab.RELATION_ID["right of"]
+    assert np.array_equal(a.edges[:, left], b.edges[:, right])
+    assert np.array_equal(a.edges[:, 0], b.edges[:, 0]) and np.array_equal(a.edge_links, b.edge_links)
+
+
+def test_boxes_in_node_features(dataset):
+    env = _env(dataset, fold=1, split="train", include_boxes=True)
+    obs, _ = env.reset()
+    rec = dataset[env.keys[0]]
+    assert obs.nodes.shape[1] == 16 + 7
+    assert np.allclose(obs.nodes[:, 16:22], rec.boxes[rec.frame_slice(0)] / 1000.0)
+    assert (obs.nodes[:, 22] == 1).all()
+
+
+def test_bad_use_is_rejected(dataset):
+    env = _env(dataset, fold=1, split="test")
+    env.reset()
+    with pytest.raises(ValueError, match=r"frame 0: the action must be finite scores of shape \(2, 14\)"):
+        env.step(np.zeros(14))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full((2, 14), np.nan))
+    with pytest.raises(SplitError, match="not in fold 1's test split"):
+        env.reset(options={"recording": "subject_2/task_1_k_cooking/take_0"})
+    with pytest.raises(SplitError, match="unknown split"):
+        _env(dataset, split="dev")
+    with pytest.raises(ValueError, match="already has a temporal window"):
+        TemporalWindow(TemporalWindow(_env(dataset), frames=10), frames=5)
+
+
+def test_registered_ids():
+    for env_id in ("BimanualBench/BimacsSim-v1", "BimanualBench/BimacsSimMini-v1", "BimanualBench/Bimacs-v1"):
+        assert env_id in gym.registry
