@@ -50,6 +50,9 @@ class Dataset:
     def __iter__(self) -> Iterator[Recording]:
         return iter(self.recordings)
 
+    def __contains__(self, key: object) -> bool:
+        return key in self._index
+
     def __getitem__(self, key: str) -> Recording:
         return self.recordings[self.index(key)]
 

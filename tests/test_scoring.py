@@ -162,3 +162,33 @@ def test_segmental_bad_input():
         segmental_f1(SEQ_TRUE, [SEQ_PRED[0], np.array([2, 2])], overlap=0.5, convention="pooled")
     with pytest.raises(ScoringError, match="2 true sequences but 1"):
         edit_score(SEQ_TRUE, SEQ_PRED[:1])
+
+
+def _literal_greedy(t, p, overlap):
+    """MS-TCN's f_score loop, written out literally."""
+    pl, ps, pe = segments(p)
+    tl, ts, te = segments(t)
+    hits = np.zeros(len(tl), bool)
+    tp = fp = 0
+    for j in range(len(pl)):
+        inter = np.minimum(pe[j], te) - np.maximum(ps[j], ts)
+        union = np.maximum(pe[j], te) - np.minimum(ps[j], ts)
+        iou = (inter / union) * (tl == pl[j])
+        idx = iou.argmax()
+        if iou[idx] >= overlap and not hits[idx]:
+            tp, hits[idx] = tp + 1, True
+        else:
+            fp += 1
+    return tp, fp, len(tl) - int(hits.sum())
+
+
+def test_segment_counts_match_the_literal_greedy_loop():
+    from bimanual_bench.scoring import segment_counts
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        n = int(rng.integers(1, 40))
+        t = rng.integers(0, 3, n)
+        p = np.where(rng.random(n) < 0.3, rng.integers(0, 3, n), t)
+        for overlap in (0.1, 0.25, 0.5):
+            assert tuple(segment_counts(t, p, overlap)) == _literal_greedy(t, p, overlap)

@@ -8,10 +8,28 @@ from .framewise import (
     resolve_top_k,
     top1,
 )
+from .report import (
+    OVERLAPS,
+    PredictionsError,
+    Report,
+    check_predictions,
+    plot_confusion,
+    plot_timeline,
+    score,
+    table_ii,
+)
 from .segmental import CONVENTIONS, edit_score, segment_counts, segmental_f1, segments
 
 __all__ = [
     "CONVENTIONS",
+    "OVERLAPS",
+    "PredictionsError",
+    "Report",
+    "check_predictions",
+    "plot_confusion",
+    "plot_timeline",
+    "score",
+    "table_ii",
     "ScoringError",
     "check_scores",
     "classification_report",

@@ -130,7 +130,7 @@ def classification_report(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int
             for i, name in enumerate(vocab.ACTIONS)
         },
         "micro": {"precision": float(micro_p), "recall": float(micro_r), "f1": float(micro_f)},
-        "macro": avg(np.full(NUM_ACTIONS, 1.0 / NUM_ACTIONS)),
+        "macro": {"precision": float(precision.mean()), "recall": float(recall.mean()), "f1": float(f1.mean())},
         "weighted": avg(weights),
         "top_k": int(top_k),
         "frames": int(len(y_true)),

@@ -65,13 +65,11 @@ def segment_counts(y_true: np.ndarray, y_pred: np.ndarray, overlap: float, *, ba
     inter = np.minimum(p_end[:, None], t_end[None, :]) - np.maximum(p_start[:, None], t_start[None, :])
     union = np.maximum(p_end[:, None], t_end[None, :]) - np.minimum(p_start[:, None], t_start[None, :])
     iou = np.clip(inter, 0, None) / union * (p_label[:, None] == t_label[None, :])
-    hit = np.zeros(len(t_label), dtype=bool)
-    tp = 0
-    for j in range(len(p_label)):  # greedy in time order, as in MS-TCN; small per sequence
-        best = int(np.argmax(iou[j]))
-        if iou[j, best] >= overlap and not hit[best]:
-            hit[best] = True
-            tp += 1
+    # MS-TCN's greedy pass in time order: a prediction is a true positive iff its best-IoU true segment reaches the
+    # overlap and no earlier prediction took it. So the true positives are the distinct best segments that reach it.
+    best = np.argmax(iou, axis=1)
+    reach = iou[np.arange(len(p_label)), best] >= overlap
+    tp = len(np.unique(best[reach]))
     return tp, len(p_label) - tp, len(t_label) - tp
 
 
@@ -113,6 +111,8 @@ def segmental_f1(
 
 
 def _levenshtein(a: np.ndarray, b: np.ndarray) -> int:
+    if len(a) > len(b):  # loop over the shorter sequence, vectorise over the longer
+        a, b = b, a
     row = np.arange(len(b) + 1)
     for i in range(1, len(a) + 1):
         prev, row = row, np.empty_like(row)

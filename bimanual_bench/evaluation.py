@@ -1,0 +1,142 @@
+"""The evaluation runner: an agent through every test episode of the chosen folds, with per-frame latency.
+
+An *agent* is any object with ``act(observation, info) -> scores [2, 14]`` (row 0 = right hand, row 1 = left
+hand). Optional attributes: ``window`` (frames of temporal context the agent wants, default 1: the runner then
+wraps the environment in :class:`~bimanual_bench.wrappers.TemporalWindow`), ``include_boxes`` (default False),
+``reset(recording_key)`` (called at every episode start) and ``act_batch(observations, infos) -> [B, 2, 14]``
+(a whole episode at once; used with ``batched=True``, it must give the same scores as ``act``).
+
+Latency is the wall time of the agent's call per frame (the environment's own time is not counted); in the batched
+path it is the episode's call time divided by its frames. The leaderboard records the online median and p95.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .data import Dataset, load_dataset
+from .env import BimanualActionsEnv
+from .scoring.report import PredictionsError
+from .splits import FOLDS, check_fold
+from .wrappers import TemporalWindow
+
+NUM_ACTIONS = 14
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Scores per test recording (``[T, 2, 14]`` float32) and the agent's per-frame latency in milliseconds."""
+
+    predictions: dict[str, np.ndarray]
+    latencies_ms: np.ndarray
+    batched: bool
+
+    @property
+    def latency_ms_median(self) -> float:
+        return float(np.median(self.latencies_ms)) if len(self.latencies_ms) else float("nan")
+
+    @property
+    def latency_ms_p95(self) -> float:
+        return float(np.percentile(self.latencies_ms, 95)) if len(self.latencies_ms) else float("nan")
+
+    def save(self, path: str | Path) -> Path:
+        """Save the predictions as one compressed ``.npz`` (see :func:`save_predictions`)."""
+        return save_predictions(path, self.predictions)
+
+
+def save_predictions(path: str | Path, predictions: dict[str, np.ndarray]) -> Path:
+    """Write predictions (key → scores ``[T, 2, 14]``) to a compressed ``.npz``; float32 is kept as is."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in predictions.items()})
+    return path
+
+
+def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
+    """Read predictions written by :func:`save_predictions`; a damaged file raises :class:`PredictionsError`."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise PredictionsError(f"{path}: no such predictions file") from None
+    except Exception as exc:
+        raise PredictionsError(f"{path}: not a readable predictions .npz ({type(exc).__name__}: {exc})") from None
+
+
+def _folds(folds: Iterable[int]) -> tuple[int, ...]:
+    out = tuple(check_fold(f) for f in folds)
+    if not out:
+        raise PredictionsError("no folds given")
+    return out
+
+
+def evaluate(
+    agent,
+    dataset: str | Dataset = "bimacs-sim-v1",
+    *,
+    folds: Iterable[int] = FOLDS,
+    batched: bool = False,
+    root: str | None = None,
+    progress: bool = True,
+) -> EvaluationResult:
+    """Run ``agent`` through the test episodes of ``folds`` and collect its scores and latency.
+
+    ``batched=True`` hands each whole episode to ``agent.act_batch`` instead of stepping frame by frame.
+    """
+    if not isinstance(dataset, Dataset):
+        dataset = load_dataset(dataset, root=root)
+    if not callable(getattr(agent, "act", None)):
+        raise TypeError("an agent needs an act(observation, info) -> scores[2, 14] method")
+    if batched and not callable(getattr(agent, "act_batch", None)):
+        raise TypeError("batched=True needs an agent with act_batch(observations, infos) -> scores[B, 2, 14]")
+    window = int(getattr(agent, "window", 1))
+    include_boxes = bool(getattr(agent, "include_boxes", False))
+    predictions: dict[str, np.ndarray] = {}
+    latencies: list[float] = []
+    folds = _folds(folds)
+    total = sum(len(dataset.fold(f).test) for f in folds)
+    bar = tqdm(total=total, desc=f"evaluate {dataset.id}", unit="rec", disable=not progress)
+    for fold in folds:
+        env = BimanualActionsEnv(dataset, fold=fold, split="test", include_boxes=include_boxes)
+        if window > 1:
+            env = TemporalWindow(env, frames=window)
+        for key in env.unwrapped.keys:
+            n = dataset[key].num_frames
+            scores = np.empty((n, 2, NUM_ACTIONS), dtype=np.float32)
+            if hasattr(agent, "reset"):
+                agent.reset(key)
+            obs, info = env.reset(options={"recording": key})
+            if batched:
+                observations, infos = [obs], [info]
+                zeros = np.zeros((2, NUM_ACTIONS), np.float32)
+                for _ in range(n - 1):
+                    obs, _, _, _, info = env.step(zeros)
+                    observations.append(obs)
+                    infos.append(info)
+                t0 = time.perf_counter()
+                out = np.asarray(agent.act_batch(observations, infos), dtype=np.float32)
+                elapsed = (time.perf_counter() - t0) * 1000.0
+                if out.shape != scores.shape:
+                    raise PredictionsError(f"{key}: act_batch returned shape {out.shape}, expected {scores.shape}")
+                scores[:] = out
+                latencies.extend([elapsed / n] * n)
+            else:
+                for t in range(n):
+                    t0 = time.perf_counter()
+                    action = agent.act(obs, info)
+                    latencies.append((time.perf_counter() - t0) * 1000.0)
+                    next_obs, _, _, _, next_info = env.step(action)  # validates the action's shape and values
+                    scores[t] = action
+                    obs, info = next_obs, next_info
+            predictions[key] = scores
+            bar.update(1)
+    bar.close()
+    return EvaluationResult(predictions, np.asarray(latencies), batched)

@@ -1,0 +1,270 @@
+"""``score(predictions, dataset, folds)``: the paper's protocol end to end, and its tables and figures.
+
+Scoring pools every test frame of the chosen folds and both hands (frames with no label are skipped), as the paper
+does, and also gives the per-fold mean ± standard deviation (population std over folds). Segmental F1@{10,25,50}
+is reported under both conventions (see :mod:`bimanual_bench.scoring.segmental`), computed on the top-1
+predictions of each (recording, hand) sequence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tabulate import tabulate
+
+from .. import vocab
+from ..errors import BimanualBenchError
+from ..splits import FOLDS, check_fold
+from .framewise import NUM_ACTIONS, classification_report, confusion_matrix, top1
+from .segmental import edit_score, segmental_f1
+
+OVERLAPS: tuple[float, ...] = (0.10, 0.25, 0.50)
+
+
+class PredictionsError(BimanualBenchError, ValueError):
+    """Predictions that do not fit their dataset: a missing or unknown recording, a wrong shape, NaN scores."""
+
+
+def check_predictions(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int]) -> list[str]:
+    """The test keys of ``folds``, after checking that ``predictions`` covers exactly them with valid scores."""
+    folds = tuple(check_fold(f) for f in folds)
+    if not folds:
+        raise PredictionsError("no folds given")
+    keys = [k for f in folds for k in dataset.fold(f).test]
+    wanted = set(keys)
+    for key in predictions:
+        if key not in dataset:
+            raise PredictionsError(f"predictions for {key!r}, which is not a recording of {dataset.id}")
+        if key not in wanted:
+            raise PredictionsError(f"predictions for {key!r}, which is not a test recording of folds {list(folds)}")
+    for key in keys:
+        if key not in predictions:
+            raise PredictionsError(f"no predictions for recording {key} (test subject of its fold)")
+        scores = np.asarray(predictions[key])
+        n = dataset[key].num_frames
+        if scores.shape != (n, 2, NUM_ACTIONS):
+            raise PredictionsError(f"{key}: scores have shape {scores.shape}, expected ({n}, 2, {NUM_ACTIONS})")
+        if not np.issubdtype(scores.dtype, np.floating):
+            raise PredictionsError(f"{key}: scores must be floating point, got {scores.dtype}")
+        bad = ~np.isfinite(scores).all(axis=(1, 2))
+        if bad.any():
+            raise PredictionsError(f"{key}: NaN or infinite scores at frame {int(np.argmax(bad))}")
+        if dataset[key].labels is None:
+            raise PredictionsError(f"{key}: the dataset has no labels for this recording")
+    return keys
+
+
+def _segmental(true_seqs: list[np.ndarray], pred_seqs: list[np.ndarray]) -> dict:
+    out = {}
+    for convention in ("per-sequence", "pooled"):
+        row = {
+            f"f1@{round(k * 100)}": segmental_f1(true_seqs, pred_seqs, overlap=k, convention=convention)
+            for k in OVERLAPS
+        }
+        row["edit"] = edit_score(true_seqs, pred_seqs, background=None if convention == "per-sequence" else 0)
+        out[convention] = row
+    return out
+
+
+@dataclass(frozen=True)
+class Report:
+    """Everything the official scorer says about one set of predictions."""
+
+    dataset_id: str
+    content_hash: str
+    folds: tuple[int, ...]
+    top1: dict
+    top3: dict
+    per_fold: dict[int, dict[str, float]]
+    segmental: dict
+    confusion_top1: np.ndarray = field(repr=False)
+    confusion_top3: np.ndarray = field(repr=False)
+
+    def fold_mean_std(self, metric: str) -> tuple[float, float]:
+        values = np.array([v[metric] for v in self.per_fold.values()])
+        return float(values.mean()), float(values.std())
+
+    def summary(self) -> dict:
+        """The headline numbers (fractions); F1@k without a suffix is the per-sequence convention."""
+        seq, pooled = self.segmental["per-sequence"], self.segmental["pooled"]
+        out = {
+            "top1_macro_f1": self.top1["macro"]["f1"],
+            "top3_macro_f1": self.top3["macro"]["f1"],
+            "top1_micro_f1": self.top1["micro"]["f1"],
+            "top3_micro_f1": self.top3["micro"]["f1"],
+        }
+        for k in ("f1@10", "f1@25", "f1@50"):
+            out[k] = seq[k]
+            out[f"{k}_pooled"] = pooled[k]
+        out["edit"] = seq["edit"]
+        out["edit_pooled"] = pooled["edit"]
+        for metric in ("top1_macro_f1", "top3_macro_f1"):
+            mean, std = self.fold_mean_std(metric)
+            out[f"{metric}_fold_mean"], out[f"{metric}_fold_std"] = mean, std
+        return out
+
+    def to_dict(self) -> dict:
+        """JSON-able full report (headline numbers at the top level)."""
+        return {
+            **self.summary(),
+            "dataset": self.dataset_id,
+            "content_hash": self.content_hash,
+            "folds": list(self.folds),
+            "segmental_conventions": {
+                "per-sequence": "F1@k per (recording, hand) sequence, averaged; every class counts",
+                "pooled": "TP/FP/FN summed over sequences; idle excluded as background",
+            },
+            "top1": self.top1,
+            "top3": self.top3,
+            "per_fold": {str(k): v for k, v in self.per_fold.items()},
+            "segmental": self.segmental,
+            "confusion_top1": self.confusion_top1.round(6).tolist(),
+            "confusion_top3": self.confusion_top3.round(6).tolist(),
+        }
+
+    def table_i(self, tablefmt: str = "github") -> str:
+        """The paper's Table I: per class precision / recall / F1, top prediction | top 3 predictions."""
+        rows = []
+        for name in vocab.ACTIONS:
+            a, b = self.top1["per_class"][name], self.top3["per_class"][name]
+            rows.append([name, a["precision"], a["recall"], a["f1"], b["precision"], b["recall"], b["f1"]])
+        for avg in ("micro", "macro", "weighted"):
+            a, b = self.top1[avg], self.top3[avg]
+            rows.append([f"{avg} avg", a["precision"], a["recall"], a["f1"], b["precision"], b["recall"], b["f1"]])
+        headers = ["class", "P", "R", "F1", "P@3", "R@3", "F1@3"]
+        return tabulate(rows, headers=headers, tablefmt=tablefmt, floatfmt=".2f")
+
+    def table_ii_row(self, name: str) -> list:
+        s = self.summary()
+        return [
+            name,
+            s["top1_macro_f1"],
+            s["top3_macro_f1"],
+            f"{s['top1_macro_f1_fold_mean']:.2f} ± {s['top1_macro_f1_fold_std']:.2f}",
+            s["f1@10"],
+            s["f1@25"],
+            s["f1@50"],
+        ]
+
+
+TABLE_II_HEADERS = ["model", "macro F1", "macro F1@3", "macro F1 per fold", "F1@10", "F1@25", "F1@50"]
+
+
+def table_ii(reports: Mapping[str, Report], tablefmt: str = "github") -> str:
+    """The paper's Table II (macro F1, top-1 / top-3) for several models, with segmental F1 (per-sequence)."""
+    rows = [r.table_ii_row(name) for name, r in reports.items()]
+    return tabulate(rows, headers=TABLE_II_HEADERS, tablefmt=tablefmt, floatfmt=".2f")
+
+
+def _pooled(predictions: Mapping[str, np.ndarray], dataset, keys: list[str]):
+    y_true = np.concatenate([dataset[k].labels.T.reshape(-1) for k in keys])
+    y_score = np.concatenate([np.asarray(predictions[k], dtype=np.float64).reshape(-1, NUM_ACTIONS) for k in keys])
+    return y_true.astype(np.int64), y_score
+
+
+def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] = FOLDS) -> Report:
+    """Score predictions (recording key → ``[T, 2, 14]`` scores, rows right/left hand) by the paper's protocol."""
+    folds = tuple(folds)
+    keys = check_predictions(predictions, dataset, folds)
+    y_true, y_score = _pooled(predictions, dataset, keys)
+    per_fold = {}
+    for f in folds:
+        t, s = _pooled(predictions, dataset, list(dataset.fold(f).test))
+        per_fold[f] = {
+            "top1_macro_f1": classification_report(t, s, top_k=1)["macro"]["f1"],
+            "top3_macro_f1": classification_report(t, s, top_k=3)["macro"]["f1"],
+        }
+    true_seqs, pred_seqs = [], []
+    for k in keys:
+        labels = dataset[k].labels
+        pred = top1(np.asarray(predictions[k]).reshape(-1, NUM_ACTIONS)).reshape(-1, 2)
+        for hand in range(2):
+            true_seqs.append(labels[hand])
+            pred_seqs.append(pred[:, hand])
+    return Report(
+        dataset_id=dataset.id,
+        content_hash=dataset.content_hash,
+        folds=folds,
+        top1=classification_report(y_true, y_score, top_k=1),
+        top3=classification_report(y_true, y_score, top_k=3),
+        per_fold=per_fold,
+        segmental=_segmental(true_seqs, pred_seqs),
+        confusion_top1=confusion_matrix(y_true, y_score, top_k=1),
+        confusion_top3=confusion_matrix(y_true, y_score, top_k=3),
+    )
+
+
+# -- figures ----------------------------------------------------------------------------------------------------------
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_confusion(matrix: np.ndarray, path: str | Path, *, title: str = "") -> Path:
+    """A row-normalised confusion matrix as a PNG (rows: true action, columns: predicted)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 6.5), dpi=110)
+    im = ax.imshow(matrix, cmap="Blues", vmin=0, vmax=1)
+    ax.set_xticks(range(NUM_ACTIONS), vocab.ACTIONS, rotation=60, ha="right")
+    ax.set_yticks(range(NUM_ACTIONS), vocab.ACTIONS)
+    for i in range(NUM_ACTIONS):
+        for j in range(NUM_ACTIONS):
+            if matrix[i, j] >= 0.005:
+                colour = "white" if matrix[i, j] > 0.5 else "black"
+                ax.text(j, i, f"{matrix[i, j]:.2f}", ha="center", va="center", fontsize=6, color=colour)
+    ax.set_xlabel("predicted")
+    ax.set_ylabel("true")
+    ax.set_title(title)
+    fig.colorbar(im, ax=ax, fraction=0.046)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_timeline(dataset, predictions: Mapping[str, np.ndarray], key: str, path: str | Path) -> Path:
+    """Action segments of one recording, true vs. top-1 predicted, for both hands (the paper's qualitative figure)."""
+    plt = _pyplot()
+    from matplotlib.patches import Patch
+
+    labels = dataset.labels(key)
+    pred = top1(np.asarray(predictions[key]).reshape(-1, NUM_ACTIONS)).reshape(-1, 2).T
+    cmap = plt.get_cmap("tab20", NUM_ACTIONS)
+    rows = [
+        ("right: true", labels[0]),
+        ("right: predicted", pred[0]),
+        ("left: true", labels[1]),
+        ("left: predicted", pred[1]),
+    ]
+    fig, ax = plt.subplots(figsize=(11, 3.2), dpi=110)
+    fps = dataset[key].fps
+    for y, (_, seq) in enumerate(rows):
+        seq = np.asarray(seq)
+        change = np.flatnonzero(np.diff(seq)) + 1
+        starts, ends = np.r_[0, change], np.r_[change, len(seq)]
+        for s, e in zip(starts, ends):
+            a = int(seq[s])
+            style = {"facecolors": "white", "hatch": "///", "edgecolor": "grey"} if a < 0 else {"facecolors": cmap(a)}
+            ax.broken_barh([(s / fps, (e - s) / fps)], (y - 0.4, 0.8), **style)
+    ax.set_yticks(range(len(rows)), [r[0] for r in rows])
+    ax.invert_yaxis()
+    ax.set_xlabel("time (s)")
+    ax.set_title(key)
+    handles = [Patch(color=cmap(i), label=name) for i, name in enumerate(vocab.ACTIONS)]
+    handles.append(Patch(facecolor="white", hatch="///", edgecolor="grey", label="no label"))
+    ax.legend(handles=handles, ncol=8, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3), frameon=False)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path

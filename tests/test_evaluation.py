@@ -1,0 +1,135 @@
+"""The evaluation runner and the end-to-end scorer on a tiny hand-made dataset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from builders import tiny_dataset
+from sklearn.metrics import f1_score
+
+from bimanual_bench.evaluation import evaluate, load_predictions, save_predictions
+from bimanual_bench.scoring import PredictionsError, plot_confusion, plot_timeline, score, table_ii
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return tiny_dataset()
+
+
+class CountingAgent:
+    """Deterministic: scores depend on the observation only (node and edge counts)."""
+
+    window = 3
+
+    def __init__(self):
+        self.resets = []
+
+    def reset(self, key):
+        self.resets.append(key)
+
+    def act(self, obs, info):
+        scores = np.zeros((2, 14), np.float32)
+        scores[0, len(obs.nodes) % 14] = 1.0
+        scores[1, len(obs.edges) % 14] = 1.0
+        return scores
+
+    def act_batch(self, observations, infos):
+        return np.stack([self.act(o, i) for o, i in zip(observations, infos)])
+
+
+def _perfect(dataset, keys):
+    out = {}
+    for k in keys:
+        labels = np.clip(dataset[k].labels, 0, None)
+        out[k] = np.eye(14, dtype=np.float32)[labels.T]
+    return out
+
+
+def test_evaluate_online_and_batched_agree(dataset):
+    agent = CountingAgent()
+    online = evaluate(agent, dataset, folds=(1, 2), progress=False)
+    keys = list(dataset.fold(1).test + dataset.fold(2).test)
+    assert list(online.predictions) == keys and agent.resets == keys
+    n_frames = sum(dataset[k].num_frames for k in keys)
+    assert len(online.latencies_ms) == n_frames
+    assert 0 < online.latency_ms_median <= online.latency_ms_p95
+    batched = evaluate(CountingAgent(), dataset, folds=(1, 2), batched=True, progress=False)
+    for k in keys:
+        assert np.array_equal(online.predictions[k], batched.predictions[k])
+        assert online.predictions[k].shape == (dataset[k].num_frames, 2, 14)
+
+
+def test_score_pools_both_hands_and_all_folds(dataset):
+    result = evaluate(CountingAgent(), dataset, progress=False)
+    report = score(result.predictions, dataset)
+    y_true, y_pred = [], []
+    for k in dataset.keys:
+        labels = dataset[k].labels
+        pred = result.predictions[k].argmax(axis=2)
+        for t in range(labels.shape[1]):
+            for hand in range(2):
+                if labels[hand, t] >= 0:
+                    y_true.append(labels[hand, t])
+                    y_pred.append(pred[t, hand])
+    expected = f1_score(y_true, y_pred, labels=list(range(14)), average="macro", zero_division=0)
+    assert report.top1["macro"]["f1"] == pytest.approx(expected, abs=1e-12)
+    assert report.top1["frames"] == len(y_true)
+    assert set(report.per_fold) == {1, 2, 3, 4, 5, 6}
+    mean, std = report.fold_mean_std("top1_macro_f1")
+    assert mean == pytest.approx(np.mean([v["top1_macro_f1"] for v in report.per_fold.values()]))
+    assert report.top3["macro"]["f1"] >= report.top1["macro"]["f1"]
+    summary = report.summary()
+    for key in ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@25", "f1@50", "f1@50_pooled", "edit"):
+        assert 0.0 <= summary[key] <= 1.0
+    assert summary["f1@10"] >= summary["f1@25"] >= summary["f1@50"]
+    assert report.confusion_top1.shape == (14, 14)
+    table = report.table_i()
+    assert "macro avg" in table and "| idle" in table
+    assert "reference" in table_ii({"reference": report})
+
+
+def test_perfect_predictions_score_one(dataset):
+    report = score(_perfect(dataset, dataset.keys), dataset)
+    assert report.top1["macro"]["f1"] == 1.0
+    assert report.segmental["per-sequence"]["f1@50"] == 1.0
+    assert report.segmental["pooled"]["f1@50"] == 1.0
+    assert report.segmental["per-sequence"]["edit"] == 1.0
+    assert np.allclose(np.diag(report.confusion_top1), 1.0)
+
+
+def test_bad_predictions_name_the_recording(dataset):
+    keys = dataset.fold(1).test
+    good = _perfect(dataset, keys)
+    with pytest.raises(PredictionsError, match=f"no predictions for recording {keys[1]}"):
+        score({k: v for k, v in good.items() if k != keys[1]}, dataset, folds=(1,))
+    with pytest.raises(PredictionsError, match="not a recording of tiny-test"):
+        score({**good, "subject_1/task_3_k_pouring/take_0": good[keys[0]]}, dataset, folds=(1,))
+    with pytest.raises(PredictionsError, match="not a test recording of folds"):
+        score({**good, dataset.fold(2).test[0]: good[keys[0]]}, dataset, folds=(1,))
+    bad = dict(good)
+    bad[keys[0]] = good[keys[0]][:, 0]
+    with pytest.raises(PredictionsError, match=f"{keys[0]}: scores have shape"):
+        score(bad, dataset, folds=(1,))
+    bad[keys[0]] = good[keys[0]].copy()
+    bad[keys[0]][2, 1, 3] = np.nan
+    with pytest.raises(PredictionsError, match=f"{keys[0]}: NaN or infinite scores at frame 2"):
+        score(bad, dataset, folds=(1,))
+
+
+def test_predictions_file_round_trip_and_damage(tmp_path, dataset):
+    preds = _perfect(dataset, dataset.fold(1).test)
+    path = save_predictions(tmp_path / "p.npz", preds)
+    back = load_predictions(path)
+    assert set(back) == set(preds) and all(np.array_equal(back[k], preds[k]) for k in preds)
+    path.write_bytes(path.read_bytes()[:50])
+    with pytest.raises(PredictionsError, match="not a readable predictions"):
+        load_predictions(path)
+
+
+def test_figures_are_written(tmp_path, dataset):
+    preds = _perfect(dataset, dataset.keys)
+    report = score(preds, dataset)
+    png = plot_confusion(report.confusion_top1, tmp_path / "cm.png", title="top-1")
+    timeline = plot_timeline(dataset, preds, dataset.keys[0], tmp_path / "timeline.png")
+    for p in (png, timeline):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
