@@ -73,11 +73,7 @@ class Recording:
     def __post_init__(self) -> None:
         t = self.num_frames
         m = int(self.frame_offsets[-1]) if len(self.frame_offsets) else 0
-        if (
-            len(self.frame_offsets) < 1
-            or self.frame_offsets[0] != 0
-            or np.any(np.diff(self.frame_offsets) < 0)
-        ):
+        if len(self.frame_offsets) < 1 or self.frame_offsets[0] != 0 or np.any(np.diff(self.frame_offsets) < 0):
             raise ValueError(f"{self.key}: frame_offsets must start at 0 and be non-decreasing")
         for name, arr, shape in (
             ("class_ids", self.class_ids, (m,)),

@@ -109,9 +109,7 @@ def test_mirrored_view(three_frames):
 
 def test_mirror_helpers():
     assert mirror_classes(np.array([0, 13, 14, 15], dtype=np.int8)).tolist() == [0, 13, 15, 14]
-    bits = np.array(
-        [B["left of"], B["right of"], B["left of"] | B["right of"] | B["contact"], T], dtype=np.uint16
-    )
+    bits = np.array([B["left of"], B["right of"], B["left of"] | B["right of"] | B["contact"], T], dtype=np.uint16)
     assert mirror_bits(bits).tolist() == [B["right of"], B["left of"], bits[2], T]
     assert np.array_equal(mirror_bits(mirror_bits(bits)), bits)
 
@@ -208,9 +206,7 @@ def _random_recording(rng, key):
         for i in range(n):
             for j in range(n):
                 if i != j and rng.random() < 0.6:
-                    rel[(i, j)] = list(
-                        rng.choice(vocab.RELATIONS, size=int(rng.integers(1, 4)), replace=False)
-                    )
+                    rel[(i, j)] = list(rng.choice(vocab.RELATIONS, size=int(rng.integers(1, 4)), replace=False))
         frames.append(objs)
         relations.append(rel)
     return make_recording(frames, relations, key=key)
