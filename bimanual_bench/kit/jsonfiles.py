@@ -1,0 +1,95 @@
+"""Reading and writing the dataset's JSON files, and the kinds of problem a bad file can have.
+
+Every per-frame file of ``bimacs_derived_data`` is written as ``json.dumps(obj, indent=4, sort_keys=True)``
+(alphabetically sorted keys, four-space indent, no trailing newline). Reading takes the fast path: the file's bytes
+go straight to :func:`json.loads` (which also accepts the ``NaN`` that Python's writer uses for missing boxes).
+
+Errors are :class:`~bimanual_bench.errors.KitFormatError` naming the file, the frame and the field. Each one also
+carries a short ``kind`` (one of the ``KIND_*`` strings below), which the skip mode of the recording reader uses to
+summarise what went wrong ("skipped 3 frames: 2 malformed JSON, 1 unknown class_name").
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from ..errors import KitFormatError
+
+KIND_MISSING_FILE = "missing file"
+KIND_MALFORMED_JSON = "malformed JSON"
+KIND_MISSING_FIELD = "missing field"
+KIND_WRONG_TYPE = "wrong type"
+KIND_BAD_VALUE = "bad value"
+KIND_UNKNOWN_CLASS = "unknown class_name"
+KIND_UNKNOWN_RELATION = "unknown relation_name"
+KIND_RELATION_INDEX = "relation index out of range"
+KIND_BAD_RELATIONS = "malformed relations"
+
+
+def kit_error(
+    kind: str,
+    message: str,
+    *,
+    file: str | os.PathLike | None = None,
+    frame: int | None = None,
+    field: str | None = None,
+) -> KitFormatError:
+    """A :class:`KitFormatError` tagged with a problem ``kind`` (a ``KIND_*`` string)."""
+    exc = KitFormatError(message, file=None if file is None else str(file), frame=frame, field=field)
+    exc.kind = kind
+    return exc
+
+
+def error_kind(exc: KitFormatError) -> str:
+    """The problem kind of an error: its ``kind`` tag, or one inferred for errors raised by other modules."""
+    kind = getattr(exc, "kind", None)
+    if kind:
+        return kind
+    # Errors of bimanual_bench.perception.relations.relations_from_json carry no tag.
+    reason = str(getattr(exc, "reason", exc))
+    if exc.field == "relation_name":
+        return KIND_UNKNOWN_RELATION
+    if "out of range" in reason:
+        return KIND_RELATION_INDEX
+    if exc.field in ("subject_index", "object_index"):
+        return KIND_BAD_RELATIONS
+    return KIND_BAD_RELATIONS if "relation" in reason else KIND_BAD_VALUE
+
+
+def load_json(path: str | os.PathLike, *, frame: int | None = None, what: str = "file") -> Any:
+    """Parse one JSON file; a missing file or malformed JSON raises :class:`KitFormatError` naming it."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except FileNotFoundError:
+        raise kit_error(KIND_MISSING_FILE, f"missing {what}", file=path, frame=frame) from None
+    except IsADirectoryError:
+        raise kit_error(KIND_MISSING_FILE, f"expected a {what}, found a folder", file=path, frame=frame) from None
+    try:
+        return json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise kit_error(KIND_MALFORMED_JSON, f"malformed JSON ({exc})", file=path, frame=frame) from None
+    except RecursionError:
+        raise kit_error(KIND_MALFORMED_JSON, "malformed JSON (nested too deeply)", file=path, frame=frame) from None
+
+
+def dump_frame_json(obj: Any) -> str:
+    """The text of a derived per-frame file, exactly as the dataset writes it."""
+    return json.dumps(obj, indent=4, sort_keys=True)
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path``, creating parent folders."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", encoding="utf-8", newline="\n") as f:
+        f.write(text)
+    return path
+
+
+def write_frame_json(path: str | os.PathLike, obj: Any) -> Path:
+    """Write one derived per-frame file in the dataset's layout (see :func:`dump_frame_json`)."""
+    return write_text(path, dump_frame_json(obj))
