@@ -1,7 +1,55 @@
 """Stage 3: the 15 spatial relations between 3D boxes, and their ``spatial_relations`` JSON form.
 
-Relations of one frame are a boolean array ``[N, N, 15]`` (``[i, j, r]`` true iff "object i *r* object j") or,
-packed, a uint16 array ``[N, N]`` whose bit ``r`` is relation ``r``.
+Relations of one frame are a boolean array ``[N, N, 15]`` (``[i, j, r]`` true iff "object i *r* object j", ``r`` a
+relation id of :data:`bimanual_bench.vocab.RELATIONS`) or, packed, a uint16 array ``[N, N]`` whose bit ``r`` is
+relation ``r``.
+
+The rules (:func:`compute_relations`)
+-------------------------------------
+A box is ``(x0, x1, y0, y1, z0, z1)`` in mm (+x image-right, +y up, +z toward the camera), ``c(B)`` its centre,
+``δ(A, B) = ‖c(A) − c(B)‖`` and ``ζ`` the threshold (30 mm). ``coll(A, B)`` holds iff the boxes overlap on all three
+axes, inclusively (touching faces collide). Pairs are evaluated for ``i < j`` with subject ``s = i`` and object
+``o = j``; each rule sets its relation on ``(i, j)`` and the converse (:data:`vocab.CONVERSE`) on ``(j, i)``.
+
+- *contact*: ``coll(Bi, Bj)``.
+- *left of* ``s.x1 < o.x0``, else *right of* ``s.x0 > o.x1``; *below* ``s.y1 < o.y0``, else *above*
+  ``s.y0 > o.y1``; *behind of* ``s.z1 < o.z0``, else *in front of* ``s.z0 > o.z1`` (the axes are independent).
+- *inside*: ``o.x0 < s.x0 ∧ s.x1 < o.x1 ∧ o.z0 < s.z0 ∧ s.z1 < o.z1 ∧ o.y0 < s.y0 ≤ o.y1`` (s lies strictly
+  within o in x and z and its bottom is within o's height: a spoon in a bowl may stick out above); else *surround*
+  (see quirk 3 for its rule).
+- Dynamic, with ``P`` the past boxes: ``p1`` = in contact now and before, ``p2`` = apart now and before; an object
+  "stayed still" iff ``‖c(B) − c(P)‖ < ζ/2``; ``Δ = δ(Bi, Bj) − δ(Pi, Pj)``. If ``p1``: both still, both moved or
+  exactly one moved (*fixed moving together*). If ``p2``: ``Δ < −ζ`` *getting close*, ``Δ > ζ`` *moving apart*,
+  otherwise *stable*. If the contact changed: no dynamic relation. All dynamic relations are symmetric.
+
+Quirks of the released files and the two modes
+----------------------------------------------
+``mode="kit"`` reproduces the dataset's ``spatial_relations`` files, quirks included; ``mode="corrected"`` fixes
+quirks 1–3:
+
+1. *moving together* and *halting together* are swapped relative to their names: in the files "moving together"
+   fires when both objects stayed still and "halting together" when both moved. Corrected: both still → *halting
+   together*, both moved → *moving together*.
+2. *inside* is never written (the name table that serialised the relations lacks it): in kit mode bit 7 is never
+   set. Corrected: *inside* is emitted.
+3. The original surround branch is ``o.x0 > s.x0 ∧ s.x1 > o.x1 ∧ o.z0 > s.z0 ∧ s.z1 > o.z1 ∧ o.y0 > s.y1 ∧
+   s.y1 ≥ o.y1``; its y-conditions need ``o.y0 > o.y1``, so it never fires on a valid box, and *surround* only
+   appears as the converse of an *inside* found with the **lower-index** object as the inner one. A container with
+   the lower index than its content yields neither relation. Kit mode implements that branch literally. Corrected:
+   surround(s, o) ⇔ inside(o, s) (the inside rule with the roles swapped), so the pair gets inside/surround in both
+   index orders.
+4. Kept in both modes (it is the definition the dataset uses, not a bug to fix): compared with the original eSEC
+   formulation (Ziaeetabar et al. 2018) "stayed still" is a displacement below ζ/2 rather than identical centres,
+   *getting close* uses ``Δ < −ζ``, and there are no priority conditions between relations (several static
+   relations hold at once).
+
+Missing data: an object whose box has a non-finite coordinate (NaN; ±inf is treated alike) is absent and has no
+relation at all; an object with a valid box but a non-finite past box keeps its static relations and *contact* but
+has no dynamic relation. No object is related to itself. Boxes are not checked for ``x0 ≤ x1`` etc.: the rules
+(else-if chains included) are applied literally to whatever numbers they get.
+
+:func:`compute_relations` returns the bool form for any leading batch dimensions (frames); :func:`compute_relation_bits`
+the packed form. Both evaluate all pairs of all frames in one pass of numpy broadcasting.
 """
 
 from __future__ import annotations
@@ -13,37 +61,296 @@ import numpy as np
 from .. import vocab
 from ..errors import KitFormatError
 
-_BIT = (np.uint16(1) << np.arange(len(vocab.RELATIONS), dtype=np.uint16)).astype(np.uint16)
+NUM_RELATIONS: int = len(vocab.RELATIONS)
+"""15: the relations of the files (the model-side temporal bit is not one of them)."""
+
+ZETA: float = 30.0
+"""ζ, the relation threshold in mm: motion is a displacement of at least ζ/2, getting close / apart a change of ζ."""
+
+MODES: tuple[str, ...] = ("kit", "corrected")
+"""Modes of :func:`compute_relations`: ``"kit"`` reproduces the released files, ``"corrected"`` fixes quirks 1–3."""
+
+_BIT = (np.uint16(1) << np.arange(NUM_RELATIONS, dtype=np.uint16)).astype(np.uint16)
+
+# Relation ids, by name, so the rules below read like the table.
+_CONTACT = vocab.RELATION_ID["contact"]
+_ABOVE = vocab.RELATION_ID["above"]
+_BELOW = vocab.RELATION_ID["below"]
+_LEFT = vocab.RELATION_ID["left of"]
+_RIGHT = vocab.RELATION_ID["right of"]
+_BEHIND = vocab.RELATION_ID["behind of"]
+_FRONT = vocab.RELATION_ID["in front of"]
+_INSIDE = vocab.RELATION_ID["inside"]
+_SURROUND = vocab.RELATION_ID["surround"]
+_MOVING = vocab.RELATION_ID["moving together"]
+_HALTING = vocab.RELATION_ID["halting together"]
+_FIXED = vocab.RELATION_ID["fixed moving together"]
+_CLOSE = vocab.RELATION_ID["getting close"]
+_APART = vocab.RELATION_ID["moving apart"]
+_STABLE = vocab.RELATION_ID["stable"]
+_FIRST_DYNAMIC = _MOVING
+
+# Box coordinate positions.
+_X0, _X1, _Y0, _Y1, _Z0, _Z1 = range(6)
+
+# Bit groups of packed relations.
+_ALL_BITS = np.uint16((1 << NUM_RELATIONS) - 1)
+_STATIC_BITS = np.uint16((1 << _FIRST_DYNAMIC) - 1)  # contact and the static relations, 0..8
+# Converse pairs are adjacent ids (above/below, left/right of, behind of/in front of, inside/surround), so taking
+# the converse of packed relations swaps bit r with r + 1 for the lower id r of each pair.
+_ODD_BITS = np.uint16(sum(1 << r for r, c in enumerate(vocab.CONVERSE) if c == r + 1))
+_EVEN_BITS = np.uint16(sum(1 << r for r, c in enumerate(vocab.CONVERSE) if c == r - 1))
+_SELF_CONVERSE_BITS = np.uint16(sum(1 << r for r, c in enumerate(vocab.CONVERSE) if c == r))
+assert _ODD_BITS | _EVEN_BITS | _SELF_CONVERSE_BITS == _ALL_BITS and _ODD_BITS << 1 == _EVEN_BITS
+_UNPACK = ((np.arange(1 << NUM_RELATIONS)[:, None] >> np.arange(NUM_RELATIONS)) & 1).astype(bool)
+_UNPACK.flags.writeable = False
+
+
+def _as_boxes(boxes: np.ndarray, name: str) -> np.ndarray:
+    """``boxes`` as a float array ``[..., N, 6]``; raises ``ValueError`` naming the argument otherwise."""
+    try:
+        arr = np.asarray(boxes)
+        if np.issubdtype(arr.dtype, np.complexfloating):
+            raise TypeError(f"complex dtype {arr.dtype}")
+        if not np.issubdtype(arr.dtype, np.floating):
+            arr = arr.astype(np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected a float array of boxes [..., N, 6], got {exc}") from None
+    if arr.ndim < 2 or arr.shape[-1] != 6:
+        raise ValueError(
+            f"{name}: expected boxes of shape [..., N, 6] ordered (x0, x1, y0, y1, z0, z1), got shape {arr.shape}"
+        )
+    return arr
+
+
+def _object_major(boxes: np.ndarray, frames: int, n: int) -> np.ndarray:
+    """Float64 ``[N, 6, F]`` copy of ``[..., N, 6]`` boxes: each coordinate of each object is one contiguous row."""
+    out = np.empty((n * 6, frames), dtype=np.float64)
+    np.copyto(out, boxes.reshape(frames, n * 6).T)
+    return out.reshape(n, 6, frames)
+
+
+def _collide(s: Sequence[np.ndarray], o: Sequence[np.ndarray]) -> np.ndarray:
+    """coll(s, o): the boxes overlap on all three axes, touching faces included."""
+    out = s[_X0] <= o[_X1]
+    out &= s[_X1] >= o[_X0]
+    out &= s[_Y0] <= o[_Y1]
+    out &= s[_Y1] >= o[_Y0]
+    out &= s[_Z0] <= o[_Z1]
+    out &= s[_Z1] >= o[_Z0]
+    return out
+
+
+def _inside(s: Sequence[np.ndarray], o: Sequence[np.ndarray]) -> np.ndarray:
+    """inside(s, o): s strictly within o in x and z, s's bottom within o's height (``o.y0 < s.y0 ≤ o.y1``)."""
+    out = o[_X0] < s[_X0]
+    out &= s[_X1] < o[_X1]
+    out &= o[_Z0] < s[_Z0]
+    out &= s[_Z1] < o[_Z1]
+    out &= o[_Y0] < s[_Y0]
+    out &= s[_Y0] <= o[_Y1]
+    return out
+
+
+def _kit_surround(s: Sequence[np.ndarray], o: Sequence[np.ndarray]) -> np.ndarray:
+    """The released files' surround condition, literally (its y-conditions cannot hold for a valid box: quirk 3)."""
+    out = o[_X0] > s[_X0]
+    out &= s[_X1] > o[_X1]
+    out &= o[_Z0] > s[_Z0]
+    out &= s[_Z1] > o[_Z1]
+    out &= o[_Y0] > s[_Y1]
+    out &= s[_Y1] >= o[_Y1]
+    return out
+
+
+def _pair_distances(centre: np.ndarray, iu: np.ndarray, ju: np.ndarray) -> np.ndarray:
+    """``δ(i, j)`` of the pairs ``(iu[p], ju[p])``, ``[P, F]``, from centres ``[N, 3, F]`` (x², y², z² summed)."""
+    d = centre[iu, 0] - centre[ju, 0]
+    dist = np.multiply(d, d, out=d)
+    for axis in (1, 2):
+        d = centre[iu, axis] - centre[ju, axis]
+        dist += np.multiply(d, d, out=d)
+    return np.sqrt(dist, out=dist)
+
+
+def _converse_bits(bits: np.ndarray) -> np.ndarray:
+    """Packed relations with every relation replaced by its converse (swap bits 1/2, 3/4, 5/6 and 7/8)."""
+    return (bits & _SELF_CONVERSE_BITS) | ((bits & _ODD_BITS) << 1) | ((bits & _EVEN_BITS) >> 1)
+
+
+def compute_relation_bits(
+    boxes: np.ndarray, past_boxes: np.ndarray, *, mode: str = "kit", threshold: float = ZETA
+) -> np.ndarray:
+    """:func:`compute_relations`, packed: uint16 ``[..., N, N]`` whose bit ``r`` is relation ``r``.
+
+    This is the form :class:`bimanual_bench.recording.Recording` stores; :func:`compute_relations` unpacks it.
+    """
+    if mode not in MODES:
+        raise ValueError(f"unknown relation mode {mode!r}; expected one of {list(MODES)}")
+    try:
+        threshold = float(threshold)
+    except (TypeError, ValueError):
+        raise ValueError(f"threshold must be a distance in mm, got {threshold!r}") from None
+    if not np.isfinite(threshold) or threshold < 0:
+        raise ValueError(f"threshold must be a finite, non-negative distance in mm, got {threshold}")
+    boxes = _as_boxes(boxes, "boxes")
+    past_boxes = _as_boxes(past_boxes, "past_boxes")
+    if boxes.shape != past_boxes.shape:
+        raise ValueError(
+            f"boxes and past_boxes must have the same shape [..., N, 6], got {boxes.shape} and {past_boxes.shape}"
+        )
+    lead, n = boxes.shape[:-2], boxes.shape[-2]
+    frames = int(np.prod(lead, dtype=np.int64))
+    if n < 2 or frames == 0:
+        return np.zeros((*lead, n, n), dtype=np.uint16)
+    with np.errstate(invalid="ignore"):  # inf - inf in the centres of absent objects, masked out below
+        bits = _relation_bits(boxes, past_boxes, mode, threshold, frames, n)
+    return bits.reshape(*lead, n, n)
+
+
+def _relation_bits(
+    boxes: np.ndarray, past_boxes: np.ndarray, mode: str, threshold: float, frames: int, n: int
+) -> np.ndarray:
+    """The body of :func:`compute_relation_bits` on validated input: uint16 ``[F, N, N]``."""
+
+    # Layout [N, 6, F]: s[k] is coordinate k of the subject (rows), o[k] of the object (columns); every rule below
+    # is one broadcast comparison [N, 1, F] vs [1, N, F] -> [N, N, F] over all ordered pairs of all frames, with
+    # the frames as the long contiguous inner axis.
+    cur = _object_major(boxes, frames, n)
+    past = _object_major(past_boxes, frames, n)
+    s = [cur[:, None, k] for k in range(6)]
+    o = [cur[None, :, k] for k in range(6)]
+
+    bits = np.zeros((n, n, frames), dtype=np.uint16)
+
+    def put(relation: int, holds: np.ndarray) -> None:
+        np.bitwise_or(bits, holds * _BIT[relation], out=bits)
+
+    # Static relations (the else-if chains of the rule table).
+    contact = _collide(s, o)
+    put(_CONTACT, contact)
+    first = s[_X1] < o[_X0]
+    put(_LEFT, first)
+    put(_RIGHT, ~first & (s[_X0] > o[_X1]))
+    first = s[_Y1] < o[_Y0]
+    put(_BELOW, first)
+    put(_ABOVE, ~first & (s[_Y0] > o[_Y1]))
+    first = s[_Z1] < o[_Z0]
+    put(_BEHIND, first)
+    put(_FRONT, ~first & (s[_Z0] > o[_Z1]))
+    first = _inside(s, o)
+    put(_INSIDE, first)
+    put(_SURROUND, ~first & (_kit_surround(s, o) if mode == "kit" else _inside(o, s)))
+
+    # Dynamic relations: only for pairs whose contact did not change.
+    past_contact = _collide([past[:, None, k] for k in range(6)], [past[None, :, k] for k in range(6)])
+    p1 = contact & past_contact
+    p2 = ~(contact | past_contact)
+    centre = (cur[:, 0::2] + cur[:, 1::2]) * 0.5  # [N, 3, F]
+    past_centre = (past[:, 0::2] + past[:, 1::2]) * 0.5
+    moved = centre - past_centre
+    still = np.sqrt(moved[:, 0] * moved[:, 0] + moved[:, 1] * moved[:, 1] + moved[:, 2] * moved[:, 2])
+    still = still < threshold / 2  # [N, F]; quirk 4: "still" is a displacement below ζ/2
+    si, sj = still[:, None], still[None, :]
+    both_still = p1 & si & sj
+    both_moved = p1 & ~(si | sj)
+    put(_FIXED, p1 & (si ^ sj))
+    put(_MOVING, both_still if mode == "kit" else both_moved)  # quirk 1: swapped names in the files
+    put(_HALTING, both_moved if mode == "kit" else both_still)
+    # Δ only where it is used, on the pairs i < j (δ is symmetric; the lower triangle gets the converse below).
+    iu, ju = np.triu_indices(n, 1)
+    change = _pair_distances(centre, iu, ju)
+    change -= _pair_distances(past_centre, iu, ju)
+    p2 = p2[iu, ju]  # [P, F]
+    close = p2 & (change < -threshold)
+    apart = p2 & (change > threshold)
+    stable = p2 & ~(close | apart)
+    bits[iu, ju] |= close * _BIT[_CLOSE] | apart * _BIT[_APART] | stable * _BIT[_STABLE]
+
+    # The rule of (s, o) = (i, j), i < j, on the upper triangle; its converse, written on (j, i), below.
+    upper = np.triu(np.ones((n, n), dtype=bool), 1)[:, :, None]
+    lower = upper.transpose(1, 0, 2)
+    bits = np.where(upper, bits, 0) | np.where(lower, _converse_bits(bits).transpose(1, 0, 2), 0)
+
+    # Absent objects (non-finite box) have no relation; a non-finite past box only removes the dynamic ones.
+    valid = np.isfinite(cur).all(axis=1)  # [N, F]
+    dyn_valid = valid & np.isfinite(past).all(axis=1)
+    if not dyn_valid.all():
+        keep = np.where(
+            dyn_valid[:, None] & dyn_valid[None, :],
+            _ALL_BITS,
+            np.where(valid[:, None] & valid[None, :], _STATIC_BITS, np.uint16(0)),
+        )
+        bits &= keep
+    if mode == "kit":  # quirk 2: inside is never written
+        bits &= ~_BIT[_INSIDE]
+    return np.ascontiguousarray(bits.transpose(2, 0, 1))
+
+
+def compute_relations(
+    boxes: np.ndarray, past_boxes: np.ndarray, *, mode: str = "kit", threshold: float = ZETA
+) -> np.ndarray:
+    """The 15 relations between every ordered pair of objects, for any number of frames at once.
+
+    Parameters
+    ----------
+    boxes, past_boxes:
+        Float arrays ``[..., N, 6]`` of the current and past boxes ``(x0, x1, y0, y1, z0, z1)`` in mm, with any
+        leading batch dimensions (e.g. frames); object ``n`` of ``past_boxes`` is the same instance as in ``boxes``.
+    mode:
+        ``"kit"`` reproduces the released files, quirks included; ``"corrected"`` fixes quirks 1–3 (see the module
+        docstring).
+    threshold:
+        ζ in mm.
+
+    Returns
+    -------
+    bool ``[..., N, N, 15]``: ``[..., i, j, r]`` is true iff "object i *r* object j".
+
+    All pairs of all frames are evaluated at once with numpy broadcasting (no Python loop over pairs or frames);
+    ``ValueError`` on an unknown mode, a bad threshold or boxes not shaped ``[..., N, 6]`` alike.
+    """
+    return unpack_relations(compute_relation_bits(boxes, past_boxes, mode=mode, threshold=threshold))
 
 
 def pack_relations(mask: np.ndarray) -> np.ndarray:
     """Pack a boolean ``[..., 15]`` relation array into uint16 bit masks ``[...]`` (bit r = relation r)."""
     mask = np.asarray(mask, dtype=bool)
-    if mask.shape[-1:] != (len(vocab.RELATIONS),):
-        raise ValueError(f"expected a last axis of {len(vocab.RELATIONS)} relations, got shape {mask.shape}")
-    return (mask.astype(np.uint16) * _BIT).sum(axis=-1, dtype=np.uint16)
+    if mask.shape[-1:] != (NUM_RELATIONS,):
+        raise ValueError(f"expected a last axis of {NUM_RELATIONS} relations, got shape {mask.shape}")
+    packed = np.packbits(mask, axis=-1, bitorder="little")  # [..., 2] bytes, low byte first
+    return packed[..., 0].astype(np.uint16) | (packed[..., 1].astype(np.uint16) << np.uint16(8))
 
 
 def unpack_relations(bits: np.ndarray) -> np.ndarray:
-    """Unpack uint16 bit masks ``[...]`` into a boolean ``[..., 15]`` relation array."""
+    """Unpack uint16 bit masks ``[...]`` into a boolean ``[..., 15]`` relation array (bit 15, temporal, ignored)."""
     bits = np.asarray(bits, dtype=np.uint16)
-    return (bits[..., None] & _BIT) != 0
+    return np.take(_UNPACK, bits & _ALL_BITS, axis=0)
 
 
 def relations_to_json(relations: np.ndarray) -> list[dict]:
     """The ``spatial_relations`` list of one frame from a ``[N, N, 15]`` bool or ``[N, N]`` uint16 array.
 
-    Entries are in canonical order: by subject index, then object index, then relation id.
+    Entries are in canonical order: by subject index, then object index, then relation id. A relation of an object
+    to itself raises ``ValueError`` (the files never hold one, and :func:`relations_from_json` rejects it).
     """
     relations = np.asarray(relations)
     bits = relations if relations.dtype == np.uint16 else pack_relations(relations)
     if bits.ndim != 2 or bits.shape[0] != bits.shape[1]:
         raise ValueError(f"expected one frame's [N, N] relations, got shape {bits.shape}")
+    self_related = np.flatnonzero(np.diagonal(bits) & ((1 << NUM_RELATIONS) - 1))
+    if self_related.size:
+        raise ValueError(f"object {int(self_related[0])} has a relation to itself")
     subj, obj, rel = np.nonzero(unpack_relations(bits))
     return [
         {"object_index": int(j), "relation_name": vocab.RELATIONS[r], "subject_index": int(i)}
         for i, j, r in zip(subj.tolist(), obj.tolist(), rel.tolist())
     ]
+
+
+def _is_index(value: object) -> bool:
+    """A JSON integer (``bool`` is not one, nor ``1.0``)."""
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def relations_from_json(
@@ -52,45 +359,62 @@ def relations_from_json(
     """Packed uint16 ``[N, N]`` relations of one frame from its ``spatial_relations`` list.
 
     ``num_objects`` is the length of the same frame's ``3d_objects`` list (the indices point into it). Unknown
-    relation names, indices out of range, self-relations and malformed entries raise :class:`KitFormatError`
-    naming the file and frame.
+    relation names, indices out of range or not integers, self-relations and malformed entries raise
+    :class:`KitFormatError` naming the file and frame.
     """
     if not isinstance(entries, list):
-        raise KitFormatError(
-            f"expected a list of relations, got {type(entries).__name__}", file=file, frame=frame
-        )
+        raise KitFormatError(f"expected a list of relations, got {type(entries).__name__}", file=file, frame=frame)
+    if not _is_index(num_objects) or num_objects < 0:
+        raise ValueError(f"num_objects must be a non-negative integer, got {num_objects!r}")
     bits = np.zeros((num_objects, num_objects), dtype=np.uint16)
     if not entries:
         return bits
     try:
-        subj = np.fromiter((e["subject_index"] for e in entries), dtype=np.int64, count=len(entries))
-        obj = np.fromiter((e["object_index"] for e in entries), dtype=np.int64, count=len(entries))
-        names = [e["relation_name"] for e in entries]
-    except (KeyError, TypeError, ValueError) as exc:
+        subj_list = [e["subject_index"] for e in entries]
+        obj_list = [e["object_index"] for e in entries]
+        rel_list = [vocab.RELATION_ID[e["relation_name"]] for e in entries]
+        ok = all(type(v) is int for v in subj_list) and all(type(v) is int for v in obj_list)
+    except (KeyError, TypeError):
+        ok = False
+    if not ok:  # find the first bad entry and say what is wrong with it
         for k, e in enumerate(entries):
             if not isinstance(e, dict):
-                raise KitFormatError(f"entry {k} is not an object", file=file, frame=frame) from None
+                raise KitFormatError(
+                    f"entry {k} is not an object, got {type(e).__name__}", file=file, frame=frame
+                ) from None
             for key in ("object_index", "relation_name", "subject_index"):
                 if key not in e:
                     raise KitFormatError(f"entry {k} lacks {key!r}", file=file, frame=frame, field=key) from None
-                if key != "relation_name" and (not isinstance(e[key], int) or isinstance(e[key], bool)):
+            for key in ("object_index", "subject_index"):
+                if not _is_index(e[key]):
                     raise KitFormatError(
                         f"entry {k}: expected an integer index, got {e[key]!r}", file=file, frame=frame, field=key
                     ) from None
-        raise KitFormatError(f"malformed relation entries: {exc}", file=file, frame=frame) from None
-    for k, name in enumerate(names):
-        if name not in vocab.RELATION_ID:
-            raise KitFormatError(
-                f"entry {k}: unknown relation_name {name!r}; expected one of {list(vocab.RELATIONS)}",
-                file=file,
-                frame=frame,
-                field="relation_name",
-            )
+            name = e["relation_name"]
+            if not isinstance(name, str) or name not in vocab.RELATION_ID:
+                raise KitFormatError(
+                    f"entry {k}: unknown relation_name {name!r}; expected one of {list(vocab.RELATIONS)}",
+                    file=file,
+                    frame=frame,
+                    field="relation_name",
+                ) from None
+        raise KitFormatError("malformed relation entries", file=file, frame=frame)  # pragma: no cover
+    try:
+        subj = np.asarray(subj_list, dtype=np.int64)
+        obj = np.asarray(obj_list, dtype=np.int64)
+    except OverflowError:  # an index beyond int64 is out of range; name the first one
+        k = next(k for k, (i, j) in enumerate(zip(subj_list, obj_list)) if max(abs(i), abs(j)) >= 2**63 - 1)
+        raise KitFormatError(
+            f"entry {k}: index out of range (subject_index {subj_list[k]}, object_index {obj_list[k]}); "
+            f"the frame's 3d_objects list has {num_objects} entries, so expected 0..{num_objects - 1}",
+            file=file,
+            frame=frame,
+        ) from None
     bad = (subj < 0) | (subj >= num_objects) | (obj < 0) | (obj >= num_objects)
     if bad.any():
         k = int(np.argmax(bad))
         raise KitFormatError(
-            f"entry {k}: index out of range (subject_index {subj[k]}, object_index {obj[k]}); "
+            f"entry {k}: index out of range (subject_index {subj_list[k]}, object_index {obj_list[k]}); "
             f"the frame's 3d_objects list has {num_objects} entries, so expected 0..{num_objects - 1}",
             file=file,
             frame=frame,
@@ -98,9 +422,6 @@ def relations_from_json(
     same = subj == obj
     if same.any():
         k = int(np.argmax(same))
-        raise KitFormatError(
-            f"entry {k}: relation of object {subj[k]} to itself", file=file, frame=frame
-        )
-    rel = np.fromiter((vocab.RELATION_ID[n] for n in names), dtype=np.int64, count=len(names))
-    np.bitwise_or.at(bits, (subj, obj), _BIT[rel])
+        raise KitFormatError(f"entry {k}: relation of object {subj[k]} to itself", file=file, frame=frame)
+    np.bitwise_or.at(bits, (subj, obj), _BIT[np.asarray(rel_list, dtype=np.intp)])
     return bits
