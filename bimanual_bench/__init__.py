@@ -11,6 +11,7 @@ import gymnasium as _gym
 __version__ = "0.1.0"
 
 from .data import DATASETS, Dataset, load_dataset  # noqa: E402
+from .evaluation import evaluate  # noqa: E402
 
 ENV_IDS: dict[str, str] = {
     "BimanualBench/BimacsSim-v1": "bimacs-sim-v1",
@@ -23,4 +24,4 @@ for _env_id, _dataset in ENV_IDS.items():
     if _env_id not in _gym.registry:
         _gym.register(id=_env_id, entry_point="bimanual_bench.env:BimanualActionsEnv", kwargs={"dataset": _dataset})
 
-__all__ = ["DATASETS", "ENV_IDS", "Dataset", "load_dataset", "__version__"]
+__all__ = ["DATASETS", "ENV_IDS", "Dataset", "evaluate", "load_dataset", "__version__"]

@@ -14,7 +14,10 @@ from collections.abc import Sequence
 from . import __version__
 from .errors import BimanualBenchError
 
-COMMANDS: tuple[str, ...] = ("bimanual_bench.kit.cli",)
+COMMANDS: tuple[str, ...] = (
+    "bimanual_bench.kit.cli",
+    "bimanual_bench.scoring.cli",
+)
 """Modules that contribute sub-commands."""
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -32,7 +33,11 @@ def _graph_space(include_boxes: bool) -> spaces.Graph:
 
 
 class _EpisodeGraphs:
-    """Every observation of one recording, precomputed as one flat batch and sliced per step."""
+    """Every observation of one recording, precomputed as one flat batch and sliced per step.
+
+    Node features are dense float32 from the start; edge features are kept as 0/1 bytes (a quarter of the memory
+    traffic) and widened to float32 by each step, which also gives the step its own array.
+    """
 
     def __init__(self, graphs: GraphBatch, boxes: np.ndarray | None) -> None:
         self.batch = graphs
@@ -44,15 +49,38 @@ class _EpisodeGraphs:
             extra[valid, 6] = 1.0
             nodes = np.concatenate([nodes, extra], axis=1)
         self.nodes = nodes
-        self.edges = graphs.edge_features()
+        # bit r of an edge's mask -> column r (little-endian bytes, least significant bit first)
+        masks = np.ascontiguousarray(graphs.edge_bits, dtype="<u2").view(np.uint8).reshape(-1, 2)
+        self.edge_flags = np.unpackbits(masks, axis=1, bitorder="little")[:, : vocab.NUM_EDGE_FEATURES]
         self.links = np.stack([graphs.senders, graphs.receivers], axis=1)
+        self._node_offsets = graphs.node_offsets.tolist()  # Python ints: the per-step slicing is the hot path
+        self._edge_offsets = graphs.edge_offsets.tolist()
 
     def observation(self, t: int) -> spaces.GraphInstance:
-        b = self.batch
-        n0, n1 = b.node_offsets[t], b.node_offsets[t + 1]
-        e0, e1 = b.edge_offsets[t], b.edge_offsets[t + 1]
+        n0, n1 = self._node_offsets[t], self._node_offsets[t + 1]
+        e0, e1 = self._edge_offsets[t], self._edge_offsets[t + 1]
         # fresh arrays every call: users keep observations, so they must not share memory
-        return spaces.GraphInstance(self.nodes[n0:n1].copy(), self.edges[e0:e1].copy(), self.links[e0:e1] - n0)
+        return spaces.GraphInstance(
+            self.nodes[n0:n1].copy(), self.edge_flags[e0:e1].astype(np.float32), self.links[e0:e1] - n0
+        )
+
+
+class _Episode:
+    """What a step needs of the current recording, looked up once per reset."""
+
+    def __init__(self, rec, reveal_labels: bool) -> None:
+        self.key = rec.key
+        self.fps = rec.fps
+        self.num_frames = rec.num_frames
+        self.labels = rec.labels.astype(np.int64) if reveal_labels else None
+        self.label_rows = self.labels.T.tolist() if reveal_labels else None
+        self.names = rec.instance_names
+        self.ids = rec.instance_ids.tolist()
+        self.offsets = rec.frame_offsets.tolist()
+
+    def frame_names(self, t: int) -> list[str]:
+        names = self.names
+        return [names[i] for i in self.ids[self.offsets[t] : self.offsets[t + 1]]]
 
 
 class BimanualActionsEnv(gym.Env):
@@ -137,6 +165,9 @@ class BimanualActionsEnv(gym.Env):
         self._key: str | None = None
         self._t = 0
         self._cache: dict[tuple[str, int], _EpisodeGraphs] = {}
+        self._ep: _Episode | None = None
+        self._graphs: _EpisodeGraphs | None = None  # the current episode's, for self._graphs_window
+        self._graphs_window = 0
 
     # -- the episode's data ---------------------------------------------------------------------------------------
     def episode_graphs(self, window: int) -> _EpisodeGraphs:
@@ -153,17 +184,18 @@ class BimanualActionsEnv(gym.Env):
         return self._cache[cache_key]
 
     def _info(self) -> dict[str, Any]:
-        rec = self.dataset[self._key]
-        sl = rec.frame_slice(self._t)
+        ep = self._ep
         return {
-            "recording": self._key,
+            "recording": ep.key,
             "frame": self._t,
-            "fps": rec.fps,
-            "instance_ids": [rec.instance_names[i] for i in rec.instance_ids[sl]],
+            "fps": ep.fps,
+            "instance_ids": ep.frame_names(self._t),
         }
 
     def current_observation(self) -> spaces.GraphInstance:
-        return self.episode_graphs(self.window).observation(self._t)
+        if self._graphs is None or self._graphs_window != self.window:
+            self._graphs, self._graphs_window = self.episode_graphs(self.window), self.window
+        return self._graphs.observation(self._t)
 
     # -- Gymnasium API ----------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -176,37 +208,44 @@ class BimanualActionsEnv(gym.Env):
             self._episode += 1
         elif key not in self.keys:
             raise SplitError(f"{self.dataset.id}: recording {key!r} is not in fold {self.fold}'s {self.split} split")
+        if self._ep is None or self._ep.key != key:
+            rec = self.dataset[key]
+            self._ep = _Episode(rec, reveal_labels=self.split != "test" and rec.labels is not None)
         self._key, self._t = key, 0
+        self._graphs = None
         return self.current_observation(), self._info()
 
     def step(self, action):
         if self._key is None:
             raise RuntimeError("call reset() before step()")
-        rec = self.dataset[self._key]
-        if self._t >= rec.num_frames:
+        ep = self._ep
+        scored = self._t
+        if scored >= ep.num_frames:
             raise RuntimeError(f"{self._key}: the episode has ended; call reset()")
         scores = np.asarray(action, dtype=np.float32)
-        if scores.shape != (2, NUM_ACTIONS) or not np.isfinite(scores).all():
+        # finite scores <=> a finite float64 sum (NaN and inf propagate; 28 float32 values cannot overflow it)
+        if scores.shape != (2, NUM_ACTIONS) or not math.isfinite(scores.sum(dtype=np.float64)):
             raise ValueError(
-                f"{self._key}, frame {self._t}: the action must be finite scores of shape (2, {NUM_ACTIONS}) "
+                f"{self._key}, frame {scored}: the action must be finite scores of shape (2, {NUM_ACTIONS}) "
                 f"(right hand, left hand), got shape {scores.shape}"
             )
-        scored = self._t
         reward = 0.0
         labels = None
-        if self.split != "test" and rec.labels is not None:
-            labels = rec.labels[:, scored]
-            reward = float(np.sum((labels >= 0) & (np.argmax(scores, axis=1) == labels)))
-        terminated = scored + 1 >= rec.num_frames
+        if ep.labels is not None:
+            labels = ep.labels[:, scored].copy()
+            right, left = ep.label_rows[scored]
+            best_right, best_left = scores.argmax(axis=1).tolist()
+            reward = float((right >= 0 and best_right == right) + (left >= 0 and best_left == left))
+        terminated = scored + 1 >= ep.num_frames
         if not terminated:
             self._t = scored + 1
         info = self._info()
         info["scored_frame"] = scored
         if labels is not None:
-            info["labels"] = labels.astype(np.int64)
+            info["labels"] = labels
         obs = self.current_observation()
         if terminated:
-            self._t = rec.num_frames  # no further step
+            self._t = ep.num_frames  # no further step
             info["frame"] = scored
         return obs, reward, terminated, False, info
 

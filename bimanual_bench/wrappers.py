@@ -7,7 +7,7 @@ import gymnasium as gym
 from .env import BimanualActionsEnv, mirror_observation
 
 
-class TemporalWindow(gym.Wrapper):
+class TemporalWindow(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Observe the paper's temporal concatenation: the current frame's graph plus up to ``frames - 1`` earlier ones.
 
     The frames form one disjoint-union graph (oldest first) with temporal edges linking each instance to itself one
@@ -16,7 +16,8 @@ class TemporalWindow(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, frames: int = 10) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, frames=frames)  # so that ``env.spec.make()`` recreates it
+        gym.Wrapper.__init__(self, env)
         base = env.unwrapped
         if not isinstance(base, BimanualActionsEnv):
             raise TypeError(f"TemporalWindow wraps a BimanualActionsEnv, got {type(base).__name__}")
@@ -28,7 +29,7 @@ class TemporalWindow(gym.Wrapper):
         self.frames = frames
 
 
-class Mirror(gym.ObservationWrapper):
+class Mirror(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """The left hand's view: LeftHand/RightHand one-hots and the *left of*/*right of* bits swap.
 
     The paper's classifier is trained for the right hand and scores the left hand on the mirrored graph. The
@@ -36,7 +37,8 @@ class Mirror(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
 
     def observation(self, observation):
         return mirror_observation(observation)

@@ -15,6 +15,7 @@ Every bad input raises :class:`bimanual_bench.errors.KitFormatError` naming the 
 
 from __future__ import annotations
 
+from .dataset_io import read_dataset
 from .detections import (
     BODY_25_JOINTS,
     HAND_JOINTS,
@@ -142,6 +143,7 @@ __all__ = [
     "read_body_pose",
     "read_body_pose_frame",
     "read_cam_norm",
+    "read_dataset",
     "read_hand_pose",
     "read_hand_pose_frame",
     "read_labels",

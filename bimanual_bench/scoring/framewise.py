@@ -107,7 +107,18 @@ def classification_report(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int
     y_true, y_score = check_scores(y_true, y_score)
     keep = y_true >= 0
     y_true, y_score = y_true[keep], y_score[keep]
-    pred = resolve_top_k(y_true, y_score, top_k)
+    return report_from_predictions(y_true, resolve_top_k(y_true, y_score, top_k), top_k=top_k)
+
+
+def report_from_predictions(y_true: np.ndarray, pred: np.ndarray, *, top_k: int = 1) -> dict:
+    """:func:`classification_report` of labelled frames whose top-k rule is already resolved.
+
+    ``y_true`` holds action ids only (no −1) and ``pred`` the predictions under the top-k rule
+    (:func:`resolve_top_k`); ``top_k`` is only recorded. The official scorer resolves each frame once and reuses the
+    predictions for pooled, per-fold and confusion figures.
+    """
+    y_true = np.asarray(y_true)
+    pred = np.asarray(pred)
     n_true = np.bincount(y_true, minlength=NUM_ACTIONS).astype(np.float64)
     n_pred = np.bincount(pred, minlength=NUM_ACTIONS).astype(np.float64)
     tp = np.bincount(y_true[pred == y_true], minlength=NUM_ACTIONS).astype(np.float64)
@@ -142,7 +153,13 @@ def confusion_matrix(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int = 1,
     y_true, y_score = check_scores(y_true, y_score)
     keep = y_true >= 0
     y_true, y_score = y_true[keep], y_score[keep]
-    pred = resolve_top_k(y_true, y_score, top_k)
+    return confusion_from_predictions(y_true, resolve_top_k(y_true, y_score, top_k), normalize=normalize)
+
+
+def confusion_from_predictions(y_true: np.ndarray, pred: np.ndarray, *, normalize: bool = True) -> np.ndarray:
+    """:func:`confusion_matrix` of labelled frames whose top-k rule is already resolved."""
+    y_true = np.asarray(y_true, dtype=np.int64)
+    pred = np.asarray(pred, dtype=np.int64)
     counts = np.bincount(y_true * NUM_ACTIONS + pred, minlength=NUM_ACTIONS**2).reshape(NUM_ACTIONS, NUM_ACTIONS)
     if not normalize:
         return counts

@@ -18,8 +18,15 @@ from tabulate import tabulate
 from .. import vocab
 from ..errors import BimanualBenchError
 from ..splits import FOLDS, check_fold
-from .framewise import NUM_ACTIONS, classification_report, confusion_matrix, top1
-from .segmental import edit_score, segmental_f1
+from .framewise import (
+    NUM_ACTIONS,
+    check_scores,
+    confusion_from_predictions,
+    report_from_predictions,
+    top1,
+    true_class_rank,
+)
+from .segmental import segmental_report
 
 OVERLAPS: tuple[float, ...] = (0.10, 0.25, 0.50)
 
@@ -58,15 +65,8 @@ def check_predictions(predictions: Mapping[str, np.ndarray], dataset, folds: Ite
 
 
 def _segmental(true_seqs: list[np.ndarray], pred_seqs: list[np.ndarray]) -> dict:
-    out = {}
-    for convention in ("per-sequence", "pooled"):
-        row = {
-            f"f1@{round(k * 100)}": segmental_f1(true_seqs, pred_seqs, overlap=k, convention=convention)
-            for k in OVERLAPS
-        }
-        row["edit"] = edit_score(true_seqs, pred_seqs, background=None if convention == "per-sequence" else 0)
-        out[convention] = row
-    return out
+    """F1@{10,25,50} and edit of both conventions (per-sequence: every class; pooled: idle excluded)."""
+    return segmental_report(true_seqs, pred_seqs, overlaps=OVERLAPS, background=0)
 
 
 @dataclass(frozen=True)
@@ -160,27 +160,48 @@ def table_ii(reports: Mapping[str, Report], tablefmt: str = "github") -> str:
 
 
 def _pooled(predictions: Mapping[str, np.ndarray], dataset, keys: list[str]):
+    """Labels ``[n]`` and scores ``[n, 14]`` of every (frame, hand) of ``keys``, frame-major (right, left)."""
     y_true = np.concatenate([dataset[k].labels.T.reshape(-1) for k in keys])
-    y_score = np.concatenate([np.asarray(predictions[k], dtype=np.float64).reshape(-1, NUM_ACTIONS) for k in keys])
+    y_score = np.concatenate([np.asarray(predictions[k]).reshape(-1, NUM_ACTIONS) for k in keys])
     return y_true.astype(np.int64), y_score
 
 
 def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] = FOLDS) -> Report:
-    """Score predictions (recording key → ``[T, 2, 14]`` scores, rows right/left hand) by the paper's protocol."""
+    """Score predictions (recording key → ``[T, 2, 14]`` scores, rows right/left hand) by the paper's protocol.
+
+    Every (frame, hand) is ranked once; the pooled, per-fold and confusion figures all reuse those predictions (each
+    equals :func:`classification_report` / :func:`confusion_matrix` on the corresponding frames).
+    """
     folds = tuple(folds)
     keys = check_predictions(predictions, dataset, folds)
-    y_true, y_score = _pooled(predictions, dataset, keys)
+    y_true, y_score = _pooled(predictions, dataset, keys)  # the keys run fold by fold
+    y_true, y_score = check_scores(y_true, y_score)
+    best = top1(y_score)  # ties to the lower action id, whatever the score dtype (widening is exact)
+    labelled = y_true >= 0
+    t = y_true[labelled]
+    p1 = best[labelled]
+    p3 = np.where(true_class_rank(t, y_score[labelled]) < 3, t, p1)
+
+    # per fold: its keys are a contiguous run of the pooled rows
+    rows_per_fold = [2 * sum(dataset[k].num_frames for k in dataset.fold(f).test) for f in folds]
+    bounds = np.zeros(len(folds) + 1, dtype=np.int64)
+    np.cumsum(rows_per_fold, out=bounds[1:])
+    labelled_before = np.zeros(len(y_true) + 1, dtype=np.int64)
+    np.cumsum(labelled, out=labelled_before[1:])
     per_fold = {}
-    for f in folds:
-        t, s = _pooled(predictions, dataset, list(dataset.fold(f).test))
+    for f, a, b in zip(folds, labelled_before[bounds[:-1]], labelled_before[bounds[1:]]):
         per_fold[f] = {
-            "top1_macro_f1": classification_report(t, s, top_k=1)["macro"]["f1"],
-            "top3_macro_f1": classification_report(t, s, top_k=3)["macro"]["f1"],
+            "top1_macro_f1": report_from_predictions(t[a:b], p1[a:b], top_k=1)["macro"]["f1"],
+            "top3_macro_f1": report_from_predictions(t[a:b], p3[a:b], top_k=3)["macro"]["f1"],
         }
+
     true_seqs, pred_seqs = [], []
+    start = 0
     for k in keys:
         labels = dataset[k].labels
-        pred = top1(np.asarray(predictions[k]).reshape(-1, NUM_ACTIONS)).reshape(-1, 2)
+        n = labels.shape[1]
+        pred = best[start : start + 2 * n].reshape(n, 2)
+        start += 2 * n
         for hand in range(2):
             true_seqs.append(labels[hand])
             pred_seqs.append(pred[:, hand])
@@ -188,12 +209,12 @@ def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] =
         dataset_id=dataset.id,
         content_hash=dataset.content_hash,
         folds=folds,
-        top1=classification_report(y_true, y_score, top_k=1),
-        top3=classification_report(y_true, y_score, top_k=3),
+        top1=report_from_predictions(t, p1, top_k=1),
+        top3=report_from_predictions(t, p3, top_k=3),
         per_fold=per_fold,
         segmental=_segmental(true_seqs, pred_seqs),
-        confusion_top1=confusion_matrix(y_true, y_score, top_k=1),
-        confusion_top3=confusion_matrix(y_true, y_score, top_k=3),
+        confusion_top1=confusion_from_predictions(t, p1),
+        confusion_top3=confusion_from_predictions(t, p3),
     )
 
 

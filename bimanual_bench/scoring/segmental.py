@@ -56,6 +56,148 @@ def _pairs(true_seqs: Sequence[np.ndarray], pred_seqs: Sequence[np.ndarray]):
         yield t[keep], p[keep]
 
 
+class _Batch:
+    """All (true, predicted) sequences, validated, unlabelled frames dropped, concatenated on one frame axis.
+
+    Sequence ``s`` occupies frames ``starts[s]:starts[s + 1]``; a segment never crosses a sequence boundary, so
+    segments of different sequences never overlap on the shared axis.
+    """
+
+    def __init__(self, true_seqs: Sequence[np.ndarray], pred_seqs: Sequence[np.ndarray]) -> None:
+        kept = list(_pairs(true_seqs, pred_seqs))
+        self.num_sequences = len(kept)
+        lengths = np.array([len(t) for t, _ in kept], dtype=np.int64)
+        self.starts = np.zeros(len(kept) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=self.starts[1:])
+        if kept:
+            self.true = np.concatenate([t for t, _ in kept]).astype(np.int64, copy=False)
+            self.pred = np.concatenate([p for _, p in kept]).astype(np.int64, copy=False)
+        else:
+            self.true = self.pred = np.zeros(0, dtype=np.int64)
+        self._segments: dict[tuple[str, int | None], tuple[np.ndarray, ...]] = {}
+
+    def segments(self, which: str, background: int | None) -> tuple[np.ndarray, ...]:
+        """``(label, start, end, sequence)`` of every segment of ``"true"`` or ``"pred"``, in axis order."""
+        key = (which, background)
+        if key not in self._segments:
+            labels = self.true if which == "true" else self.pred
+            n = len(labels)
+            cut = np.zeros(n + 1, dtype=bool)
+            cut[1:n] = labels[1:] != labels[:-1]
+            cut[self.starts] = True  # every sequence starts a segment (empty sequences add duplicate cuts at n)
+            bounds = np.flatnonzero(cut)  # sorted and unique
+            seg_start, seg_end = bounds[:-1], bounds[1:]
+            seg_label = labels[seg_start]
+            seg_seq = np.searchsorted(self.starts, seg_start, side="right") - 1
+            if background is not None:
+                keep = seg_label != background
+                seg_label, seg_start, seg_end, seg_seq = seg_label[keep], seg_start[keep], seg_end[keep], seg_seq[keep]
+            self._segments[key] = (seg_label, seg_start, seg_end, seg_seq)
+        return self._segments[key]
+
+    def counts(self, overlaps: Sequence[float], background: int | None) -> np.ndarray:
+        """``(tp, fp, fn)`` per sequence and overlap, int64 ``[S, K, 3]`` (the same rule as :func:`segment_counts`)."""
+        p_label, p_start, p_end, p_seq = self.segments("pred", background)
+        t_label, t_start, t_end, t_seq = self.segments("true", background)
+        s = self.num_sequences
+        # candidate pairs: the true segments each prediction overlaps (same class only), found by binary search
+        lo = np.searchsorted(t_end, p_start, side="right")
+        hi = np.searchsorted(t_start, p_end, side="left")
+        n_cand = hi - lo
+        pair_pred = np.repeat(np.arange(len(p_label)), n_cand)
+        pair_true = np.arange(len(pair_pred)) - np.repeat(np.cumsum(n_cand) - n_cand, n_cand) + lo[pair_pred]
+        same = p_label[pair_pred] == t_label[pair_true]
+        pair_pred, pair_true = pair_pred[same], pair_true[same]
+        inter = np.minimum(p_end[pair_pred], t_end[pair_true]) - np.maximum(p_start[pair_pred], t_start[pair_true])
+        union = np.maximum(p_end[pair_pred], t_end[pair_true]) - np.minimum(p_start[pair_pred], t_start[pair_true])
+        iou = inter / union
+        # each prediction's best true segment: highest IoU, ties to the earlier one (np.argmax's rule)
+        order = np.lexsort((pair_true, -iou, pair_pred))
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pair_pred[order][1:] != pair_pred[order][:-1]
+        best_true, best_iou = pair_true[order][first], iou[order][first]
+        n_pred = np.bincount(p_seq, minlength=s)
+        n_true = np.bincount(t_seq, minlength=s)
+        out = np.zeros((s, len(overlaps), 3), dtype=np.int64)
+        for k, overlap in enumerate(overlaps):
+            # a true positive per distinct best true segment that some prediction reaches (the greedy pass)
+            matched = np.unique(best_true[best_iou >= overlap])
+            tp = np.bincount(t_seq[matched], minlength=s)
+            out[:, k] = np.stack([tp, n_pred - tp, n_true - tp], axis=1)
+        return out
+
+    def edit_scores(self, background: int | None) -> np.ndarray:
+        """Edit score of every sequence, float64 ``[S]`` (see :func:`edit_score`)."""
+        p_label, _, _, p_seq = self.segments("pred", background)
+        t_label, _, _, t_seq = self.segments("true", background)
+        s = self.num_sequences
+        p_off = np.zeros(s + 1, dtype=np.int64)
+        np.cumsum(np.bincount(p_seq, minlength=s), out=p_off[1:])
+        t_off = np.zeros(s + 1, dtype=np.int64)
+        np.cumsum(np.bincount(t_seq, minlength=s), out=t_off[1:])
+        distance = _levenshtein_batch(p_label, p_off, t_label, t_off)
+        longest = np.maximum(np.diff(p_off), np.diff(t_off))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(longest > 0, 1.0 - distance / np.maximum(longest, 1), 1.0)
+
+
+def _levenshtein_batch(a: np.ndarray, a_off: np.ndarray, b: np.ndarray, b_off: np.ndarray, chunk: int = 256):
+    """Levenshtein distances of many label-sequence pairs ``a[a_off[s]:a_off[s + 1]]``, ``b[b_off[s]:...]`` at once.
+
+    Each pair is oriented so that its shorter sequence indexes the rows; pairs sorted by size are processed in chunks
+    as one padded ``[chunk, columns]`` dynamic-programming table, a row at a time, so that the Python loop runs over
+    the rows of a chunk's longest shorter sequence rather than over pairs; a pair leaves the table once its last row
+    is done. Padding never changes a pair's entry: columns beyond its length lie to the right of the entry read.
+    """
+    ab = np.concatenate([a, b]).astype(np.int32, copy=False)
+    la, lb = np.diff(a_off), np.diff(b_off)
+    swap = la > lb
+    rows_len, cols_len = np.where(swap, lb, la), np.where(swap, la, lb)
+    rows_off = np.where(swap, b_off[:-1] + len(a), a_off[:-1])
+    cols_off = np.where(swap, a_off[:-1], b_off[:-1] + len(a))
+    out = np.zeros(len(la), dtype=np.int64)
+    order = np.lexsort((rows_len, cols_len))
+    for c0 in range(0, len(order), chunk):
+        idx = order[c0 : c0 + chunk]
+        idx = idx[np.argsort(-rows_len[idx], kind="stable")]  # longest rows first: the active pairs are a prefix
+        r_len, c_len = rows_len[idx], cols_len[idx]
+        n_rows, n_cols = int(r_len.max(initial=0)), int(c_len.max(initial=0))
+        row_labels = _padded(ab, rows_off[idx], r_len, n_rows, fill=-1)  # the two fills never match a label
+        col_labels = _padded(ab, cols_off[idx], c_len, n_cols, fill=-2)
+        ramp = np.arange(n_cols + 1, dtype=np.int32)
+        row = np.tile(ramp, (len(idx), 1))
+        result = np.where(r_len == 0, c_len, 0)
+        active = len(idx)
+        for i in range(1, n_rows + 1):
+            while active and r_len[active - 1] < i:
+                active -= 1
+            row = row[:active]
+            cost = col_labels[:active] != row_labels[:active, i - 1 : i]
+            nxt = np.empty_like(row)
+            nxt[:, 0] = i
+            np.minimum(row[:, 1:] + 1, row[:, :-1] + cost, out=nxt[:, 1:])
+            # row[j] = min(nxt[j], row[j - 1] + 1): a running minimum of row - j, shifted back
+            nxt -= ramp
+            np.minimum.accumulate(nxt, axis=1, out=nxt)
+            nxt += ramp
+            row = nxt
+            hit = np.flatnonzero(r_len[:active] == i)
+            result[hit] = row[hit, c_len[hit]]
+        out[idx] = result
+    return out
+
+
+def _padded(values: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, width: int, *, fill: int) -> np.ndarray:
+    """``values[offsets[i] : offsets[i] + lengths[i]]`` as the rows of a ``[len(offsets), width]`` array."""
+    out = np.full((len(offsets), width), fill, dtype=values.dtype)
+    total = int(lengths.sum())
+    if total:
+        r = np.repeat(np.arange(len(offsets)), lengths)
+        c = np.arange(total) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        out[r, c] = values[np.repeat(offsets, lengths) + c]
+    return out
+
+
 def segment_counts(y_true: np.ndarray, y_pred: np.ndarray, overlap: float, *, background: int | None = None):
     """``(tp, fp, fn)`` of predicted segments against true segments at IoU ``overlap`` for one sequence."""
     p_label, p_start, p_end = segments(y_pred, background=background)
@@ -101,13 +243,48 @@ def segmental_f1(
         raise ScoringError(f"unknown convention {convention!r}; expected one of {list(CONVENTIONS)}")
     if not 0 < overlap <= 1:
         raise ScoringError(f"overlap must be in (0, 1], got {overlap}")
+    batch = _Batch(true_seqs, pred_seqs)
     if convention == "per-sequence":
-        scores = [_f1(*segment_counts(t, p, overlap)) for t, p in _pairs(true_seqs, pred_seqs)]
-        return float(np.mean(scores)) if scores else 0.0
-    totals = np.zeros(3)
-    for t, p in _pairs(true_seqs, pred_seqs):
-        totals += segment_counts(t, p, overlap, background=background)
-    return _f1(*totals)
+        return _per_sequence_f1(batch.counts((overlap,), None)[:, 0])
+    return _f1(*(int(v) for v in batch.counts((overlap,), background)[:, 0].sum(axis=0)))
+
+
+def _per_sequence_f1(counts: np.ndarray) -> float:
+    """Mean over sequences of the F1 of each row ``(tp, fp, fn)`` of ``counts`` (0.0 without sequences)."""
+    scores = [_f1(tp, fp, fn) for tp, fp, fn in counts.tolist()]
+    return float(np.mean(scores)) if scores else 0.0
+
+
+def segmental_report(
+    true_seqs: Sequence[np.ndarray],
+    pred_seqs: Sequence[np.ndarray],
+    *,
+    overlaps: Sequence[float] = (0.10, 0.25, 0.50),
+    background: int | None = IDLE,
+) -> dict[str, dict[str, float]]:
+    """Every segmental figure of both conventions in one pass over the sequences.
+
+    ``{"per-sequence": {"f1@10": ..., "f1@25": ..., "f1@50": ..., "edit": ...}, "pooled": {...}}``: the same values
+    as :func:`segmental_f1` for each overlap and convention, and :func:`edit_score` without a background
+    (``"per-sequence"``) and with ``background`` (``"pooled"``).
+    """
+    for overlap in overlaps:
+        if not 0 < overlap <= 1:
+            raise ScoringError(f"overlap must be in (0, 1], got {overlap}")
+    batch = _Batch(true_seqs, pred_seqs)
+    out = {}
+    for convention, bg in (("per-sequence", None), ("pooled", background)):
+        counts = batch.counts(overlaps, bg)
+        row = {}
+        for k, overlap in enumerate(overlaps):
+            if convention == "per-sequence":
+                row[f"f1@{round(overlap * 100)}"] = _per_sequence_f1(counts[:, k])
+            else:
+                row[f"f1@{round(overlap * 100)}"] = _f1(*(int(v) for v in counts[:, k].sum(axis=0)))
+        edits = batch.edit_scores(bg)
+        row["edit"] = float(np.mean(edits)) if len(edits) else 0.0
+        out[convention] = row
+    return out
 
 
 def _levenshtein(a: np.ndarray, b: np.ndarray) -> int:
@@ -133,10 +310,5 @@ def edit_score(
     As in the MS-TCN evaluation code: per sequence ``1 - D / max(len(pred segments), len(true segments))``, then
     the mean over sequences; ``background`` segments (none by default) are dropped first.
     """
-    scores = []
-    for t, p in _pairs(true_seqs, pred_seqs):
-        a = segments(p, background=background)[0]
-        b = segments(t, background=background)[0]
-        longest = max(len(a), len(b))
-        scores.append(1.0 - _levenshtein(a, b) / longest if longest else 1.0)
-    return float(np.mean(scores)) if scores else 0.0
+    scores = _Batch(true_seqs, pred_seqs).edit_scores(background)
+    return float(np.mean(scores)) if len(scores) else 0.0

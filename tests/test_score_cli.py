@@ -1,0 +1,265 @@
+"""``bimanual-bench score``: tables on stdout, report.json and figures on disk, one clear line for bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from builders import tiny_dataset
+from sklearn.metrics import f1_score
+
+from bimanual_bench import vocab
+from bimanual_bench.cli import main
+from bimanual_bench.evaluation import save_predictions
+from bimanual_bench.kit import default_metadata, write_recording
+from bimanual_bench.scoring import cli as score_cli
+from bimanual_bench.scoring import score
+from bimanual_bench.splits import SplitError
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return tiny_dataset()
+
+
+@pytest.fixture
+def tiny(monkeypatch, dataset):
+    """``--dataset tiny-test`` loads the tiny dataset (any other id goes to the real loader)."""
+    real = score_cli.load_dataset
+
+    def fake(name, *, root=None, progress=True):
+        return dataset if name == "tiny-test" else real(name, root=root, progress=progress)
+
+    monkeypatch.setattr(score_cli, "load_dataset", fake)
+    return dataset
+
+
+def random_predictions(dataset, keys, seed=0):
+    """Scores right about half the time (every figure strictly between 0 and 1); ``dataset``: key -> Recording."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for k in keys:
+        labels = np.clip(dataset[k].labels.T, 0, None)  # [T, 2]
+        scores = rng.random((len(labels), 2, 14)).astype(np.float32)
+        right = rng.random(labels.shape) < 0.5
+        scores[right, labels[right]] += 1.0
+        out[k] = scores
+    return out
+
+
+def sklearn_macro_f1(dataset, predictions, keys):
+    y_true, y_pred = [], []
+    for k in keys:
+        labels = dataset[k].labels.T.reshape(-1)
+        pred = predictions[k].reshape(-1, 14).argmax(axis=1)
+        keep = labels >= 0
+        y_true.extend(labels[keep])
+        y_pred.extend(pred[keep])
+    return f1_score(y_true, y_pred, labels=list(range(14)), average="macro", zero_division=0)
+
+
+def run(argv, capsys):
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+# --- a successful run ------------------------------------------------------------------------------------------------
+
+
+def test_score_prints_tables_and_writes_report(tmp_path, tiny, capsys):
+    preds = random_predictions(tiny, tiny.keys)
+    path = save_predictions(tmp_path / "model_a.npz", preds)
+    code, out, err = run(["score", str(path), "--dataset", "tiny-test"], capsys)
+    assert code == 0, err
+    expected = score(preds, tiny)
+    macro = sklearn_macro_f1(tiny, preds, tiny.keys)
+    assert expected.top1["macro"]["f1"] == pytest.approx(macro, abs=1e-12)
+    assert 0.2 < macro < 0.8
+
+    # the default folder beside the predictions, with the four files
+    out_dir = tmp_path / "model_a_report"
+    report = json.loads((out_dir / "report.json").read_text())
+    assert report["dataset"] == "tiny-test" and report["folds"] == [1, 2, 3, 4, 5, 6]
+    assert report["top1_macro_f1"] == pytest.approx(macro, abs=1e-12)
+    assert report == json.loads(json.dumps(expected.to_dict()))
+    for name in ("confusion_top1.png", "confusion_top3.png", "timeline.png"):
+        data = (out_dir / name).read_bytes()
+        assert data[:8] == PNG and len(data) > 5000, name
+
+    # Table I: one row per action and the three averages, top-1 | top-3 columns
+    lines = out.splitlines()
+    idle = next(line for line in lines if line.startswith("| idle"))
+    cells = [c.strip() for c in idle.strip("|").split("|")]
+    idle1, idle3 = expected.top1["per_class"]["idle"], expected.top3["per_class"]["idle"]
+    assert cells == [
+        "idle",
+        *(f"{idle1[m]:.2f}" for m in ("precision", "recall", "f1")),
+        *(f"{idle3[m]:.2f}" for m in ("precision", "recall", "f1")),
+    ]
+    assert all(any(line.startswith(f"| {a} ") for line in lines) for a in vocab.ACTIONS)
+    assert any(line.startswith("| macro avg") for line in lines)
+
+    # Table II row
+    row = next(line for line in lines if line.startswith("| model_a"))
+    mean, std = expected.fold_mean_std("top1_macro_f1")
+    assert f"{macro:.2f}" in row and f"{mean:.2f} ± {std:.2f}" in row
+
+    # segmental table: both conventions, named
+    seq = expected.segmental["per-sequence"]
+    pooled = expected.segmental["pooled"]
+    seq_row = next(line for line in lines if "per-sequence (every class)" in line)
+    pooled_row = next(line for line in lines if "pooled (idle excluded)" in line)
+    assert [c.strip() for c in seq_row.strip("|").split("|")[1:]] == [
+        f"{seq[k]:.3f}" for k in ("f1@10", "f1@25", "f1@50", "edit")
+    ]
+    assert [c.strip() for c in pooled_row.strip("|").split("|")[1:]] == [
+        f"{pooled[k]:.3f}" for k in ("f1@10", "f1@25", "f1@50", "edit")
+    ]
+
+    # per fold, then mean ± std
+    for fold in range(1, 7):
+        fold_row = next(line for line in lines if line.startswith(f"| fold {fold} "))
+        assert f"{expected.per_fold[fold]['top1_macro_f1']:.3f}" in fold_row
+    assert f"macro F1 {mean:.3f} ± {std:.3f}" in out
+    assert str(out_dir) in out
+
+
+def test_folds_and_out_options(tmp_path, tiny, capsys):
+    keys = list(tiny.fold(1).test + tiny.fold(3).test)
+    preds = random_predictions(tiny, keys, seed=1)
+    path = save_predictions(tmp_path / "p.npz", preds)
+    out_dir = tmp_path / "elsewhere" / "r"
+    code, out, err = run(
+        ["score", str(path), "--dataset", "tiny-test", "--folds", "1,3", "--out", str(out_dir)], capsys
+    )
+    assert code == 0, err
+    report = json.loads((out_dir / "report.json").read_text())
+    assert report["folds"] == [1, 3] and set(report["per_fold"]) == {"1", "3"}
+    assert report["top1_macro_f1"] == pytest.approx(sklearn_macro_f1(tiny, preds, keys), abs=1e-12)
+    assert not (tmp_path / "p_report").exists()
+    assert "folds [1, 3]" in out
+
+
+def test_score_a_kit_folder_end_to_end(tmp_path, capsys):
+    """``--dataset bimacs-v1 --root DIR``: the real loader on a small KIT tree written by the KIT writer."""
+    source = tiny_dataset(subjects=(1, 2), takes=(0, 7))
+    root = tmp_path / "kit"
+    written = []
+    for i, rec in enumerate(source):
+        t = rec.num_frames
+        labels = np.stack([(np.arange(t) // 3 + i) % 14, (np.arange(t) // 2 + 2 * i) % 14]).astype(np.int16)
+        labels[:, -1] = labels[:, -2]  # the key-frame format cannot end on a one-frame segment
+        rec = dataclasses.replace(rec, labels=labels, metadata=default_metadata(t, 30))
+        write_recording(root, rec)
+        written.append(rec)
+    test_keys = [r.key for r in written if r.key.startswith("subject_1/")]
+    by_key = {r.key: r for r in written}
+    preds = random_predictions(by_key, test_keys, seed=2)
+    path = save_predictions(tmp_path / "kit_preds.npz", preds)
+    code, out, err = run(["score", str(path), "--dataset", "bimacs-v1", "--root", str(root), "--folds", "1"], capsys)
+    assert code == 0, err
+    report = json.loads((tmp_path / "kit_preds_report" / "report.json").read_text())
+    assert report["dataset"] == "bimacs-v1" and report["folds"] == [1]
+    frames = sum(int((by_key[k].labels >= 0).sum()) for k in test_keys)
+    assert report["top1"]["frames"] == frames
+    assert report["top1_macro_f1"] == pytest.approx(sklearn_macro_f1(by_key, preds, test_keys), abs=1e-12)
+    assert "bimacs-v1" in out
+
+
+# --- bad input: one line on stderr, exit code 1 ----------------------------------------------------------------------
+
+
+def check_error(code, out, err, *fragments):
+    assert code == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("bimanual-bench: error: ")
+    assert "Traceback" not in err
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
+def test_missing_predictions_file(tmp_path, tiny, capsys):
+    missing = tmp_path / "nope.npz"
+    check_error(*run(["score", str(missing), "--dataset", "tiny-test"], capsys), str(missing), "no such")
+
+
+def test_unreadable_predictions_file(tmp_path, tiny, capsys):
+    path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
+    path.write_bytes(path.read_bytes()[:100])
+    check_error(*run(["score", str(path), "--dataset", "tiny-test"], capsys), str(path), "not a readable")
+    text = tmp_path / "t.npz"
+    text.write_text("not an archive")
+    check_error(*run(["score", str(text), "--dataset", "tiny-test"], capsys), str(text), "not a readable")
+
+
+def test_unknown_dataset_id(tmp_path, tiny, capsys):
+    path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
+    check_error(*run(["score", str(path), "--dataset", "bimacs-v9"], capsys), "unknown dataset 'bimacs-v9'")
+
+
+def test_real_dataset_without_root(tmp_path, tiny, capsys):
+    path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
+    check_error(*run(["score", str(path), "--dataset", "bimacs-v1"], capsys), "pass root=")
+
+
+def test_missing_recording(tmp_path, tiny, capsys):
+    preds = random_predictions(tiny, tiny.keys)
+    gone = tiny.fold(4).test[1]
+    del preds[gone]
+    path = save_predictions(tmp_path / "p.npz", preds)
+    check_error(*run(["score", str(path), "--dataset", "tiny-test"], capsys), f"no predictions for recording {gone}")
+    assert not (tmp_path / "p_report").exists()
+
+
+def test_nan_scores(tmp_path, tiny, capsys):
+    preds = random_predictions(tiny, tiny.keys)
+    key = tiny.fold(2).test[0]
+    preds[key][3, 1, 5] = np.nan
+    path = save_predictions(tmp_path / "p.npz", preds)
+    check_error(*run(["score", str(path), "--dataset", "tiny-test"], capsys), key, "NaN or infinite scores at frame 3")
+
+
+def test_unknown_recording(tmp_path, tiny, capsys):
+    preds = random_predictions(tiny, tiny.keys)
+    preds["subject_1/task_3_k_pouring/take_0"] = preds[tiny.keys[0]]
+    path = save_predictions(tmp_path / "p.npz", preds)
+    check_error(*run(["score", str(path), "--dataset", "tiny-test"], capsys), "subject_1/task_3_k_pouring/take_0")
+
+
+@pytest.mark.parametrize(
+    ("folds", "fragment"),
+    [
+        ("7", "no fold 7"),
+        ("0-3", "no fold 0"),
+        ("a", "'a' is not a fold number"),
+        ("1,,2", "'' is not a fold"),
+        ("4-2", "'4-2' is not a fold number or a range"),
+        ("1,1", "fold 1 is given twice"),
+        ("1-3,2", "fold 2 is given twice"),
+    ],
+)
+def test_bad_folds(tmp_path, tiny, capsys, folds, fragment):
+    path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
+    check_error(*run(["score", str(path), "--dataset", "tiny-test", "--folds", folds], capsys), "--folds", fragment)
+
+
+def test_unwritable_out(tmp_path, tiny, capsys):
+    path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    check_error(*run(["score", str(path), "--dataset", "tiny-test", "--out", str(blocker)], capsys), str(blocker))
+
+
+def test_parse_folds():
+    assert score_cli.parse_folds("1-6") == (1, 2, 3, 4, 5, 6)
+    assert score_cli.parse_folds("3,1") == (1, 3)
+    assert score_cli.parse_folds(" 2 ") == (2,)
+    assert score_cli.parse_folds("1-2,5") == (1, 2, 5)
+    with pytest.raises(SplitError, match="no fold 9"):
+        score_cli.parse_folds("9")
