@@ -1,0 +1,133 @@
+"""``bimanual-bench sim ...``: the simulated dataset on the command line.
+
+- ``bimanual-bench sim generate --out DIR [--dataset bimacs-sim-v1] [--seed N] [--force] [--processes N]
+  [--keys KEY ...]`` writes
+  the dataset's KIT tree (progress bar; atomic: nothing is left half-written).
+- ``bimanual-bench sim stats [--dataset ID] [--seed N] [--json]`` prints each action's share of labelled frames and
+  median segment length, overall and per task, beside the real figures the calibration used.
+- ``bimanual-bench sim list`` lists the dataset ids.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from .datasets import SIM_DATASETS, get_dataset
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from .writer import generate_kit_tree
+
+    get_dataset(args.dataset)  # an unknown id fails before anything is touched
+    start = time.perf_counter()
+    out = generate_kit_tree(
+        args.out,
+        args.dataset,
+        seed=args.seed,
+        force=args.force,
+        progress=not args.quiet,
+        processes=args.processes,
+        keys=args.keys,
+    )
+    n = len(args.keys) if args.keys else len(get_dataset(args.dataset))
+    print(f"wrote {n} recordings of {args.dataset} to {out} in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _fmt_share(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.2f}"
+
+
+def _table(rows: list[dict]) -> str:
+    from tabulate import tabulate
+
+    body = []
+    for r in rows:
+        ratio = r["sim_median"] / r["real_median"] if r["real_median"] and r["sim_median"] else None
+        body.append(
+            [
+                r["action"],
+                _fmt_share(r["real_share"]),
+                _fmt_share(r["sim_share"]),
+                f"{100 * (r['sim_share'] - r['real_share']):+.2f}",
+                "-" if r["real_median"] is None else f"{r['real_median']:g}",
+                "-" if r["sim_median"] is None else f"{r['sim_median']:g}",
+                "-" if ratio is None else f"{ratio:.2f}",
+                "ok" if r["share_ok"] and r["median_ok"] else "OFF",
+            ]
+        )
+    headers = ["action", "real %", "sim %", "diff pp", "real median", "sim median", "ratio", "within"]
+    return tabulate(body, headers=headers, disable_numparse=True, stralign="right")
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from .stats import MEDIAN_FACTOR, SHARE_TOLERANCE, dataset_label_statistics, realism_report
+
+    ds = get_dataset(args.dataset)
+    start = time.perf_counter()
+    report = realism_report(dataset_label_statistics(args.dataset, seed=args.seed))
+    report["dataset"] = ds.id
+    report["seed"] = ds.seed if args.seed is None else args.seed
+    report["seconds"] = round(time.perf_counter() - start, 3)
+    if args.json:
+        json.dump(report, sys.stdout, indent=2)
+        print()
+        return 0
+    print(
+        f"{ds.id} (seed {report['seed']}): {report['recordings']} recordings, {report['labelled_frames']} labelled "
+        f"frames counted like the real file (each hand's last segment left out); computed in {report['seconds']} s."
+    )
+    print(
+        f"Real figures: the calibration table (bimanual_bench/sim/calibration.py). Realism: share within "
+        f"+-{100 * SHARE_TOLERANCE:g} pp, median within x{MEDIAN_FACTOR:g}.\n"
+    )
+    print("All tasks")
+    print(_table(report["overall"]))
+    for task, rows in report["tasks"].items():
+        sets = report["action_sets"][task]
+        print(f"\n{task}  (action set {'equals' if sets['equal'] else 'DIFFERS FROM'} the real one)")
+        print(_table(rows))
+    print(f"\nrealistic: {'yes' if report['realistic'] else 'NO'}")
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    from tabulate import tabulate
+
+    rows = [[d.id, len(d), d.seed, d.noise, d.description] for d in SIM_DATASETS.values()]
+    print(tabulate(rows, headers=["id", "recordings", "seed", "noise", "description"]))
+    return 0
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    parser = subparsers.add_parser(
+        "sim",
+        help="the simulated Bimanual Actions dataset",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="sim_command", metavar="SIM_COMMAND")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+
+    gen = sub.add_parser("generate", help="write a simulated dataset as a KIT folder")
+    gen.add_argument("--out", required=True, help="output folder (created; must not exist or be empty)")
+    gen.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: %(default)s)")
+    gen.add_argument("--seed", type=int, default=None, help="seed (default: the dataset's own)")
+    gen.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    gen.add_argument("--processes", type=int, default=None, help="worker processes (default: one per CPU core)")
+    gen.add_argument("--quiet", action="store_true", help="no progress bar")
+    gen.add_argument("--keys", nargs="+", metavar="KEY", default=None, help="only these recordings (a quick look)")
+    gen.set_defaults(func=_generate)
+
+    st = sub.add_parser("stats", help="label statistics beside the real figures")
+    st.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: %(default)s)")
+    st.add_argument("--seed", type=int, default=None, help="seed (default: the dataset's own)")
+    st.add_argument("--json", action="store_true", help="print the report as JSON")
+    st.set_defaults(func=_stats)
+
+    ls = sub.add_parser("list", help="list the simulated dataset ids")
+    ls.set_defaults(func=_list)
+    return parser

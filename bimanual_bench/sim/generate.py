@@ -1,0 +1,199 @@
+"""Generating simulated recordings: script, scene, motion, perception, relations, ground truth.
+
+Every recording draws from its own random streams, derived with :class:`numpy.random.SeedSequence` from the dataset
+seed and the recording's number (``(subject-1)*90 + (task-1)*10 + take``), one independent stream per stage
+(script, scene, motion, perception). No global random state is used, so the same seed gives bit-identical
+recordings in any order, in any process; and a recording's labels do not depend on its noise (the noise-free
+dataset has the same scripts as the noisy one).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from .. import vocab
+from ..kit.labels import decode_labels
+from ..kit.metadata import default_metadata
+from ..perception.relations import compute_relation_bits
+from ..recording import Recording, parse_key, recording_number
+from .datasets import check_keys, get_dataset, recording_fps
+from .motion import simulate_motion
+from .noise import NOISE_PRESETS, NoiseParams, observe
+from .scripts import RecordingScript, sample_script
+from .subjects import SUBJECTS
+from .world import (
+    CAMERA_TILT_DEG,
+    KITCHEN_OBJECTS,
+    KITCHEN_TASKS,
+    TABLE_TOP_Y,
+    WORKSHOP_OBJECTS,
+    build_scene,
+    make_body,
+)
+
+_STAGES = ("script", "scene", "motion", "perception")
+
+
+def streams(seed: int, key: str) -> dict[str, np.random.Generator]:
+    """The independent random generators of one recording's stages."""
+    ss = np.random.SeedSequence(entropy=int(seed), spawn_key=(recording_number(key),))
+    return {name: np.random.default_rng(child) for name, child in zip(_STAGES, ss.spawn(len(_STAGES)))}
+
+
+def camera_setup(seed: int, subject: int) -> dict[str, int]:
+    """The cam-norm entry of a subject's recording session: camera tilt and the table's position (mm)."""
+    rng = np.random.default_rng(np.random.SeedSequence(entropy=int(seed), spawn_key=(10_000 + subject,)))
+    return {
+        "angle": int(round(CAMERA_TILT_DEG + rng.uniform(-1.4, 1.4))),
+        "offset_rl": int(round(SUBJECTS[vocab.SUBJECTS[subject - 1]].body_x + rng.normal(40.0, 15.0))),
+        "offset_h": int(round(TABLE_TOP_Y - 10.0 + rng.normal(0.0, 12.0))),
+        "offset_d": int(round(-1300.0 + rng.normal(0.0, 20.0))),
+    }
+
+
+def cam_norm(seed: int) -> dict:
+    """The ``bimacs_rgbd_data_cam_norm.json`` content: one entry per subject session (keys 90, 180, ..., 540)."""
+    return {
+        "key_indices": [90 * s for s in range(1, 7)],
+        "map": {str(90 * s): camera_setup(seed, s) for s in range(1, 7)},
+    }
+
+
+def _noise(dataset_id: str | None, noise: NoiseParams | str | None) -> NoiseParams:
+    if isinstance(noise, NoiseParams):
+        return noise
+    if noise is None:
+        noise = get_dataset(dataset_id).noise if dataset_id else "default"
+    try:
+        return NOISE_PRESETS[noise]
+    except KeyError:
+        raise ValueError(f"unknown noise preset {noise!r}; expected one of {list(NOISE_PRESETS)}") from None
+
+
+def generate_script(key: str, *, seed: int, noise: NoiseParams | str = "default") -> RecordingScript:
+    """Only the script (and so the ground truth) of a recording: cheap, and equal to the full recording's."""
+    subject, task, _ = parse_key(key)
+    params = _noise(None, noise)
+    return sample_script(
+        task,
+        SUBJECTS[vocab.SUBJECTS[subject - 1]],
+        recording_fps(key),
+        streams(seed, key)["script"],
+        label_jitter_s=params.label_jitter_s,
+    )
+
+
+def relations_of(frame_offsets: np.ndarray, boxes: np.ndarray, past_boxes: np.ndarray) -> np.ndarray:
+    """The flat per-pair relation masks of a recording, from the project's relation engine (``mode="kit"``).
+
+    All frames at once: each frame's instances are padded to the recording's largest frame with NaN boxes (absent
+    objects have no relation), and the ``n_t x n_t`` block of each frame is kept, row-major.
+    """
+    counts = np.diff(frame_offsets)
+    T = len(counts)
+    n = int(counts.max()) if T else 0
+    if n == 0:
+        return np.zeros(0, dtype=np.uint16)
+    t_idx = np.repeat(np.arange(T), counts)
+    slot = np.arange(len(t_idx)) - frame_offsets[t_idx]
+    cur = np.full((T, n, 6), np.nan)
+    past = np.full((T, n, 6), np.nan)
+    cur[t_idx, slot] = boxes
+    past[t_idx, slot] = past_boxes
+    bits = compute_relation_bits(cur, past, mode="kit")
+    keep = np.arange(n)[None, :] < counts[:, None]  # [T, n]
+    return bits[keep[:, :, None] & keep[:, None, :]]
+
+
+def simulate(key: str, *, seed: int, noise: NoiseParams | str = "default") -> Recording:
+    """One simulated recording, by key, seed and noise (a preset name or :class:`NoiseParams`)."""
+    subject_id, task, _ = parse_key(key)
+    params = _noise(None, noise)
+    subject = SUBJECTS[vocab.SUBJECTS[subject_id - 1]]
+    fps = recording_fps(key)
+    rng = streams(seed, key)
+    script = sample_script(task, subject, fps, rng["script"], label_jitter_s=params.label_jitter_s)
+    table_y = camera_setup(seed, subject_id)["offset_h"] + 10.0
+    body = make_body(subject, table_y, rng["scene"])
+    objects = build_scene(task, script.used_classes(), body, rng["scene"])
+    traj = simulate_motion(task, script, objects, body, subject, rng["motion"])
+    pool = KITCHEN_OBJECTS if task in KITCHEN_TASKS else WORKSHOP_OBJECTS
+    context = tuple(sorted({o.class_name for o in objects} | set(pool)))
+    obs = observe(traj, body, subject, fps, params, rng["perception"], context=context)
+    relations = relations_of(obs.frame_offsets, obs.boxes, obs.past_boxes)
+    T = script.num_frames
+    keyframes = tuple(h.keyframes for h in script.hands)
+    labels = np.stack([decode_labels(list(kf), T, hand=hand) for kf, hand in zip(keyframes, vocab.HANDS)])
+    return Recording(
+        key=key,
+        fps=float(fps),
+        frame_offsets=obs.frame_offsets,
+        class_ids=obs.class_ids,
+        instance_ids=obs.instance_ids,
+        instance_names=obs.instance_names,
+        boxes=obs.boxes,
+        past_boxes=obs.past_boxes,
+        certainties=obs.certainties,
+        detector_class=obs.detector_class,
+        colours=obs.colours,
+        relations=relations,
+        labels=labels,
+        label_keyframes=keyframes,
+        metadata=default_metadata(T, fps),
+    )
+
+
+def generate_recording(dataset_id: str, key: str, *, seed: int | None = None) -> Recording:
+    """One recording of a simulated dataset (its default seed unless ``seed`` is given)."""
+    ds = get_dataset(dataset_id)
+    check_keys(dataset_id, [key])
+    return simulate(key, seed=ds.seed if seed is None else seed, noise=ds.noise)
+
+
+def _generate_one(args: tuple[str, int, str]) -> Recording:
+    key, seed, noise = args
+    return simulate(key, seed=seed, noise=noise)
+
+
+def iter_dataset(
+    dataset_id: str,
+    *,
+    seed: int | None = None,
+    keys: Sequence[str] | None = None,
+    processes: int = 1,
+    progress: bool = False,
+) -> Iterator[Recording]:
+    """The recordings of a simulated dataset one by one, in key order (optionally only ``keys``).
+
+    ``processes > 1`` generates in a process pool (the output is the same, bit for bit).
+    """
+    from tqdm import tqdm
+
+    ds = get_dataset(dataset_id)
+    seed = ds.seed if seed is None else int(seed)
+    keys = ds.keys if keys is None else tuple(keys)
+    check_keys(dataset_id, keys)
+    jobs = [(k, seed, ds.noise) for k in keys]
+    bar = tqdm(total=len(jobs), desc=f"simulating {dataset_id}", unit="rec", disable=not progress)
+    try:
+        if processes <= 1:
+            for job in jobs:
+                yield _generate_one(job)
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=processes) as pool:
+                for rec in pool.map(_generate_one, jobs, chunksize=4):
+                    yield rec
+                    bar.update()
+    finally:
+        bar.close()
+
+
+def generate_dataset(
+    dataset_id: str, *, seed: int | None = None, progress: bool = False, processes: int = 1
+) -> list[Recording]:
+    """All recordings of a simulated dataset in memory, in key order."""
+    return list(iter_dataset(dataset_id, seed=seed, progress=progress, processes=processes))

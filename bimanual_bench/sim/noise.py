@@ -1,0 +1,372 @@
+"""Perception noise like the real pipeline's, and the pipeline's own tracking, smoothing and past boxes.
+
+The simulator does not render images; it turns the true boxes of :mod:`.motion` into what the dataset's stage 2
+would have written, with each known failure of the real pipeline modelled by one term of :class:`NoiseParams`.
+The pipeline mechanics are applied exactly as pipeline.md describes them, whatever the noise:
+
+- an instance keeps its ``instance_name`` (``<class at first detection>_<global counter>``) while it is seen at
+  least every 2000 ms; after a longer gap the working memory has forgotten it and it comes back as a new instance;
+- each box parameter is smoothed by the causal Gaussian filter over the instance's stored observations of the
+  last 250 ms (weights ``N(dt; 0, 250/3 ms)``, the current raw box at weight 1, smoothed values stored back, so it
+  is partly recursive);
+- the past box is the smoothed box of the oldest observation within the last 333 ms (the current one if none);
+- an instance not observed in a frame is not output in that frame; boxes are written with 2 decimals (mm) and
+  certainties with 4, like the released files.
+
+:data:`DEFAULT_NOISE` is the one documented parameter set of the v1 datasets; :data:`NOISE_FREE` turns every noise
+term off (the pipeline mechanics stay) for debugging.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+from scipy.signal import lfilter
+
+from .. import vocab
+from ..perception.smoothing import PAST_WINDOW_MS, frame_weights
+from .motion import Trajectories
+from .subjects import Subject
+from .world import CLASS_COLOUR, DETECTOR_CLASS, OBJECT_SIZE, THIN_OBJECTS, Body
+
+FORGET_S = 2.0
+"""The working memory forgets observations older than this; an instance unseen for longer is deleted."""
+
+CONFUSABLE: dict[str, tuple[str, ...]] = {
+    "bowl": ("cup",),
+    "cup": ("bowl", "bottle"),
+    "bottle": ("cup",),
+    "knife": ("screwdriver", "whisk"),
+    "screwdriver": ("knife",),
+    "whisk": ("knife",),
+    "hammer": ("saw", "screwdriver"),
+    "saw": ("hammer",),
+    "banana": ("sponge",),
+    "sponge": ("banana", "cereals"),
+    "cereals": ("sponge",),
+    "cuttingboard": ("harddrive",),
+    "woodenwedge": ("harddrive", "sponge"),
+    "harddrive": ("woodenwedge",),
+}
+"""Classes the detector mistakes each class for (similar shape or colour)."""
+
+
+def _default_miss() -> dict[str, float]:
+    rate = {c: 0.04 for c in OBJECT_SIZE}
+    rate.update(knife=0.12, screwdriver=0.10, whisk=0.08, banana=0.06, sponge=0.06, saw=0.08, hammer=0.06)
+    return rate
+
+
+@dataclass(frozen=True)
+class NoiseParams:
+    """The perception and annotation noise of a simulated dataset; each term models one real difficulty.
+
+    All rates are multiplied by the subject's ``noise`` factor (:mod:`.subjects`).
+    """
+
+    jitter_mm: tuple[float, float, float] = (5.0, 5.0, 9.0)
+    """Per-frame noise on each face of an object's raw box (x, y, z): the depth sensor's high-frequency noise,
+    strongest along the viewing axis; the pipeline's Gaussian filter then smooths it as it smoothed the real one."""
+    hand_jitter_mm: tuple[float, float, float] = (9.0, 9.0, 14.0)
+    """The same for hands, whose boxes come from OpenPose keypoints (fingers appear and vanish)."""
+    drift_mm: float = 7.0
+    drift_tau_s: float = 0.8
+    """Slow change of a box's faces (AR(1) with this sd and time constant): partial views and occlusion make
+    an object's visible point cluster shrink and grow as the hands move around it."""
+    miss_rate: dict[str, float] = field(default_factory=_default_miss)
+    miss_burst_s: float = 0.25
+    """Fraction of frames per class in which an object is not detected (in bursts of about this length): detector
+    certainty below threshold, or no depth cluster. Small and thin objects are missed most."""
+    grasp_miss_rate: float = 0.12
+    """Extra missed fraction while an object is in a hand: the grasping hand occludes it."""
+    hand_miss_rate: float = 0.03
+    hand_miss_burst_s: float = 0.3
+    """Fraction of frames a hand is missing: OpenPose loses the hand (motion blur, occlusion by the other hand)."""
+    spurious_per_s: float = 0.35
+    spurious_life_s: float = 0.3
+    """Rate of false-positive detections that start an instance (top certainty >= 0.06 at the detector's 0.02
+    threshold) and their median lifetime: on the subject's body, on the table, or far behind (depth noise, z below
+    -3000 mm)."""
+    duplicate_hand_share: float = 0.1
+    """Share of the false positives that are a duplicate hand (OpenPose labels one hand as both left and right)."""
+    confusion_rate: float = 0.03
+    confusion_burst_s: float = 0.4
+    first_confusion_prob: float = 0.05
+    """Fraction of an object's frames with the wrong class (bursts), and the chance that its first detection is
+    already wrong, so its ``instance_name`` disagrees with its usual ``class_name`` for its whole life."""
+    thin_swallow_rate: float = 0.05
+    thin_swallow_held_rate: float = 0.3
+    swallow_burst_s: float = 0.5
+    """Fraction of frames in which a thin object's box (hammer, saw) is the subject's abdomen instead, on the table
+    and in the hand: the box comes from the largest depth cluster in the detection, and behind a thin object that
+    is the abdomen (the paper's main failure, the source of its *place* confusions)."""
+    green_bottle_prob: float = 0.5
+    green_bottle_miss: float = 0.9
+    """Chance that a recording's bottle is the green one, and the fraction of frames it then lacks: it absorbs the
+    infrared pattern, yields no depth, so no 3D box (the paper: it "consistently did not yield useful depth")."""
+    label_jitter_s: float = 0.07
+    """Standard deviation of the shift between a labelled boundary and the motion's own boundary: annotators mark
+    the start of a lift or an approach a few frames away from where the hand starts to move."""
+
+    def scaled(self, factor: float) -> NoiseParams:
+        """These parameters with every noise amplitude and rate multiplied by ``factor``."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in (
+                "drift_tau_s",
+                "miss_burst_s",
+                "hand_miss_burst_s",
+                "spurious_life_s",
+                "confusion_burst_s",
+                "swallow_burst_s",
+                "duplicate_hand_share",
+            ):
+                out[f.name] = v
+            elif isinstance(v, dict):
+                out[f.name] = {k: x * factor for k, x in v.items()}
+            elif isinstance(v, tuple):
+                out[f.name] = tuple(x * factor for x in v)
+            else:
+                out[f.name] = v * factor
+        return replace(self, **out)
+
+
+DEFAULT_NOISE = NoiseParams()
+"""The noise of bimacs-sim-v1 and bimacs-sim-mini-v1."""
+NOISE_FREE = DEFAULT_NOISE.scaled(0.0)
+"""No perception or annotation noise (smoothing, past boxes and naming still as the pipeline does them)."""
+NOISE_PRESETS: dict[str, NoiseParams] = {"default": DEFAULT_NOISE, "noise_free": NOISE_FREE}
+
+
+@dataclass(frozen=True)
+class Observed:
+    """What stage 2 writes for one recording, as flat per-instance-per-frame arrays in file order."""
+
+    frame_offsets: np.ndarray
+    class_ids: np.ndarray
+    instance_ids: np.ndarray
+    instance_names: tuple[str, ...]
+    boxes: np.ndarray
+    past_boxes: np.ndarray
+    certainties: np.ndarray
+    detector_class: np.ndarray
+    colours: np.ndarray
+
+
+def _bursts(rng: np.random.Generator, allowed: np.ndarray, fraction: float, mean_len: float) -> np.ndarray:
+    """A bool mask covering about ``fraction`` of the ``allowed`` frames in bursts of mean length ``mean_len``."""
+    T = len(allowed)
+    out = np.zeros(T, dtype=bool)
+    if fraction <= 0 or T == 0:
+        return out
+    fraction = min(fraction, 0.98)
+    mean_len = max(1.0, mean_len)
+    p = min(1.0, -np.log1p(-fraction) / mean_len)
+    starts = np.flatnonzero((rng.random(T) < p) & allowed)
+    if len(starts) == 0:
+        return out
+    ends = np.minimum(starts + rng.geometric(1.0 / mean_len, size=len(starts)), T)
+    diff = np.zeros(T + 1, dtype=np.int64)
+    np.add.at(diff, starts, 1)
+    np.add.at(diff, ends, -1)
+    return np.cumsum(diff[:T]) > 0
+
+
+def _drift(rng: np.random.Generator, shape: tuple[int, ...], sd: float, tau_frames: float) -> np.ndarray:
+    """AR(1) noise along the last axis with stationary sd ``sd`` and time constant ``tau_frames``."""
+    if sd <= 0:
+        return np.zeros(shape)
+    a = float(np.exp(-1.0 / max(tau_frames, 1.0)))
+    white = rng.standard_normal(shape) * sd * np.sqrt(1 - a * a)
+    white[..., 0] = rng.standard_normal(shape[:-1]) * sd
+    return lfilter([1.0], [1.0, -a], white, axis=-1)
+
+
+def _runs(mask: np.ndarray, gap: int) -> list[tuple[int, int]]:
+    """``[first, last]`` frame spans of ``mask``, split wherever it is false for more than ``gap`` frames."""
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) > gap + 1)
+    firsts = np.concatenate(([idx[0]], idx[cut + 1]))
+    lasts = np.concatenate((idx[cut], [idx[-1]]))
+    return list(zip(firsts.tolist(), lasts.tolist()))
+
+
+def observe(
+    traj: Trajectories,
+    body: Body,
+    subject: Subject,
+    fps: int,
+    params: NoiseParams,
+    rng: np.random.Generator,
+    *,
+    context: tuple[str, ...],
+) -> Observed:
+    """Stage 2's output for the true boxes ``traj`` (see the module docstring)."""
+    E, T = traj.boxes.shape[:2]
+    nz = subject.noise
+    p = params
+    hand_ids = (vocab.OBJECT_ID["RightHand"], vocab.OBJECT_ID["LeftHand"])
+    gap = int(np.floor(FORGET_S * fps))
+
+    # --- which entity is seen when, and as what ------------------------------------------------------------------
+    cols: list[dict] = []  # one per instance: entity, frames mask, class per frame, raw boxes, certainty
+    raw_all = traj.boxes.copy()
+    for e in range(E):
+        cid = int(traj.class_ids[e])
+        name = vocab.OBJECTS[cid]
+        is_hand = cid in hand_ids
+        raw = raw_all[e]
+        if is_hand:
+            missing = _bursts(rng, np.ones(T, bool), p.hand_miss_rate * nz, p.hand_miss_burst_s * fps)
+            jitter = np.array(p.hand_jitter_mm)
+        else:
+            missing = _bursts(rng, np.ones(T, bool), p.miss_rate.get(name, 0.0) * nz, p.miss_burst_s * fps)
+            missing |= _bursts(rng, traj.held[e], p.grasp_miss_rate * nz, p.miss_burst_s * fps)
+            if name == "bottle" and rng.random() < p.green_bottle_prob:
+                missing |= _bursts(rng, np.ones(T, bool), p.green_bottle_miss, 2.0 * fps)
+            jitter = np.array(p.jitter_mm)
+        raw = raw + _drift(rng, (6, T), p.drift_mm * nz, p.drift_tau_s * fps).T
+        raw = raw + rng.standard_normal((T, 6)) * np.repeat(jitter * nz, 2)
+        if name in THIN_OBJECTS:
+            sw = _bursts(rng, ~traj.held[e], p.thin_swallow_rate * nz, p.swallow_burst_s * fps)
+            sw |= _bursts(rng, traj.held[e], p.thin_swallow_held_rate * nz, p.swallow_burst_s * fps)
+            x0 = np.maximum(raw[:, 0] - 60.0, body.torso[0])
+            x1 = np.minimum(raw[:, 1] + 60.0, body.torso[1])
+            sw &= x1 - x0 > 20.0
+            if sw.any():
+                n = int(sw.sum())
+                top = body.torso[2] + rng.uniform(150.0, 350.0)
+                torso = np.empty((n, 6))
+                torso[:, 0], torso[:, 1] = x0[sw], x1[sw]
+                torso[:, 2], torso[:, 3] = body.torso[2], top
+                torso[:, 4], torso[:, 5] = body.torso[4], body.torso[5]
+                raw[sw] = torso + rng.standard_normal((n, 6)) * 8.0 * nz
+        raw = np.concatenate([np.sort(raw[:, 0:2], 1), np.sort(raw[:, 2:4], 1), np.sort(raw[:, 4:6], 1)], axis=1)
+        classes = np.full(T, cid, dtype=np.int8)
+        if not is_hand and CONFUSABLE.get(name):
+            conf = _bursts(rng, np.ones(T, bool), p.confusion_rate * nz, p.confusion_burst_s * fps)
+            alt = vocab.OBJECT_ID[CONFUSABLE[name][int(rng.integers(len(CONFUSABLE[name])))]]
+            classes[conf] = alt
+        else:
+            alt = cid
+        for first, last in _runs(~missing, gap):
+            mask = np.zeros(T, dtype=bool)
+            mask[first : last + 1] = ~missing[first : last + 1]
+            cls = classes.copy()
+            if not is_hand and rng.random() < p.first_confusion_prob * nz:
+                n = max(1, int(rng.geometric(1.0 / max(1.0, p.confusion_burst_s * fps))))
+                cls[first : first + n] = alt
+            base = 1.0 if is_hand else rng.uniform(0.5, 0.995)
+            cols.append(dict(entity=e, mask=mask, cls=cls, raw=raw, hand=is_hand, base=base, spurious=False))
+
+    # --- false positives ---------------------------------------------------------------------------------------
+    n_fp = int(rng.poisson(p.spurious_per_s * nz * T / fps))
+    for _ in range(n_fp):
+        start = int(rng.integers(T))
+        life = int(np.clip(round(p.spurious_life_s * fps * np.exp(rng.normal(0.0, 1.0))), 1, 3 * fps))
+        mask = np.zeros(T, dtype=bool)
+        mask[start : start + life] = rng.random(min(life, T - start)) < 0.85
+        mask[start] = True
+        if rng.random() < p.duplicate_hand_share:
+            h = int(rng.integers(2))
+            raw = raw_all[h] + rng.standard_normal((T, 6)) * 10.0
+            cls = np.full(T, hand_ids[1 - h], dtype=np.int8)
+            cols.append(dict(entity=-1, mask=mask, cls=cls, raw=raw, hand=True, base=1.0, spurious=True))
+            continue
+        name = context[int(rng.integers(len(context)))]
+        size = np.array(OBJECT_SIZE[name]) * rng.uniform(0.6, 1.4, 3)
+        where = rng.random()
+        if where < 0.5:  # on the body
+            t = body.torso
+            c = np.array([rng.uniform(t[0], t[1]), rng.uniform(t[2], t[3] + 250.0), t[5] - rng.uniform(0, 60)])
+        elif where < 0.85:  # on the table
+            c = np.array([body.table_x + rng.uniform(-450, 450), body.table_y + size[1] / 2, rng.uniform(-1600, -980)])
+        else:  # depth noise far behind
+            c = np.array([rng.uniform(-1500, 1500), rng.uniform(-1200, 600), rng.uniform(-4500, -3000)])
+        box = np.repeat(c, 2) + np.tile([-0.5, 0.5], 3) * np.repeat(size, 2)
+        raw = np.tile(box, (T, 1)) + rng.standard_normal((T, 6)) * 6.0
+        raw = np.concatenate([np.sort(raw[:, 0:2], 1), np.sort(raw[:, 2:4], 1), np.sort(raw[:, 4:6], 1)], axis=1)
+        cls = np.full(T, vocab.OBJECT_ID[name], dtype=np.int8)
+        cols.append(
+            dict(entity=-1, mask=mask, cls=cls, raw=raw, hand=False, base=rng.uniform(0.06, 0.45), spurious=True)
+        )
+
+    # --- creation order, names ----------------------------------------------------------------------------------
+    firsts = [int(np.argmax(c["mask"])) for c in cols]
+    order = sorted(range(len(cols)), key=lambda k: (firsts[k], k))
+    cols = [cols[k] for k in order]
+    K = len(cols)
+    names = tuple(f"{vocab.OBJECTS[int(c['cls'][int(np.argmax(c['mask']))])]}_{i}" for i, c in enumerate(cols))
+    present = np.stack([c["mask"] for c in cols], axis=1) if K else np.zeros((T, 0), bool)  # [T, K]
+    raw = np.stack([c["raw"] for c in cols], axis=1) if K else np.zeros((T, 0, 6))  # [T, K, 6]
+    raw = np.where(present[..., None], raw, 0.0)
+
+    # --- the pipeline's smoothing and past boxes ------------------------------------------------------------------
+    smoothed = smooth_boxes(raw, present, fps)
+    boxes = np.round(smoothed, 2)
+    past = past_boxes(boxes, present, fps)
+
+    # --- flatten in file order: frame by frame, instances in creation order -------------------------------------
+    t_idx, k_idx = np.nonzero(present)
+    counts = present.sum(axis=1)
+    frame_offsets = np.zeros(T + 1, dtype=np.int64)
+    np.cumsum(counts, out=frame_offsets[1:])
+    classes = np.stack([c["cls"] for c in cols], axis=1)[t_idx, k_idx] if K else np.zeros(0, np.int8)
+    base = np.array([c["base"] for c in cols])[k_idx] if K else np.zeros(0)
+    is_hand = np.array([c["hand"] for c in cols], dtype=bool)[k_idx] if K else np.zeros(0, bool)
+    cert = base + rng.normal(0.0, 0.03, size=len(base)) * (nz > 0) * (p.jitter_mm[0] > 0)
+    cert = np.where(is_hand, 1.0, np.round(np.clip(cert, 0.06, 0.9999), 4))
+    return Observed(
+        frame_offsets=frame_offsets,
+        class_ids=classes.astype(np.int8),
+        instance_ids=k_idx.astype(np.int32),
+        instance_names=names,
+        boxes=boxes[t_idx, k_idx],
+        past_boxes=past[t_idx, k_idx],
+        certainties=cert.astype(np.float64),
+        detector_class=DETECTOR_CLASS[classes],
+        colours=CLASS_COLOUR[classes],
+    )
+
+
+def smooth_boxes(raw: np.ndarray, present: np.ndarray, fps: float) -> np.ndarray:
+    """The pipeline's causal, partly recursive Gaussian smoothing of ``raw`` boxes ``[T, K, 6]``.
+
+    Each present instance's box at frame t is the weighted mean of its raw box (weight 1) and its stored smoothed
+    boxes of the last 250 ms (weight ``exp(-dt^2 / 2 sigma^2)``, sigma = 250/3 ms): the definition and weights of
+    :mod:`bimanual_bench.perception.smoothing`, vectorised over instances (one step per frame).
+    """
+    T, K = present.shape
+    w = frame_weights(fps)[1:]  # lags 1..L frames within the window (lag 0, the raw box, has weight 1)
+    lags = len(w)
+    w_rev = w[::-1].copy()  # weight of lag lags, ..., 1
+    out = np.zeros_like(raw)
+    pres = present.astype(np.float64)
+    for t in range(T):
+        lo = max(0, t - lags)
+        if t == lo:
+            out[t] = raw[t]
+            continue
+        wts = w_rev[lags - (t - lo) :, None] * pres[lo:t]  # [n, K]
+        num = raw[t] + np.einsum("nk,nkc->kc", wts, out[lo:t])
+        out[t] = num / (1.0 + wts.sum(axis=0))[:, None]
+    return out
+
+
+def past_boxes(boxes: np.ndarray, present: np.ndarray, fps: float) -> np.ndarray:
+    """The box of each instance's oldest observation within the last 333 ms (its current box if none).
+
+    :func:`bimanual_bench.perception.smoothing.past_box` for every instance and frame at once.
+    """
+    lags = int(np.floor(PAST_WINDOW_MS * fps / 1000.0 + 1e-6))
+    past = boxes.copy()
+    found = np.zeros(present.shape, dtype=bool)
+    for k in range(min(lags, len(boxes) - 1), 0, -1):
+        cand = present[:-k] & ~found[k:]
+        past[k:][cand] = boxes[:-k][cand]
+        found[k:] |= cand
+    return past
