@@ -16,7 +16,9 @@ from .errors import BimanualBenchError
 
 COMMANDS: tuple[str, ...] = (
     "bimanual_bench.kit.cli",
+    "bimanual_bench.sim.cli",
     "bimanual_bench.scoring.cli",
+    "bimanual_bench.perception.cli",
 )
 """Modules that contribute sub-commands."""
 
