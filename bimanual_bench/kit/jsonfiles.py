@@ -76,9 +76,111 @@ def load_json(path: str | os.PathLike, *, frame: int | None = None, what: str = 
         raise kit_error(KIND_MALFORMED_JSON, "malformed JSON (nested too deeply)", file=path, frame=frame) from None
 
 
+_ENCODE_STR = json.encoder.encode_basestring_ascii
+_INF = float("inf")
+_BOX_KEYS = ("x0", "x1", "y0", "y1", "z0", "z1")
+_OBJECT_KEYS = frozenset(
+    ("bounding_box", "certainty", "class_index", "class_name", "colour", "instance_name", "past_bounding_box")
+)
+_RELATION_KEYS = frozenset(("object_index", "relation_name", "subject_index"))
+_BOX = "{" + ",".join(f'\n            "{k}": %s' for k in _BOX_KEYS) + "\n        }"
+_OBJECT = (
+    '\n    {\n        "bounding_box": ' + _BOX + ',\n        "certainty": %s,\n        "class_index": %s,\n'
+    '        "class_name": %s,\n        "colour": [\n            %s,\n            %s,\n            %s\n        ],\n'
+    '        "instance_name": %s,\n        "past_bounding_box": ' + _BOX + "\n    }"
+)
+_RELATION = '\n    {\n        "object_index": %s,\n        "relation_name": %s,\n        "subject_index": %s\n    }'
+
+
+class _NotTemplated(Exception):
+    pass
+
+
+def _number(v: Any) -> str:
+    """A JSON number exactly as :func:`json.dumps` writes it (``NaN`` and ``Infinity`` included)."""
+    t = type(v)
+    if t is float:
+        if v != v:
+            return "NaN"
+        if v == _INF:
+            return "Infinity"
+        if v == -_INF:
+            return "-Infinity"
+        return float.__repr__(v)
+    if t is int:
+        return int.__repr__(v)
+    raise _NotTemplated
+
+
+def _integer(v: Any) -> str:
+    if type(v) is not int:
+        raise _NotTemplated
+    return int.__repr__(v)
+
+
+def _string(v: Any) -> str:
+    if type(v) is not str:
+        raise _NotTemplated
+    return _ENCODE_STR(v)
+
+
+def _box(b: Any) -> tuple[str, ...]:
+    if type(b) is not dict or len(b) != 6:
+        raise _NotTemplated
+    return tuple(_number(b[k]) for k in _BOX_KEYS)
+
+
+def _object_text(e: dict) -> str:
+    colour = e["colour"]
+    if type(colour) is not list or len(colour) != 3:
+        raise _NotTemplated
+    return _OBJECT % (
+        *_box(e["bounding_box"]),
+        _number(e["certainty"]),
+        _integer(e["class_index"]),
+        _string(e["class_name"]),
+        *(_integer(c) for c in colour),
+        _string(e["instance_name"]),
+        *_box(e["past_bounding_box"]),
+    )
+
+
+def _relation_text(e: dict) -> str:
+    return _RELATION % (_integer(e["object_index"]), _string(e["relation_name"]), _integer(e["subject_index"]))
+
+
+def _templated(obj: Any) -> str:
+    """The 3d_objects and spatial_relations lists through fixed templates (several times faster than json)."""
+    if type(obj) is not list or not obj:
+        raise _NotTemplated
+    first = obj[0]
+    if type(first) is not dict:
+        raise _NotTemplated
+    keys = first.keys()
+    if keys == _OBJECT_KEYS:
+        render, expected = _object_text, _OBJECT_KEYS
+    elif keys == _RELATION_KEYS:
+        render, expected = _relation_text, _RELATION_KEYS
+    else:
+        raise _NotTemplated
+    parts = []
+    for e in obj:
+        if type(e) is not dict or e.keys() != expected:
+            raise _NotTemplated
+        parts.append(render(e))
+    return "[" + ",".join(parts) + "\n]"
+
+
 def dump_frame_json(obj: Any) -> str:
-    """The text of a derived per-frame file, exactly as the dataset writes it."""
-    return json.dumps(obj, indent=4, sort_keys=True)
+    """The text of a derived per-frame file, exactly as the dataset writes it.
+
+    That is ``json.dumps(obj, indent=4, sort_keys=True)``; the two per-frame schemas written most (``3d_objects``
+    and ``spatial_relations`` lists) go through byte-identical templates, anything else through :mod:`json`.
+    """
+    try:
+        return _templated(obj)
+    except _NotTemplated:
+        return json.dumps(obj, indent=4, sort_keys=True)
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
