@@ -19,6 +19,7 @@ COMMANDS: tuple[str, ...] = (
     "bimanual_bench.sim.cli",
     "bimanual_bench.scoring.cli",
     "bimanual_bench.perception.cli",
+    "bimanual_bench.leaderboard.cli",
 )
 """Modules that contribute sub-commands."""
 

@@ -1,0 +1,95 @@
+"""``bimanual-bench submit`` and ``bimanual-bench leaderboard render|verify``.
+
+``submit PREDICTIONS --meta META.json [--leaderboard leaderboards/] [--entry NAME] [--overwrite]`` validates,
+re-scores and adds an entry, then re-renders the tables; ``leaderboard render`` regenerates the READMEs;
+``leaderboard verify`` re-scores every entry and exits 1 when a stored score differs, a file is missing or a table
+is out of date. Problems raise a :class:`~bimanual_bench.errors.BimanualBenchError`, printed as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .entries import DEFAULT_LEADERBOARD, VerifyError, render_leaderboard, submit, verify
+
+
+def _submit_command(args: argparse.Namespace) -> int:
+    entry = submit(
+        args.predictions,
+        args.meta,
+        leaderboard=args.leaderboard,
+        entry=args.entry,
+        overwrite=args.overwrite,
+        root=args.root,
+        progress=True,
+    )
+    s = entry.scores
+    print(
+        f"added {entry.dataset_id}/{entry.name} to {args.leaderboard}: top-1 macro F1 {s['top1_macro_f1']:.3f}, "
+        f"top-3 macro F1 {s['top3_macro_f1']:.3f}, F1@{{10,25,50}} (per-sequence) {s['f1@10']:.3f} / "
+        f"{s['f1@25']:.3f} / {s['f1@50']:.3f}, latency {s['latency_ms_median']:.3g} ms median"
+    )
+    return 0
+
+
+def _render_command(args: argparse.Namespace) -> int:
+    for path in render_leaderboard(args.leaderboard):
+        print(f"wrote {path}")
+    return 0
+
+
+def _verify_command(args: argparse.Namespace) -> int:
+    report = verify(args.leaderboard, root=args.root, progress=True)
+    if not report.ok:
+        raise VerifyError(report.text())
+    print(report.text())
+    return 0
+
+
+def _leaderboard_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--leaderboard",
+        type=Path,
+        default=DEFAULT_LEADERBOARD,
+        metavar="DIR",
+        help="leaderboard folder (default: leaderboards/)",
+    )
+    p.add_argument("--root", type=Path, default=None, help="KIT dataset folder (bimacs-v1 entries only)")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``submit`` and ``leaderboard`` to the main command line."""
+    p = subparsers.add_parser(
+        "submit",
+        help="validate, re-score and add a submission to a leaderboard",
+        description="Validate a submission (predictions of every labelled test frame of the 6 folds, metadata), "
+        "score it with the official scorer and write <leaderboard>/<dataset-id>/<entry>/ (meta.json, "
+        "predictions.npz, scores.json); nothing is written when a check fails.",
+    )
+    p.add_argument(
+        "predictions",
+        type=Path,
+        metavar="PREDICTIONS",
+        help="predictions .npz: compact (make_submission) or full scores (evaluate(...).save)",
+    )
+    p.add_argument("--meta", type=Path, required=True, metavar="META.json", help="the submission's metadata")
+    p.add_argument("--entry", default=None, metavar="NAME", help="entry folder name (default: from the method name)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
+    _leaderboard_option(p)
+    p.set_defaults(func=_submit_command)
+
+    lb = subparsers.add_parser(
+        "leaderboard", help="render or verify the leaderboards", description="Render or verify the leaderboards."
+    )
+    sub = lb.add_subparsers(dest="leaderboard_command", metavar="ACTION", required=True)
+    r = sub.add_parser("render", help="regenerate leaderboards/README.md and <dataset-id>/README.md")
+    _leaderboard_option(r)
+    r.set_defaults(func=_render_command)
+    v = sub.add_parser("verify", help="re-score every entry; fail if a stored score differs or a file is missing")
+    _leaderboard_option(v)
+    v.set_defaults(func=_verify_command)
+    return lb
+
+
+__all__ = ["add_parser"]

@@ -1,0 +1,472 @@
+"""Leaderboard entries: submit (validate, re-score, write atomically), load, verify, and ``make_submission``.
+
+Layout::
+
+    <leaderboard>/README.md                      rules, how to submit, index (rendered)
+    <leaderboard>/<dataset-id>/README.md         the ranked table (rendered)
+    <leaderboard>/<dataset-id>/<entry>/meta.json         validated metadata
+    <leaderboard>/<dataset-id>/<entry>/predictions.npz   compact top-3 predictions (canonical order)
+    <leaderboard>/<dataset-id>/<entry>/scores.json       the official scorer's full report, headline at the top
+
+``submit`` checks everything (metadata, predictions, size) in memory before it touches the leaderboard folder, then
+writes the entry into a hidden temporary folder beside its final place and renames it there, so a failed or
+interrupted submission leaves the leaderboard as it was.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..data import DATASETS, SIM_DATASETS, load_dataset
+from ..errors import BimanualBenchError
+from ..scoring import score
+from ..splits import FOLDS
+from .meta import MetadataError, read_meta, validate_meta
+from .predictions import CompactPredictions, SubmissionError, compact_from_scores, parse_compact, read_predictions
+from .render import render_files
+
+META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
+ENTRY_FILES: tuple[str, ...] = (META, PREDICTIONS, SCORES)
+MAX_ENTRY_BYTES = 5 * 1024 * 1024
+"""Upper bound of an entry's three files together (a full ``bimacs-sim-v1`` entry is about 1 MB)."""
+
+DEFAULT_LEADERBOARD = Path("leaderboards")
+HEADLINE = ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@25", "f1@50", "latency_ms_median")
+_ENTRY_NAME = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
+_ABS_TOL = 1e-9
+_ABS_TOL_ROUNDED = 2e-6  # the confusion matrices are stored rounded to 6 decimals
+
+
+class VerifyError(BimanualBenchError):
+    """A leaderboard whose stored files do not match what the official scorer says."""
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One leaderboard entry as stored: its folder, metadata and scores."""
+
+    dataset_id: str
+    name: str
+    path: Path
+    meta: dict = field(repr=False)
+    scores: dict = field(repr=False)
+
+
+@dataclass(frozen=True)
+class Submission:
+    """The two files ``make_submission`` wrote: ``bimanual-bench submit PREDICTIONS --meta META``."""
+
+    predictions: Path
+    meta: Path
+
+    @property
+    def command(self) -> str:
+        return f"bimanual-bench submit {self.predictions} --meta {self.meta}"
+
+
+def entry_name(text: str) -> str:
+    """A folder-safe entry name from a method name: lower case, runs of other characters as ``-``."""
+    slug = re.sub(r"[^a-z0-9._]+", "-", text.lower()).strip("-.")[:64]
+    return slug or "entry"
+
+
+def check_entry_name(name: str) -> str:
+    if not isinstance(name, str) or not _ENTRY_NAME.match(name):
+        raise SubmissionError(
+            f"entry name {name!r} is not valid: 1-64 characters of a-z, 0-9, '.', '_' and '-', starting with a "
+            "letter or digit"
+        )
+    return name
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _json_text(obj) -> str:
+    return json.dumps(obj, indent=2, allow_nan=False) + "\n"
+
+
+def scores_document(report, meta: Mapping, *, entry: str, predictions_sha256: str) -> dict:
+    """``scores.json``: the headline numbers and latency at the top level, then the full report."""
+    full = report.to_dict()
+    summary = report.summary()
+    return {
+        **summary,
+        "latency_ms_median": meta["latency_ms_median"],
+        "latency_ms_p95": meta["latency_ms_p95"],
+        "entry": entry,
+        "scorer": f"bimanual-bench {__version__}",
+        "predictions_sha256": predictions_sha256,
+        **{k: v for k, v in full.items() if k not in summary},
+    }
+
+
+def _npz_bytes(compact: CompactPredictions) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **compact.arrays())
+    return buf.getvalue()
+
+
+def _load(dataset_id: str, root, progress: bool):
+    if dataset_id not in DATASETS:
+        raise MetadataError(f"unknown dataset {dataset_id!r}; leaderboards exist for {list(DATASETS)}")
+    if dataset_id not in SIM_DATASETS and root is None:
+        raise SubmissionError(f"{dataset_id} is read from a KIT folder: pass --root <folder>")
+    return load_dataset(dataset_id, root=root, progress=progress)
+
+
+def _meta_from(meta: str | Path | Mapping, where: str | None = None) -> tuple[dict, str]:
+    if isinstance(meta, Mapping):
+        return dict(meta), where or "meta"
+    return read_meta(meta), where or str(meta)
+
+
+def prepare_entry(
+    predictions: str | Path,
+    meta: str | Path | Mapping,
+    *,
+    entry: str | None = None,
+    root: str | Path | None = None,
+    progress: bool = False,
+    where: str | None = None,
+) -> tuple[str, str, dict[str, bytes]]:
+    """Validate and score a submission in memory: ``(dataset id, entry name, {file name: bytes})``."""
+    meta, where = _meta_from(meta, where)
+    meta = validate_meta(meta, where=where)
+    name = check_entry_name(entry if entry is not None else entry_name(meta["method"]))
+    dataset = _load(meta["dataset"], root, progress)
+    meta = validate_meta(meta, dataset=dataset, where=where)
+    compact = read_predictions(predictions, dataset)
+    npz = _npz_bytes(compact)
+    report = score(compact.scores(dataset), dataset, FOLDS)
+    doc = scores_document(report, meta, entry=name, predictions_sha256=_sha256(npz))
+    files = {META: _json_text(meta).encode(), PREDICTIONS: npz, SCORES: _json_text(doc).encode()}
+    size = sum(len(b) for b in files.values())
+    if size > MAX_ENTRY_BYTES:
+        raise SubmissionError(f"entry {name}: {size / 1e6:.2f} MB exceeds the {MAX_ENTRY_BYTES / 1e6:.2f} MB limit")
+    return dataset.id, name, files
+
+
+def submit(
+    predictions: str | Path,
+    meta: str | Path | Mapping,
+    *,
+    leaderboard: str | Path = DEFAULT_LEADERBOARD,
+    entry: str | None = None,
+    overwrite: bool = False,
+    root: str | Path | None = None,
+    render: bool = True,
+    progress: bool = False,
+) -> Entry:
+    """Validate, re-score and add a submission as ``<leaderboard>/<dataset-id>/<entry>/``; re-render the tables.
+
+    ``entry`` defaults to a slug of the method name. An existing entry is replaced only with ``overwrite=True``.
+    Any problem raises :class:`SubmissionError` (or the scorer's ``PredictionsError``) before anything is written.
+    """
+    leaderboard = Path(leaderboard)
+    if entry is not None:
+        check_entry_name(entry)
+    meta_dict, where = _meta_from(meta)
+    probe = validate_meta(meta_dict, where=where)
+    name = entry if entry is not None else entry_name(probe["method"])
+    target = leaderboard / probe["dataset"] / name
+    if target.exists() and not overwrite:
+        raise SubmissionError(f"entry {target} exists; pass --overwrite (overwrite=True) to replace it")
+    dataset_id, name, files = prepare_entry(
+        predictions, meta_dict, entry=name, root=root, progress=progress, where=where
+    )
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=target.parent))
+    try:
+        for fname, data in files.items():
+            (tmp / fname).write_bytes(data)
+        old = None
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".old-{name}-", dir=target.parent))
+            os.rmdir(old)
+            os.rename(target, old)
+        os.rename(tmp, target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if render:
+        render_leaderboard(leaderboard)
+    return Entry(dataset_id, name, target, json.loads(files[META]), json.loads(files[SCORES]))
+
+
+def _visible_dirs(path: Path) -> list[Path]:
+    return sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
+
+
+def load_entries(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> dict[str, list[Entry]]:
+    """Every entry (dataset id -> entries) with its ``meta.json`` and ``scores.json``; an absent folder has none."""
+    leaderboard = Path(leaderboard)
+    boards: dict[str, list[Entry]] = {}
+    if not leaderboard.is_dir():
+        return boards
+    for ds_dir in _visible_dirs(leaderboard):
+        entries = []
+        for e_dir in _visible_dirs(ds_dir):
+            docs = []
+            for fname in (META, SCORES):
+                path = e_dir / fname
+                try:
+                    docs.append(json.loads(path.read_text(encoding="utf-8")))
+                except FileNotFoundError:
+                    raise VerifyError(f"{path}: missing (every entry holds {list(ENTRY_FILES)})") from None
+                except (OSError, ValueError) as exc:
+                    raise VerifyError(f"{path}: unreadable ({exc})") from None
+            entries.append(Entry(ds_dir.name, e_dir.name, e_dir, docs[0], docs[1]))
+        boards[ds_dir.name] = entries
+    return boards
+
+
+def render_leaderboard(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> list[Path]:
+    """Regenerate ``<leaderboard>/README.md`` and every ``<dataset-id>/README.md`` with entries; returns them."""
+    leaderboard = Path(leaderboard)
+    files = render_files(leaderboard, load_entries(leaderboard))
+    written = []
+    for path, text in files.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.exists() or path.read_text(encoding="utf-8") != text:
+            tmp = path.with_name(f".{path.name}.tmp")
+            tmp.write_text(text, encoding="utf-8")
+            os.replace(tmp, path)
+        written.append(path)
+    return written
+
+
+def _differences(stored, fresh, path: str = "") -> list[str]:
+    """Where two JSON documents differ (floats within tolerance are equal)."""
+    if isinstance(fresh, dict):
+        if not isinstance(stored, dict):
+            return [f"{path or 'scores'}: stored {type(stored).__name__}, expected an object"]
+        out = []
+        for k in fresh:
+            if k not in stored:
+                out.append(f"{path}{k}: missing")
+            else:
+                out += _differences(stored[k], fresh[k], f"{path}{k}.")
+        out += [f"{path}{k}: not produced by the scorer" for k in stored if k not in fresh]
+        return out
+    if isinstance(fresh, list):
+        if not isinstance(stored, list) or len(stored) != len(fresh):
+            return [f"{path.rstrip('.')}: stored list differs in length"]
+        out = []
+        for i, (a, b) in enumerate(zip(stored, fresh)):
+            out += _differences(a, b, f"{path}{i}.")
+        return out
+    name = path.rstrip(".")
+    if isinstance(fresh, float) and not isinstance(stored, bool) and isinstance(stored, int | float):
+        tol = _ABS_TOL_ROUNDED if name.startswith("confusion") else _ABS_TOL
+        if not math.isclose(stored, fresh, rel_tol=0.0, abs_tol=tol):
+            return [f"{name}: stored {stored!r}, re-scored {fresh!r}"]
+        return []
+    if stored != fresh or type(stored) is not type(fresh):
+        return [f"{name}: stored {stored!r}, re-scored {fresh!r}"]
+    return []
+
+
+@dataclass
+class VerifyReport:
+    """What ``verify`` checked and what it found."""
+
+    entries: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def text(self) -> str:
+        if self.problems:
+            head = f"leaderboard verify: {len(self.problems)} problem(s) in {_entries(len(self.entries))}:"
+            return "\n".join([head, *(f"  - {p}" for p in self.problems)])
+        if not self.entries:
+            return "leaderboard verify: no entries, nothing to verify"
+        return f"leaderboard verify: {_entries(len(self.entries))} re-scored, all stored scores and tables match"
+
+
+def _entries(n: int) -> str:
+    return f"{n} entry" if n == 1 else f"{n} entries"
+
+
+def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
+    where = str(e_dir)
+    try:
+        meta = validate_meta(read_meta(e_dir / META), dataset=dataset, where=str(e_dir / META))
+        raw = (e_dir / PREDICTIONS).read_bytes()
+        stored = json.loads((e_dir / SCORES).read_text(encoding="utf-8"))
+    except (BimanualBenchError, OSError, ValueError) as exc:
+        problems.append(f"{where}: {exc}")
+        return
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        if "top3" not in arrays:
+            raise SubmissionError("a stored entry keeps top-3 ids ('top3'), not full scores")
+        compact = parse_compact(arrays, dataset, where=str(e_dir / PREDICTIONS))
+    except BimanualBenchError as exc:
+        problems.append(f"{where}: {exc}")
+        return
+    except Exception as exc:
+        problems.append(f"{e_dir / PREDICTIONS}: not a readable .npz ({type(exc).__name__}: {exc})")
+        return
+    if not _same_arrays(compact, arrays):
+        problems.append(f"{e_dir / PREDICTIONS}: rows are not in canonical order (re-submit the entry)")
+    report = score(compact.scores(dataset), dataset, FOLDS)
+    fresh = scores_document(report, meta, entry=e_dir.name, predictions_sha256=_sha256(raw))
+    problems += [f"{e_dir / SCORES}: {d}" for d in _differences(stored, fresh)]
+
+
+def _same_arrays(compact: CompactPredictions, arrays: Mapping[str, np.ndarray]) -> bool:
+    mine = compact.arrays()
+    return set(mine) == set(arrays) and all(
+        mine[k].dtype == arrays[k].dtype and np.array_equal(mine[k], arrays[k]) for k in mine
+    )
+
+
+def verify(
+    leaderboard: str | Path = DEFAULT_LEADERBOARD, *, root: str | Path | None = None, progress: bool = False
+) -> VerifyReport:
+    """Re-score every entry from its predictions; report missing files, changed scores and stale tables.
+
+    An absent or empty leaderboard verifies with nothing to check. The rendered READMEs are compared with what
+    ``render`` would write whenever there is an entry or an index README.
+    """
+    leaderboard = Path(leaderboard)
+    out = VerifyReport()
+    if not leaderboard.is_dir():
+        return out
+    any_entries = False
+    for ds_dir in _visible_dirs(leaderboard):
+        e_dirs = _visible_dirs(ds_dir)
+        if not e_dirs:
+            continue
+        any_entries = True
+        if ds_dir.name not in DATASETS:
+            out.problems.append(f"{ds_dir}: {ds_dir.name!r} is not a dataset id; expected one of {list(DATASETS)}")
+            continue
+        dataset = None
+        for e_dir in e_dirs:
+            out.entries.append(f"{ds_dir.name}/{e_dir.name}")
+            missing = [f for f in ENTRY_FILES if not (e_dir / f).is_file()]
+            if missing:
+                out.problems.append(f"{e_dir}: missing file(s) {missing}")
+                continue
+            if dataset is None:
+                try:
+                    dataset = _load(ds_dir.name, root, progress)
+                except BimanualBenchError as exc:
+                    out.problems.append(f"{ds_dir}: cannot load the dataset to re-score: {exc}")
+                    break
+            _verify_entry(e_dir, dataset, out.problems)
+    if any_entries or (leaderboard / "README.md").exists():
+        try:
+            files = render_files(leaderboard, load_entries(leaderboard))
+        except VerifyError:
+            files = {}  # an entry's file is missing or unreadable: already reported above
+        for path, text in files.items():
+            if not path.is_file():
+                out.problems.append(f"{path}: missing; run 'bimanual-bench leaderboard render'")
+            elif path.read_text(encoding="utf-8") != text:
+                out.problems.append(f"{path}: out of date; run 'bimanual-bench leaderboard render'")
+    return out
+
+
+def default_hardware() -> str:
+    """A description of this machine's CPU (override ``hardware`` when the agent ran on a GPU)."""
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    model = model or platform.processor() or platform.machine() or "unknown CPU"
+    return f"{model}, {os.cpu_count()} logical CPUs, {platform.system()}"
+
+
+def make_submission(
+    result,
+    meta: Mapping,
+    path: str | Path,
+    *,
+    dataset="bimacs-sim-v1",
+    root: str | Path | None = None,
+) -> Submission:
+    """Write ``path`` (compact predictions) and ``<stem>.meta.json`` from an ``evaluate`` result and metadata.
+
+    ``result`` is an :class:`~bimanual_bench.evaluation.EvaluationResult` of all 6 folds (or a mapping recording key
+    -> scores ``[T, 2, 14]``). The latency (median, p95 of the package's runner), ``latency_batched``, the package
+    version and the dataset id and content hash are filled in; ``hardware`` defaults to this machine's CPU. The
+    metadata and predictions are validated as ``submit`` will; the files are ready for ``bimanual-bench submit``.
+    """
+    from ..data import Dataset
+
+    if not isinstance(dataset, Dataset):
+        dataset = _load(dataset, root, progress=False)
+    predictions = getattr(result, "predictions", result)
+    if not isinstance(predictions, Mapping):
+        raise SubmissionError("make_submission needs an EvaluationResult or a mapping key -> scores [T, 2, 14]")
+    meta = dict(meta)
+    if hasattr(result, "latencies_ms"):
+        if not len(result.latencies_ms):
+            raise SubmissionError("the evaluation result has no latency measurements")
+        meta["latency_ms_median"] = result.latency_ms_median
+        meta["latency_ms_p95"] = result.latency_ms_p95
+        meta["latency_batched"] = bool(result.batched)
+    meta.setdefault("hardware", default_hardware())
+    meta.setdefault("paper", None)
+    meta["package_version"] = __version__
+    meta["dataset"] = dataset.id
+    meta["content_hash"] = dataset.content_hash
+    meta = validate_meta(meta, dataset=dataset)
+    compact = compact_from_scores(predictions, dataset)
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise SubmissionError(f"{path}: the predictions file must end in .npz")
+    meta_path = path.with_suffix(".meta.json")
+    compact.save(path)
+    meta_path.write_text(_json_text(meta), encoding="utf-8")
+    return Submission(path, meta_path)
+
+
+__all__ = [
+    "DEFAULT_LEADERBOARD",
+    "ENTRY_FILES",
+    "HEADLINE",
+    "MAX_ENTRY_BYTES",
+    "Entry",
+    "Submission",
+    "VerifyError",
+    "VerifyReport",
+    "check_entry_name",
+    "default_hardware",
+    "entry_name",
+    "load_entries",
+    "make_submission",
+    "prepare_entry",
+    "render_leaderboard",
+    "scores_document",
+    "submit",
+    "verify",
+]

@@ -1,0 +1,185 @@
+"""The metadata of a submission (``meta.json``): what the method is, what it uses, how it was run and selected.
+
+Required fields (``validate_meta`` rejects a missing, mistyped or unknown field by name)::
+
+    method             str    the method's name, e.g. "Graph network (Dreher et al.)"
+    description        str    one or two sentences
+    code               str    http(s) link to the code that produced the predictions
+    inputs             dict   bool for each of INPUTS: what the method reads
+    parameters         int    trainable parameter count (0 for a method without any)
+    seeds              list   training seeds (ints), one per run; [] for a method with no randomness
+    latency_ms_median  float  per-frame latency of the package's runner (``evaluate``), median ...
+    latency_ms_p95     float  ... and 95th percentile, in milliseconds
+    hardware           str    where the latency was measured, e.g. "1 core of a Xeon 8375C, no GPU"
+    package_version    str    bimanual-bench version that ran the evaluation
+    dataset            str    dataset id, e.g. "bimacs-sim-v1"
+    content_hash       str    that dataset's content hash (64 hex digits)
+    validation         dict   per fold "1".."6": {metric name: number} on that fold's validation take
+
+Optional: ``paper`` (http(s) link or null), ``authors`` (str), ``notes`` (str), ``latency_batched`` (bool: latency
+from ``evaluate(..., batched=True)``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+from ..splits import FOLDS
+from .predictions import SubmissionError
+
+INPUTS: tuple[str, ...] = ("symbolic_relations", "boxes_3d", "poses", "rgb", "external_pretrained")
+"""The inputs a method may declare; ``symbolic_relations`` and ``boxes_3d`` are what the environment provides."""
+
+INPUT_LABELS: dict[str, str] = {
+    "symbolic_relations": "relations",
+    "boxes_3d": "3D boxes",
+    "poses": "poses",
+    "rgb": "RGB",
+    "external_pretrained": "pretrained",
+}
+
+REQUIRED: dict[str, str] = {
+    "method": "str",
+    "description": "str",
+    "code": "url",
+    "inputs": "inputs",
+    "parameters": "count",
+    "seeds": "seeds",
+    "latency_ms_median": "latency",
+    "latency_ms_p95": "latency",
+    "hardware": "str",
+    "package_version": "str",
+    "dataset": "str",
+    "content_hash": "hash",
+    "validation": "validation",
+}
+OPTIONAL: dict[str, str] = {"paper": "url-or-null", "authors": "str", "notes": "str", "latency_batched": "bool"}
+
+_URL = re.compile(r"^https?://\S+$")
+_HASH = re.compile(r"^[0-9a-f]{64}$")
+
+
+class MetadataError(SubmissionError):
+    """Metadata with a missing, unknown or malformed field."""
+
+
+def _number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_field(name: str, kind: str, value, where: str) -> None:
+    def bad(expected: str):
+        raise MetadataError(f"{where}: field {name!r} must be {expected}, got {value!r}")
+
+    if kind == "str":
+        if not isinstance(value, str) or not value.strip():
+            bad("a non-empty string")
+    elif kind == "url":
+        if not isinstance(value, str) or not _URL.match(value):
+            bad("an http(s):// link")
+    elif kind == "url-or-null":
+        if value is not None and (not isinstance(value, str) or not _URL.match(value)):
+            bad("an http(s):// link or null")
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            bad("true or false")
+    elif kind == "count":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            bad("a non-negative integer")
+    elif kind == "latency":
+        if not _number(value) or value <= 0:
+            bad("a positive number of milliseconds")
+    elif kind == "hash":
+        if not isinstance(value, str) or not _HASH.match(value):
+            bad("a content hash of 64 lowercase hex digits")
+    elif kind == "seeds":
+        if not isinstance(value, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in value):
+            bad("a list of integer seeds ([] for a method without randomness)")
+    elif kind == "inputs":
+        if not isinstance(value, dict):
+            bad(f"an object with true/false for each of {list(INPUTS)}")
+        missing = [k for k in INPUTS if k not in value]
+        if missing:
+            raise MetadataError(
+                f"{where}: field 'inputs' lacks {missing}; declare true/false for each of {list(INPUTS)}"
+            )
+        unknown = sorted(set(value) - set(INPUTS))
+        if unknown:
+            raise MetadataError(f"{where}: field 'inputs' has unknown input(s) {unknown}; known: {list(INPUTS)}")
+        for k in INPUTS:
+            if not isinstance(value[k], bool):
+                raise MetadataError(f"{where}: field 'inputs.{k}' must be true or false, got {value[k]!r}")
+    elif kind == "validation":
+        if not isinstance(value, dict):
+            bad('an object {"1": {metric: number}, ..., "6": {...}} of validation scores per fold')
+        wanted = [str(f) for f in FOLDS]
+        missing = [f for f in wanted if f not in value]
+        if missing:
+            raise MetadataError(f"{where}: field 'validation' lacks fold(s) {missing}; give scores for folds 1..6")
+        unknown = sorted(set(value) - set(wanted))
+        if unknown:
+            raise MetadataError(f"{where}: field 'validation' has unknown fold(s) {unknown}; folds are 1..6")
+        for f in wanted:
+            scores = value[f]
+            if not isinstance(scores, dict) or not scores:
+                raise MetadataError(f"{where}: field 'validation.{f}' must be a non-empty {{metric: number}} object")
+            for metric, v in scores.items():
+                if not _number(v):
+                    raise MetadataError(f"{where}: field 'validation.{f}.{metric}' must be a finite number, got {v!r}")
+    else:  # pragma: no cover - a schema typo
+        raise AssertionError(kind)
+
+
+def validate_meta(meta: Mapping, *, dataset=None, where: str = "meta") -> dict:
+    """A copy of ``meta`` after checking every field (and, given ``dataset``, its id and content hash)."""
+    if not isinstance(meta, Mapping):
+        raise MetadataError(f"{where}: metadata must be a JSON object, got {type(meta).__name__}")
+    missing = [k for k in REQUIRED if k not in meta]
+    if missing:
+        raise MetadataError(f"{where}: missing metadata field(s) {missing}")
+    unknown = sorted(set(meta) - set(REQUIRED) - set(OPTIONAL))
+    if unknown:
+        raise MetadataError(
+            f"{where}: unknown metadata field(s) {unknown}; fields are {list(REQUIRED)} and optionally {list(OPTIONAL)}"
+        )
+    for name, kind in {**REQUIRED, **OPTIONAL}.items():
+        if name in meta:
+            _check_field(name, kind, meta[name], where)
+    if meta["latency_ms_p95"] < meta["latency_ms_median"]:
+        raise MetadataError(
+            f"{where}: latency_ms_p95 ({meta['latency_ms_p95']}) is below "
+            f"latency_ms_median ({meta['latency_ms_median']})"
+        )
+    if dataset is not None:
+        if meta["dataset"] != dataset.id:
+            raise MetadataError(
+                f"{where}: field 'dataset' is {meta['dataset']!r}, the predictions are for {dataset.id!r}"
+            )
+        if meta["content_hash"] != dataset.content_hash:
+            raise MetadataError(
+                f"{where}: foreign dataset hash {meta['content_hash'][:16]}…: {dataset.id} has content hash "
+                f"{dataset.content_hash[:16]}… (results on another version of the data cannot be compared)"
+            )
+    return json.loads(json.dumps(dict(meta)))
+
+
+def read_meta(path: str | Path) -> dict:
+    """Parse a ``meta.json`` (not yet validated); a missing or malformed file raises :class:`MetadataError`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MetadataError(f"{path}: no such metadata file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MetadataError(f"{path}: cannot read the metadata ({exc})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MetadataError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+
+
+__all__ = ["INPUTS", "INPUT_LABELS", "OPTIONAL", "REQUIRED", "MetadataError", "read_meta", "validate_meta"]

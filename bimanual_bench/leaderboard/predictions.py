@@ -1,0 +1,343 @@
+"""The compact predictions file of a submission: top-3 action ids per labelled frame and hand, in one ``.npz``.
+
+Arrays of format ``bimanual-bench-submission/1`` (``N`` rows, one per labelled test frame)::
+
+    format        str   "bimanual-bench-submission/1"
+    dataset       str   dataset id, e.g. "bimacs-sim-v1"
+    content_hash  str   the dataset's content hash
+    keys          str   [R]  recording keys
+    recording     uint16 [N]  index into ``keys``
+    frame         uint32 [N]  frame number within that recording
+    top3          uint8  [N, 2, 3]  action ids, best first; hand 0 = right, 1 = left
+      or scores   float16 [N, 2, 14]  full scores (higher = more likely); stored entries keep the top 3 only
+
+A frame is *labelled* when at least one hand has a label; both hands are stored (the id of an unlabelled hand is
+ignored by the scorer). Rows may come in any order; rows for unlabelled frames of test recordings are accepted and
+dropped. Every labelled frame of the dataset version must appear exactly once.
+
+**Re-scoring top-3 predictions.** The official metrics depend on the scores only through the ranking of the three
+best actions: top-1 is the arg-max, the top-3 rule asks whether the true class ranks < 3, and segmental F1 uses the
+top-1 sequence (ties always go to the lower action id). The scorer is therefore fed the reconstructed scores
+``3, 2, 1`` for the submitted first, second and third action and ``0`` for the other eleven: the three are strictly
+above the rest, so both rules give exactly the submitted ranking. Full scores (float16 or an ``evaluate`` result)
+are reduced to their top 3 with the scorer's own tie rule before storing, so the stored entry scores exactly as the
+submitted scores did.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BimanualBenchError
+from ..scoring import PredictionsError, check_predictions
+from ..splits import FOLDS
+
+FORMAT = "bimanual-bench-submission/1"
+NUM_ACTIONS = 14
+TOP_K = 3
+REQUIRED_ARRAYS = ("format", "dataset", "content_hash", "keys", "recording", "frame")
+
+
+class SubmissionError(BimanualBenchError, ValueError):
+    """A submission that cannot enter a leaderboard; the message names the file, the recording or field, and why."""
+
+
+@dataclass(frozen=True, eq=False)
+class CompactPredictions:
+    """Validated top-3 predictions of every labelled frame, in canonical order (dataset order, then frame)."""
+
+    dataset_id: str
+    content_hash: str
+    keys: tuple[str, ...]
+    recording: np.ndarray  # uint16 [N]
+    frame: np.ndarray  # uint32 [N]
+    top3: np.ndarray  # uint8 [N, 2, 3]
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "format": np.array(FORMAT),
+            "dataset": np.array(self.dataset_id),
+            "content_hash": np.array(self.content_hash),
+            "keys": np.array(self.keys),
+            "recording": self.recording,
+            "frame": self.frame,
+            "top3": self.top3,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the compressed ``.npz`` (directly: callers that need atomicity write to a temporary path)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, **self.arrays())
+        return path
+
+    def scores(self, dataset) -> dict[str, np.ndarray]:
+        """Reconstructed scores ``[T, 2, 14]`` of every recording for :func:`bimanual_bench.scoring.score`.
+
+        Submitted actions get 3, 2, 1 (best first), every other action 0; frames without a label get zeros (the
+        scorer skips them).
+        """
+        out = {k: np.zeros((dataset[k].num_frames, 2, NUM_ACTIONS), dtype=np.float32) for k in dataset.keys}
+        full = scores_from_top3(self.top3)
+        for r in np.unique(self.recording):
+            rows = self.recording == r
+            out[self.keys[int(r)]][self.frame[rows]] = full[rows]
+        return out
+
+
+def top3_from_scores(scores: np.ndarray) -> np.ndarray:
+    """The three best action ids per row of ``scores [..., 14]`` (ties: lower id first, as the scorer ranks)."""
+    scores = np.asarray(scores)
+    order = np.argsort(-scores, axis=-1, kind="stable")
+    return order[..., :TOP_K].astype(np.uint8)
+
+
+def scores_from_top3(top3: np.ndarray) -> np.ndarray:
+    """Scores ``[..., 14]`` whose ranking starts with ``top3 [..., 3]``: 3, 2, 1 for the three, 0 elsewhere."""
+    top3 = np.asarray(top3, dtype=np.int64)
+    out = np.zeros((*top3.shape[:-1], NUM_ACTIONS), dtype=np.float32)
+    for rank in range(TOP_K):
+        np.put_along_axis(out, top3[..., rank : rank + 1], float(TOP_K - rank), axis=-1)
+    return out
+
+
+def labelled_mask(dataset, key: str) -> np.ndarray:
+    """Frames of ``key`` where at least one hand has a label."""
+    labels = dataset[key].labels
+    if labels is None:
+        raise SubmissionError(f"{dataset.id}: recording {key} has no labels; it cannot be scored")
+    return (np.asarray(labels) >= 0).any(axis=0)
+
+
+def _canonical(dataset, per_key: dict[str, tuple[np.ndarray, np.ndarray]]) -> CompactPredictions:
+    """Compact predictions from ``key -> (frames, top3)`` (frames sorted), in dataset order."""
+    keys = tuple(k for k in dataset.keys if k in per_key)
+    if len(keys) > np.iinfo(np.uint16).max:
+        raise SubmissionError(f"{dataset.id}: {len(keys)} recordings do not fit the uint16 recording index")
+    recording = np.concatenate(
+        [np.full(len(per_key[k][0]), i, dtype=np.uint16) for i, k in enumerate(keys)] or [np.zeros(0, np.uint16)]
+    )
+    frame = np.concatenate([per_key[k][0] for k in keys] or [np.zeros(0, np.uint32)]).astype(np.uint32)
+    top3 = np.concatenate([per_key[k][1] for k in keys] or [np.zeros((0, 2, TOP_K), np.uint8)]).astype(np.uint8)
+    return CompactPredictions(dataset.id, dataset.content_hash, keys, recording, frame, top3)
+
+
+def compact_from_scores(predictions: Mapping[str, np.ndarray], dataset) -> CompactPredictions:
+    """Compact form of full predictions (recording key -> scores ``[T, 2, 14]``, e.g. ``evaluate(...).predictions``).
+
+    The predictions must cover every test recording of all six folds (checked by the official scorer's
+    :func:`~bimanual_bench.scoring.check_predictions`).
+    """
+    check_predictions(predictions, dataset, FOLDS)
+    per_key = {}
+    for key in dataset.keys:
+        mask = labelled_mask(dataset, key)
+        frames = np.flatnonzero(mask).astype(np.uint32)
+        per_key[key] = (frames, top3_from_scores(np.asarray(predictions[key])[mask]))
+    return _canonical(dataset, per_key)
+
+
+def _load_npz(path: Path) -> dict[str, np.ndarray]:
+    if not path.is_file():
+        raise SubmissionError(f"{path}: no such predictions file")
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise SubmissionError(f"{path}: cannot read the predictions ({exc.strerror or exc})") from None
+    if magic == b"\x93NUMPY":
+        raise SubmissionError(f"{path}: a single .npy array, not an .npz archive of predictions")
+    if not magic.startswith(b"PK"):
+        raise SubmissionError(f"{path}: not an .npz file (no zip header; expected np.savez_compressed output)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except SubmissionError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+        raise SubmissionError(
+            f"{path}: not a readable .npz file (truncated or damaged: {type(exc).__name__}: {exc})"
+        ) from None
+    except Exception as exc:  # zlib.error and the like from a damaged member
+        raise SubmissionError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from None
+
+
+def _string(arrays, name: str, where: str) -> str:
+    a = arrays[name]
+    if a.ndim != 0 or a.dtype.kind != "U":
+        raise SubmissionError(f"{where}: array {name!r} must be a single string, got dtype {a.dtype} shape {a.shape}")
+    return str(a)
+
+
+def _check_dtype(a: np.ndarray, name: str, dtype, shape_text: str, where: str) -> None:
+    if a.dtype != np.dtype(dtype):
+        raise SubmissionError(f"{where}: array {name!r} has dtype {a.dtype}, expected {np.dtype(dtype)} {shape_text}")
+
+
+def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "predictions") -> CompactPredictions:
+    """Validate the arrays of a compact submission against ``dataset`` and return them in canonical order."""
+    missing = [n for n in REQUIRED_ARRAYS if n not in arrays]
+    if missing:
+        raise SubmissionError(f"{where}: missing array(s) {missing}; a submission holds {list(REQUIRED_ARRAYS)}")
+    has_top3, has_scores = "top3" in arrays, "scores" in arrays
+    if has_top3 == has_scores:
+        raise SubmissionError(f"{where}: needs exactly one of the arrays 'top3' (uint8) or 'scores' (float16)")
+    unknown = sorted(set(arrays) - set(REQUIRED_ARRAYS) - {"top3", "scores"})
+    if unknown:
+        raise SubmissionError(f"{where}: unknown array(s) {unknown}")
+    fmt = _string(arrays, "format", where)
+    if fmt != FORMAT:
+        raise SubmissionError(f"{where}: format {fmt!r} is not supported; expected {FORMAT!r}")
+    ds = _string(arrays, "dataset", where)
+    if ds != dataset.id:
+        raise SubmissionError(f"{where}: predictions are for dataset {ds!r}, not {dataset.id!r}")
+    digest = _string(arrays, "content_hash", where)
+    if digest != dataset.content_hash:
+        raise SubmissionError(
+            f"{where}: foreign dataset hash {digest[:16]}…: {dataset.id} has content hash "
+            f"{dataset.content_hash[:16]}… (predictions made on another version of the data)"
+        )
+    keys = arrays["keys"]
+    if keys.ndim != 1 or keys.dtype.kind != "U":
+        raise SubmissionError(f"{where}: array 'keys' must be 1-D strings, got dtype {keys.dtype} shape {keys.shape}")
+    keys = tuple(str(k) for k in keys)
+    if len(set(keys)) != len(keys):
+        dup = next(k for k in keys if keys.count(k) > 1)
+        raise SubmissionError(f"{where}: recording {dup} is listed twice in 'keys'")
+    for k in keys:
+        if k not in dataset:
+            raise SubmissionError(f"{where}: recording {k!r} is not a recording of {dataset.id}")
+
+    recording, frame = arrays["recording"], arrays["frame"]
+    _check_dtype(recording, "recording", np.uint16, "[N]", where)
+    _check_dtype(frame, "frame", np.uint32, "[N]", where)
+    n = len(frame)
+    if recording.shape != (n,) or frame.ndim != 1:
+        raise SubmissionError(f"{where}: 'recording' {recording.shape} and 'frame' {frame.shape} must be equal 1-D")
+    if has_top3:
+        top3 = arrays["top3"]
+        _check_dtype(top3, "top3", np.uint8, f"[N, 2, {TOP_K}]", where)
+        if top3.shape != (n, 2, TOP_K):
+            raise SubmissionError(f"{where}: 'top3' has shape {top3.shape}, expected ({n}, 2, {TOP_K})")
+    else:
+        scores = arrays["scores"]
+        _check_dtype(scores, "scores", np.float16, f"[N, 2, {NUM_ACTIONS}]", where)
+        if scores.shape != (n, 2, NUM_ACTIONS):
+            raise SubmissionError(f"{where}: 'scores' has shape {scores.shape}, expected ({n}, 2, {NUM_ACTIONS})")
+
+    def row_name(i: int) -> str:
+        return f"frame {int(frame[i])} of {keys[int(recording[i])]}"
+
+    bad = np.flatnonzero(recording >= len(keys))
+    if len(bad):
+        raise SubmissionError(f"{where}: row {bad[0]}: recording index {recording[bad[0]]} ≥ {len(keys)} keys")
+    lengths = np.array([dataset[k].num_frames for k in keys], dtype=np.int64)
+    bad = np.flatnonzero(frame >= lengths[recording]) if n else []
+    if len(bad):
+        i = bad[0]
+        raise SubmissionError(
+            f"{where}: row {i}: {row_name(i)} is out of range (the recording has {lengths[recording[i]]} frames)"
+        )
+    if has_top3:
+        bad = np.flatnonzero((top3 >= NUM_ACTIONS).any(axis=(1, 2)))
+        if len(bad):
+            i = bad[0]
+            raise SubmissionError(
+                f"{where}: out-of-range action id {int(top3[i].max())} at {row_name(i)} "
+                f"({len(bad)} rows); action ids are 0..{NUM_ACTIONS - 1}"
+            )
+        t = top3.astype(np.int16)
+        repeated = (t[..., 0] == t[..., 1]) | (t[..., 0] == t[..., 2]) | (t[..., 1] == t[..., 2])
+        bad = np.flatnonzero(repeated.any(axis=1))
+        if len(bad):
+            raise SubmissionError(f"{where}: the top-3 action ids of {row_name(bad[0])} repeat an action")
+    else:
+        bad = np.flatnonzero(~np.isfinite(scores).all(axis=(1, 2)))
+        if len(bad):
+            raise SubmissionError(f"{where}: NaN or infinite scores at {row_name(bad[0])} ({len(bad)} rows)")
+        top3 = top3_from_scores(scores)
+
+    # exactly-once coverage of the labelled frames, by global frame number (dataset order)
+    offsets = np.zeros(len(dataset) + 1, dtype=np.int64)
+    np.cumsum(dataset.num_frames, out=offsets[1:])
+    key_index = np.array([dataset.index(k) for k in keys], dtype=np.int64)
+    glob = offsets[key_index[recording.astype(np.int64)]] + frame.astype(np.int64) if n else np.zeros(0, np.int64)
+    order = np.argsort(glob, kind="stable")
+    sorted_glob = glob[order]
+    dup = np.flatnonzero(sorted_glob[1:] == sorted_glob[:-1])
+    if len(dup):
+        i = order[dup[0] + 1]
+        raise SubmissionError(f"{where}: duplicated frame: {row_name(i)} appears more than once ({len(dup)} repeats)")
+    covered = np.zeros(int(offsets[-1]), dtype=bool)
+    covered[glob] = True
+    for key in dataset.keys:
+        mask = labelled_mask(dataset, key)
+        a = dataset.index(key)
+        here = covered[offsets[a] : offsets[a + 1]]
+        lacking = mask & ~here
+        if lacking.any():
+            if not here.any():
+                raise SubmissionError(
+                    f"{where}: missing recording {key}: no predictions for its {int(mask.sum())} labelled frames"
+                )
+            first = int(np.argmax(lacking))
+            raise SubmissionError(
+                f"{where}: {key}: {int(lacking.sum())} labelled frame(s) have no predictions (first: frame {first})"
+            )
+    # canonical order, labelled frames only
+    labelled = np.concatenate([labelled_mask(dataset, k) for k in dataset.keys])
+    keep = labelled[sorted_glob]
+    rows, rec_of = order[keep], np.searchsorted(offsets, sorted_glob[keep], side="right") - 1
+    per_key = {}
+    for a in np.unique(rec_of):
+        sel = rows[rec_of == a]
+        per_key[dataset.keys[int(a)]] = (frame[sel].astype(np.uint32), top3[sel])
+    return _canonical(dataset, per_key)
+
+
+def read_predictions(path: str | Path, dataset) -> CompactPredictions:
+    """Read and validate a predictions file: the compact format, or full scores as ``evaluate(...).save`` writes.
+
+    Every problem raises :class:`SubmissionError` (or the scorer's
+    :class:`~bimanual_bench.scoring.PredictionsError` for full scores) naming the file and what is wrong.
+    """
+    path = Path(path)
+    arrays = _load_npz(path)
+    if "format" in arrays:
+        return parse_compact(arrays, dataset, where=str(path))
+    if not arrays:
+        raise SubmissionError(f"{path}: the .npz holds no arrays")
+    for key, a in arrays.items():
+        if key not in dataset:
+            raise SubmissionError(
+                f"{path}: array {key!r} is neither a recording of {dataset.id} nor part of the compact format "
+                f"(which starts with a 'format' array)"
+            )
+        if not np.issubdtype(a.dtype, np.floating):
+            raise SubmissionError(f"{path}: {key}: scores must be floating point, got dtype {a.dtype}")
+    try:
+        return compact_from_scores(arrays, dataset)
+    except PredictionsError as exc:
+        raise SubmissionError(f"{path}: {exc}") from None
+
+
+__all__ = [
+    "FORMAT",
+    "CompactPredictions",
+    "SubmissionError",
+    "compact_from_scores",
+    "labelled_mask",
+    "parse_compact",
+    "read_predictions",
+    "scores_from_top3",
+    "top3_from_scores",
+]

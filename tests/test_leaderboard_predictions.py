@@ -1,0 +1,109 @@
+"""The compact predictions format: top-3 reduction with the scorer's tie rule, exact re-scoring, coverage rules."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from builders import tiny_dataset
+
+from bimanual_bench.leaderboard import (
+    FORMAT,
+    SubmissionError,
+    compact_from_scores,
+    parse_compact,
+    scores_from_top3,
+    top3_from_scores,
+)
+from bimanual_bench.scoring import score
+from bimanual_bench.scoring.framewise import top1, true_class_rank
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return tiny_dataset()
+
+
+def _random_scores(dataset, seed=0, ties=True):
+    rng = np.random.default_rng(seed)
+    out = {}
+    for k in dataset.keys:
+        n = dataset[k].num_frames
+        s = rng.integers(0, 4, size=(n, 2, 14)) if ties else rng.random((n, 2, 14))
+        out[k] = s.astype(np.float32)
+    return out
+
+
+def test_top3_reduction_keeps_the_scorers_ranking():
+    rng = np.random.default_rng(1)
+    scores = rng.integers(0, 3, size=(500, 14)).astype(np.float32)  # many ties
+    top3 = top3_from_scores(scores)
+    assert top3.dtype == np.uint8 and top3.shape == (500, 3)
+    rebuilt = scores_from_top3(top3)
+    assert np.array_equal(top1(rebuilt), top1(scores))
+    for c in range(14):
+        truth = np.full(500, c)
+        assert np.array_equal(true_class_rank(truth, scores) < 3, true_class_rank(truth, rebuilt) < 3)
+    assert np.array_equal(top3_from_scores(rebuilt), top3)
+
+
+def test_compact_scores_exactly_like_the_full_scores(dataset):
+    preds = _random_scores(dataset)
+    compact = compact_from_scores(preds, dataset)
+    labelled = sum(int((dataset[k].labels >= 0).any(axis=0).sum()) for k in dataset.keys)
+    assert len(compact) == labelled < sum(dataset[k].num_frames for k in dataset.keys)
+    assert compact.top3.dtype == np.uint8 and compact.frame.dtype == np.uint32 and compact.recording.dtype == np.uint16
+    assert score(compact.scores(dataset), dataset).to_dict() == score(preds, dataset).to_dict()
+
+
+def test_rows_in_any_order_and_unlabelled_rows_are_accepted(dataset):
+    preds = _random_scores(dataset, seed=3)
+    canonical = compact_from_scores(preds, dataset)
+    keys = list(dataset.keys)[::-1]
+    rows_r, rows_f, rows_s = [], [], []
+    for i, k in enumerate(keys):
+        n = dataset[k].num_frames
+        rows_r.append(np.full(n, i, np.uint16))
+        rows_f.append(np.arange(n, dtype=np.uint32))
+        rows_s.append(preds[k].astype(np.float16))
+    perm = np.random.default_rng(0).permutation(sum(len(f) for f in rows_f))
+    arrays = {
+        "format": np.array(FORMAT),
+        "dataset": np.array(dataset.id),
+        "content_hash": np.array(dataset.content_hash),
+        "keys": np.array(keys),
+        "recording": np.concatenate(rows_r)[perm],
+        "frame": np.concatenate(rows_f)[perm],
+        "scores": np.concatenate(rows_s)[perm],
+    }
+    parsed = parse_compact(arrays, dataset)
+    assert parsed.keys == canonical.keys
+    assert np.array_equal(parsed.frame, canonical.frame) and np.array_equal(parsed.recording, canonical.recording)
+    assert np.array_equal(parsed.top3, canonical.top3)  # integer scores are exact in float16
+
+
+def test_partly_covered_recording_is_named(dataset):
+    arrays = {k: v for k, v in compact_from_scores(_random_scores(dataset), dataset).arrays().items()}
+    keep = np.ones(len(arrays["frame"]), dtype=bool)
+    keep[np.flatnonzero(arrays["recording"] == 2)[1]] = False
+    arrays = {k: (v[keep] if v.ndim and len(v) == len(keep) else v) for k, v in arrays.items()}
+    with pytest.raises(SubmissionError, match=r"labelled frame\(s\) have no predictions"):
+        parse_compact(arrays, dataset)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda a: a.update(frame=a["frame"] + np.uint32(1000)), "out of range"),
+        (lambda a: a["top3"].__setitem__((0, 0), [1, 1, 2]), "repeat an action"),
+        (lambda a: a.update(keys=np.array(["subject_9/task_1_k_cooking/take_0", *a["keys"][1:]])), "not a recording"),
+        (lambda a: a.update(format=np.array("bimanual-bench-submission/9")), "not supported"),
+        (lambda a: a.update(extra=np.zeros(1)), "unknown array"),
+        (lambda a: a.pop("frame"), "missing array"),
+        (lambda a: a.update(dataset=np.array("bimacs-sim-v1")), "not 'tiny-test'"),
+    ],
+)
+def test_malformed_arrays_are_rejected(dataset, change, message):
+    arrays = {k: v.copy() for k, v in compact_from_scores(_random_scores(dataset), dataset).arrays().items()}
+    change(arrays)
+    with pytest.raises(SubmissionError, match=message):
+        parse_compact(arrays, dataset)
