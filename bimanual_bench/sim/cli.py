@@ -1,8 +1,10 @@
 """``bimanual-bench sim ...``: the simulated dataset on the command line.
 
 - ``bimanual-bench sim generate --out DIR [--dataset bimacs-sim-v1] [--seed N] [--force] [--processes N]
-  [--keys KEY ...]`` writes
-  the dataset's KIT tree (progress bar; atomic: nothing is left half-written).
+  [--keys KEY ...] [--rgbd [--recordings KEY,KEY,...]]`` writes
+  the dataset's KIT tree (progress bar; atomic: nothing is left half-written). With ``--rgbd`` the recordings
+  (``--recordings``, or all written ones) also get rendered RGB-D frames, ``2d_objects``, ``hand_pose`` and
+  ``true_3d_objects`` (:mod:`bimanual_bench.sim.render`), written into the tree once it is complete.
 - ``bimanual-bench sim stats [--dataset ID] [--seed N] [--json]`` prints each action's share of labelled frames and
   median segment length, overall and per task, beside the real figures the calibration used.
 - ``bimanual-bench sim list`` lists the dataset ids.
@@ -15,13 +17,25 @@ import json
 import sys
 import time
 
+from ..errors import BimanualBenchError
 from .datasets import SIM_DATASETS, get_dataset
 
 
 def _generate(args: argparse.Namespace) -> int:
     from .writer import generate_kit_tree
 
-    get_dataset(args.dataset)  # an unknown id fails before anything is touched
+    ds = get_dataset(args.dataset)  # an unknown id fails before anything is touched
+    recordings = [k for k in (args.recordings or "").split(",") if k]
+    if recordings and not args.rgbd:
+        raise BimanualBenchError("--recordings selects the recordings to render; it needs --rgbd")
+    if recordings:
+        from .datasets import check_keys
+
+        check_keys(args.dataset, recordings)
+        if args.keys is None:
+            args.keys = recordings
+        elif set(recordings) - set(args.keys):
+            raise BimanualBenchError(f"--recordings {sorted(set(recordings) - set(args.keys))} are not among --keys")
     start = time.perf_counter()
     out = generate_kit_tree(
         args.out,
@@ -34,6 +48,16 @@ def _generate(args: argparse.Namespace) -> int:
     )
     n = len(args.keys) if args.keys else len(get_dataset(args.dataset))
     print(f"wrote {n} recordings of {args.dataset} to {out} in {time.perf_counter() - start:.1f} s")
+    if args.rgbd:
+        from .render import render_recording
+
+        start = time.perf_counter()
+        seed = ds.seed if args.seed is None else args.seed
+        todo = recordings or list(args.keys or ds.keys)
+        for key in todo:
+            render_recording(out, key, seed=seed, noise=ds.noise, progress=not args.quiet)
+        print(f"rendered {len(todo)} recordings (RGB-D, 2d_objects, hand_pose, true_3d_objects) in "
+              f"{time.perf_counter() - start:.1f} s")  # fmt: skip
     return 0
 
 
@@ -120,6 +144,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     gen.add_argument("--processes", type=int, default=None, help="worker processes (default: one per CPU core)")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.add_argument("--keys", nargs="+", metavar="KEY", default=None, help="only these recordings (a quick look)")
+    gen.add_argument("--rgbd", action="store_true", help="also render RGB-D frames and the stage-1 files")
+    gen.add_argument("--recordings", default=None, metavar="KEY,KEY,...", help="with --rgbd: render only these")
     gen.set_defaults(func=_generate)
 
     st = sub.add_parser("stats", help="label statistics beside the real figures")
