@@ -4,6 +4,11 @@
 :func:`~bimanual_bench.kit.paths.list_recordings`), sorted by (subject, task id, take), with a progress bar over
 recordings. A recording found in one store but lacking its ``3d_objects`` or ``spatial_relations`` folder is an
 error naming it: a partly downloaded dataset is never silently read as a smaller one.
+
+With ``partial=True`` the tree is read by :func:`bimanual_bench.kit.prepare.read_tree` instead: incomplete or
+inconsistent recordings are left out and listed (with every other anomaly) in the ``report`` it fills, bad frames
+are read as empty frames, and frame rates without ``metadata.csv`` are inferred. ``fixed_labels=True`` applies
+:data:`~bimanual_bench.kit.labels.KNOWN_LABEL_FIXES` in either mode.
 """
 
 from __future__ import annotations
@@ -19,7 +24,15 @@ from .paths import DERIVED_DIR, GROUND_TRUTH_DIR, RGBD_DIR, list_recordings
 from .recording_io import read_recording
 
 
-def read_dataset(root: str | os.PathLike, *, progress: bool = True, skip_bad_frames: bool = False) -> list[Recording]:
+def read_dataset(
+    root: str | os.PathLike,
+    *,
+    progress: bool = True,
+    skip_bad_frames: bool = False,
+    partial: bool = False,
+    fixed_labels: bool = False,
+    report=None,
+) -> list[Recording]:
     """Read every recording under a KIT dataset root, in sorted key order.
 
     Parameters
@@ -32,6 +45,12 @@ def read_dataset(root: str | os.PathLike, *, progress: bool = True, skip_bad_fra
     skip_bad_frames
         Passed to :func:`~bimanual_bench.kit.read_recording`: frames with missing or bad files become empty frames
         listed in ``Recording.skipped`` instead of stopping the read.
+    partial
+        Read a partial or defective tree (see the module docstring); ``skip_bad_frames`` is then implied.
+    fixed_labels
+        Apply the known label fixes (the ``bimacs-v1-fixed-labels`` dataset id).
+    report
+        With ``partial``: a :class:`~bimanual_bench.kit.prepare.PrepareReport` to fill with the findings.
 
     Raises
     ------
@@ -39,6 +58,10 @@ def read_dataset(root: str | os.PathLike, *, progress: bool = True, skip_bad_fra
         When ``root`` is not a folder or holds no recordings, or naming the file, frame and field of the first
         problem in a recording.
     """
+    if partial:
+        from .prepare import read_tree
+
+        return read_tree(root, fixed_labels=fixed_labels, progress=progress, report=report)
     root = Path(root)
     if not root.is_dir():
         raise KitFormatError("dataset root is not a folder", file=str(root))
@@ -51,7 +74,12 @@ def read_dataset(root: str | os.PathLike, *, progress: bool = True, skip_bad_fra
         )
     recordings = []
     for key in tqdm(keys, desc=f"reading {root.name or root}", unit="rec", disable=not progress):
-        recordings.append(read_recording(root, key, skip_bad_frames=skip_bad_frames))
+        recording = read_recording(root, key, skip_bad_frames=skip_bad_frames)
+        if fixed_labels:
+            from .prepare import fix_labels
+
+            recording, _ = fix_labels(recording)
+        recordings.append(recording)
     return recordings
 
 

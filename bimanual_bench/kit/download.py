@@ -1,0 +1,536 @@
+"""Fetching the KIT Bimanual Actions archives and merging them into one dataset root.
+
+:func:`download` fetches one zip per requested part from the dataset's site (or a mirror, ``base_url``)::
+
+    <base_url>/bimacs_derived_data_<modality>.zip     (3d_objects, spatial_relations, 2d_objects, body_pose, hand_pose)
+    <base_url>/bimacs_rgbd_data_ground_truth.zip      (ground_truth)
+
+For each archive it:
+
+1. skips it when the state file (:data:`STATE_FILE`, beside the data) says it was verified and unpacked already,
+   and its store folder is still there: a second run downloads nothing;
+2. downloads to ``<root>/.download/<archive>.part`` with a progress bar, resuming a partial file with an HTTP
+   ``Range`` request (also within one run: a transfer cut short is retried from where it stopped, ``retries``
+   times), and renames it to ``<archive>`` only once complete;
+3. verifies its SHA-256 against a pinned value when one is configured (``sha256=``, ``--sha256`` on the command line;
+   the site lists one per archive), else against the hash recorded by an earlier download, else records the hash it
+   saw; a mismatch is refused and the file deleted. Every zip member's CRC is checked too (``zipfile.testzip``);
+   nothing is unpacked from an archive that fails either check;
+4. unpacks it into a temporary folder and moves its files into the root, merging the stores (an archive's top-level
+   folder ``bimacs_derived_data_3d_objects/`` is merged into ``bimacs_derived_data/``), then deletes the zip
+   (``keep_archives`` keeps it).
+
+Failures raise :class:`DownloadError` with a message that says what to do: no network (or a wrong mirror), an HTTP
+error, a full disk (checked before writing when the server gives the size), a checksum mismatch.
+"""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import http.client
+import json
+import os
+import shutil
+import tempfile
+import time
+import urllib.error
+import urllib.request
+import zipfile
+import zlib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+from tqdm import tqdm
+
+from ..errors import BimanualBenchError
+from .paths import CAM_NORM_FILE, DERIVED_DIR, GROUND_TRUTH_DIR, MODALITIES, RGBD_DIR
+
+DEFAULT_BASE_URL = "https://bimanual-actions.humanoids.kit.edu/download/"
+"""The dataset's own download folder (kit-format.md)."""
+
+GROUND_TRUTH = "ground_truth"
+PARTS: tuple[str, ...] = (*MODALITIES, GROUND_TRUTH)
+"""What ``--modalities`` may name: the five derived modalities and the ground truth."""
+
+DEFAULT_PARTS: tuple[str, ...] = ("3d_objects", "spatial_relations", GROUND_TRUTH)
+"""What the benchmark reads (the default of ``bimanual-bench download``)."""
+
+STATE_FILE = "bimacs_download.json"
+"""The state file under the root: per archive its URL, size, SHA-256 (pinned or as seen) and whether it is unpacked."""
+
+DOWNLOAD_DIR = ".download"
+"""Partial and complete archives live in ``<root>/.download/`` until unpacked."""
+
+STATE_VERSION = 1
+CHUNK = 1 << 16
+_STORES = (DERIVED_DIR, GROUND_TRUTH_DIR, RGBD_DIR)
+
+
+class DownloadError(BimanualBenchError):
+    """A download that cannot go on: no network, an HTTP error, a full disk, a checksum or archive mismatch."""
+
+
+class ChecksumError(DownloadError):
+    """An archive whose SHA-256 or zip CRCs do not match: refused, nothing unpacked."""
+
+
+def archive_name(part: str) -> str:
+    """The archive file name of a part (``3d_objects`` → ``bimacs_derived_data_3d_objects.zip``)."""
+    if part == GROUND_TRUTH:
+        return f"{GROUND_TRUTH_DIR}.zip"
+    if part in MODALITIES:
+        return f"{DERIVED_DIR}_{part}.zip"
+    raise ValueError(f"unknown part {part!r}; expected one of {list(PARTS)}")
+
+
+def archive_store(part: str) -> str:
+    """The store folder an archive's files land in."""
+    return GROUND_TRUTH_DIR if part == GROUND_TRUTH else DERIVED_DIR
+
+
+def parse_parts(text: str | Iterable[str] | None) -> tuple[str, ...]:
+    """``"3d_objects,ground_truth"`` (or a list) → validated parts, in the given order, without repeats."""
+    if text is None:
+        return DEFAULT_PARTS
+    items = [p.strip() for p in text.split(",")] if isinstance(text, str) else [str(p).strip() for p in text]
+    items = [p for p in items if p]
+    if not items:
+        raise DownloadError(f"no modalities given; expected a comma-separated list among {', '.join(PARTS)}")
+    for p in items:
+        if p not in PARTS:
+            raise DownloadError(f"unknown modality {p!r}; expected a comma-separated list among {', '.join(PARTS)}")
+    return tuple(dict.fromkeys(items))
+
+
+def _url(base_url: str, name: str) -> str:
+    return base_url.rstrip("/") + "/" + name
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file, read in chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+# --- state file --------------------------------------------------------------------------------------------------
+
+
+def read_state(root: str | os.PathLike) -> dict:
+    """The state file's content (``{"version": 1, "archives": {name: {...}}}``), empty when absent or unreadable."""
+    path = Path(root, STATE_FILE)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, ValueError, UnicodeDecodeError):
+        return {"version": STATE_VERSION, "archives": {}}
+    if not isinstance(data, dict) or not isinstance(data.get("archives"), dict):
+        return {"version": STATE_VERSION, "archives": {}}
+    return data
+
+
+def _write_state(root: Path, state: dict) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=STATE_FILE + ".", suffix=".tmp", dir=root)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(state, f, indent=2, sort_keys=True)
+            f.write("\n")
+        os.replace(tmp, root / STATE_FILE)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# --- errors ------------------------------------------------------------------------------------------------------
+
+
+def _is_disk_full(exc: OSError) -> bool:
+    return exc.errno in (errno.ENOSPC, errno.EDQUOT)
+
+
+def _disk_full(path: Path, exc: OSError | None = None, *, need: int | None = None, free: int | None = None):
+    detail = f" ({exc.strerror})" if exc is not None and exc.strerror else ""
+    sizes = ""
+    if need is not None and free is not None:
+        sizes = f": {_mb(need)} needed, {_mb(free)} free"
+    return DownloadError(
+        f"disk full writing {path}{detail}{sizes}; free some space (or choose another --root) and run the same "
+        "command again: the partial download is kept and resumes"
+    )
+
+
+def _mb(n: int) -> str:
+    return f"{n / 1e6:.1f} MB"
+
+
+def _network_error(url: str, exc: BaseException) -> DownloadError:
+    reason = getattr(exc, "reason", exc)
+    return DownloadError(
+        f"cannot reach {url} ({reason}); check the network connection, or pass --base-url URL for a mirror "
+        "(a partial download is kept and resumes on the next run)"
+    )
+
+
+def _http_error(url: str, exc: urllib.error.HTTPError) -> DownloadError:
+    hint = " (is --base-url right? the archive is not there)" if exc.code == 404 else ""
+    return DownloadError(f"HTTP error {exc.code} {exc.reason} for {url}{hint}")
+
+
+# --- one transfer ------------------------------------------------------------------------------------------------
+
+
+class _Interrupted(Exception):
+    """A transfer that ended before the announced size (the connection dropped or timed out)."""
+
+
+@dataclass
+class ArchiveResult:
+    """What :func:`download` did for one archive."""
+
+    part: str
+    name: str
+    action: str  # "skipped" (already unpacked), "downloaded", "resumed"
+    sha256: str = ""
+    bytes: int = 0
+    pinned: bool = False
+    files: int = 0  # files unpacked
+    requests: int = 0
+
+
+def _content_range_start(value: str | None) -> int | None:
+    # "bytes 100-199/200"
+    if not value or not value.startswith("bytes "):
+        return None
+    span = value[6:].split("/", 1)[0]
+    if span == "*":
+        return None
+    try:
+        return int(span.split("-", 1)[0])
+    except ValueError:
+        return None
+
+
+def _total_from_content_range(value: str | None) -> int | None:
+    if not value or "/" not in value:
+        return None
+    total = value.rsplit("/", 1)[1]
+    return int(total) if total.isdigit() else None
+
+
+def _transfer(url: str, part_file: Path, *, timeout: float, progress: bool, desc: str, result: ArchiveResult) -> None:
+    """One HTTP request: append to ``part_file`` from its current size (Range) until the end; raise on problems."""
+    have = part_file.stat().st_size if part_file.exists() else 0
+    request = urllib.request.Request(url, headers={"User-Agent": "bimanual-bench"})
+    if have:
+        request.add_header("Range", f"bytes={have}-")
+    result.requests += 1
+    try:
+        response = urllib.request.urlopen(request, timeout=timeout)
+    except urllib.error.HTTPError as exc:
+        if exc.code == 416 and have:
+            total = _total_from_content_range(exc.headers.get("Content-Range"))
+            if total == have:
+                return  # the partial file is already complete
+            part_file.unlink()  # the file on the server changed: start again
+            raise _Interrupted("the server refused to resume; starting again") from None
+        raise _http_error(url, exc) from None
+    except urllib.error.URLError as exc:
+        raise _network_error(url, exc) from None
+    except (OSError, http.client.HTTPException) as exc:
+        raise _network_error(url, exc) from None
+    with response:
+        status = response.status
+        length = response.headers.get("Content-Length")
+        length = int(length) if length and length.isdigit() else None
+        if status == 206:
+            start = _content_range_start(response.headers.get("Content-Range"))
+            if start != have:
+                raise DownloadError(f"{url}: the server resumed at byte {start}, expected {have}")
+            mode = "ab"
+            total = None if length is None else have + length
+        else:  # 200: the whole file (the server ignored the Range header)
+            have = 0
+            mode = "wb"
+            total = length
+        if total is not None:
+            free = shutil.disk_usage(part_file.parent).free
+            if total - have > free:
+                raise _disk_full(part_file, need=total - have, free=free)
+        received = have
+        with (
+            open(part_file, mode) as out,
+            tqdm(
+                total=total,
+                initial=have,
+                desc=desc,
+                unit="B",
+                unit_scale=True,
+                unit_divisor=1024,
+                disable=not progress,
+                leave=True,
+            ) as bar,
+        ):
+            while True:
+                try:
+                    block = response.read(CHUNK)
+                except (OSError, http.client.HTTPException) as exc:
+                    if isinstance(exc, OSError) and _is_disk_full(exc):
+                        raise
+                    raise _Interrupted(f"connection lost after {received} bytes ({exc})") from None
+                if not block:
+                    break
+                try:
+                    out.write(block)
+                except OSError as exc:
+                    if _is_disk_full(exc):
+                        raise _disk_full(part_file, exc) from None
+                    raise
+                received += len(block)
+                bar.update(len(block))
+        if total is not None and received < total:
+            raise _Interrupted(f"transfer cut short after {received} of {total} bytes")
+
+
+def _fetch(
+    url: str,
+    part_file: Path,
+    *,
+    retries: int,
+    timeout: float,
+    progress: bool,
+    desc: str,
+    result: ArchiveResult,
+    sleep: Callable[[float], None],
+) -> None:
+    attempt = 0
+    while True:
+        try:
+            _transfer(url, part_file, timeout=timeout, progress=progress, desc=desc, result=result)
+            return
+        except _Interrupted as exc:
+            attempt += 1
+            if attempt > retries:
+                have = part_file.stat().st_size if part_file.exists() else 0
+                raise DownloadError(
+                    f"{url}: {exc}; {have} bytes kept in {part_file}: run the same command again to resume"
+                ) from None
+            if progress:
+                tqdm.write(f"{desc}: {exc}; resuming (try {attempt} of {retries})")
+            sleep(min(2.0**attempt, 30.0) if attempt > 1 else 0.0)
+
+
+# --- unpacking ---------------------------------------------------------------------------------------------------
+
+
+def _check_archive(path: Path, name: str) -> list[zipfile.ZipInfo]:
+    """Every member's CRC checked and every member path safe; raises :class:`ChecksumError` otherwise."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+            infos = z.infolist()
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError) as exc:
+        raise ChecksumError(f"{name}: not a valid zip archive ({exc}); refused, nothing unpacked") from None
+    except (
+        OSError,
+        RuntimeError,
+        NotImplementedError,
+        zlib.error,
+    ) as exc:  # a corrupt stream can fail inside zlib or with a CRC message
+        raise ChecksumError(f"{name}: damaged zip archive ({exc}); refused, nothing unpacked") from None
+    if bad is not None:
+        raise ChecksumError(f"{name}: member {bad} fails its CRC check (a damaged archive); refused, nothing unpacked")
+    for info in infos:
+        p = PurePosixPath(info.filename)
+        if p.is_absolute() or ".." in p.parts or "\\" in info.filename:
+            raise ChecksumError(f"{name}: unsafe member path {info.filename!r}; refused, nothing unpacked")
+    return infos
+
+
+def _target_store(top: str, store: str) -> str:
+    """The store folder an archive's top-level folder merges into."""
+    if top in _STORES or top == CAM_NORM_FILE:
+        return top
+    for s in sorted(_STORES, key=len, reverse=True):
+        if top.startswith(s):  # "bimacs_derived_data_3d_objects" -> "bimacs_derived_data"
+            return s
+    if top.startswith("subject_"):  # an archive of recordings without the store folder
+        return store + "/" + top
+    return top
+
+
+def _unpack(path: Path, root: Path, store: str, name: str) -> int:
+    infos = _check_archive(path, name)
+    staging = Path(tempfile.mkdtemp(prefix=f".{name}.unpack-", dir=root))
+    try:
+        try:
+            with zipfile.ZipFile(path) as z:
+                z.extractall(staging, members=infos)
+        except OSError as exc:
+            if _is_disk_full(exc):
+                raise _disk_full(staging, exc) from None
+            raise
+        moved = 0
+        for top in sorted(os.listdir(staging)):
+            target_top = root / _target_store(top, store)
+            src_top = staging / top
+            if src_top.is_file():
+                target_top.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(src_top, target_top)
+                moved += 1
+                continue
+            for dirpath, _, filenames in os.walk(src_top):
+                rel = Path(dirpath).relative_to(src_top)
+                dest = target_top / rel
+                dest.mkdir(parents=True, exist_ok=True)
+                for f in filenames:
+                    os.replace(Path(dirpath, f), dest / f)
+                    moved += 1
+        return moved
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+# --- the whole download ------------------------------------------------------------------------------------------
+
+
+@dataclass
+class DownloadReport:
+    """What :func:`download` did: one :class:`ArchiveResult` per archive, in order."""
+
+    root: Path
+    archives: list[ArchiveResult] = field(default_factory=list)
+
+    @property
+    def downloaded(self) -> list[ArchiveResult]:
+        return [a for a in self.archives if a.action != "skipped"]
+
+    def summary(self) -> str:
+        lines = []
+        for a in self.archives:
+            if a.action == "skipped":
+                lines.append(f"{a.name}: already downloaded and unpacked (sha256 {a.sha256[:16]}…), nothing to do")
+            else:
+                check = "matches the pinned value" if a.pinned else "recorded (no pinned value configured)"
+                lines.append(
+                    f"{a.name}: {a.action}, {_mb(a.bytes)}, sha256 {a.sha256} {check}; {a.files} files unpacked"
+                )
+        lines.append(f"dataset root: {self.root} (state in {self.root / STATE_FILE})")
+        return "\n".join(lines)
+
+
+def download(
+    root: str | os.PathLike,
+    parts: Iterable[str] | str | None = None,
+    *,
+    base_url: str = DEFAULT_BASE_URL,
+    sha256: Mapping[str, str] | None = None,
+    retries: int = 3,
+    timeout: float = 60.0,
+    progress: bool = True,
+    keep_archives: bool = False,
+    sleep: Callable[[float], None] = time.sleep,
+) -> DownloadReport:
+    """Download, verify and unpack the archives of ``parts`` (default :data:`DEFAULT_PARTS`) into ``root``.
+
+    ``sha256`` maps an archive name (``bimacs_derived_data_3d_objects.zip``) or a part (``3d_objects``) to its pinned
+    hex SHA-256. See the module docstring for the steps; raises :class:`DownloadError` (or its
+    :class:`ChecksumError`) with a message saying what to do.
+    """
+    parts = parse_parts(parts)
+    root = Path(root)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        (root / DOWNLOAD_DIR).mkdir(exist_ok=True)
+    except OSError as exc:
+        if _is_disk_full(exc):
+            raise _disk_full(root, exc) from None
+        raise DownloadError(f"cannot create the dataset root {root}: {exc.strerror or exc}") from None
+    pins = {}
+    for k, v in (sha256 or {}).items():
+        name = archive_name(k) if k in PARTS else k
+        pins[name] = str(v).strip().lower()
+    state = read_state(root)
+    report = DownloadReport(root=root)
+    for part in parts:
+        name = archive_name(part)
+        store = archive_store(part)
+        url = _url(base_url, name)
+        entry = state["archives"].get(name, {})
+        pin = pins.get(name)
+        result = ArchiveResult(part=part, name=name, action="downloaded", pinned=pin is not None)
+        if entry.get("unpacked") and (root / store).is_dir() and (pin is None or entry.get("sha256") == pin):
+            result.action, result.sha256, result.bytes = "skipped", entry.get("sha256", ""), entry.get("bytes", 0)
+            report.archives.append(result)
+            if progress:
+                tqdm.write(f"{name}: already downloaded and unpacked, skipping")
+            continue
+        final = root / DOWNLOAD_DIR / name
+        part_file = root / DOWNLOAD_DIR / (name + ".part")
+        if not final.exists():
+            if part_file.exists() and part_file.stat().st_size:
+                result.action = "resumed"
+            _fetch(
+                url,
+                part_file,
+                retries=retries,
+                timeout=timeout,
+                progress=progress,
+                desc=name,
+                result=result,
+                sleep=sleep,
+            )
+            os.replace(part_file, final)
+        seen = sha256_file(final)
+        expected = pin or entry.get("sha256")
+        if expected and seen != expected:
+            final.unlink()
+            source = "pinned" if pin else f"recorded in {STATE_FILE} by an earlier download"
+            raise ChecksumError(
+                f"{name}: SHA-256 mismatch: got {seen}, expected {expected} ({source}); the file was deleted and "
+                "nothing was unpacked. Run again to download it afresh; if the site's hash changed, pass the new "
+                "one with --sha256"
+            )
+        try:
+            files = _unpack(final, root, store, name)
+        except ChecksumError:
+            final.unlink(missing_ok=True)
+            raise
+        result.sha256, result.bytes, result.files = seen, final.stat().st_size, files
+        state["archives"][name] = {
+            "url": url,
+            "bytes": result.bytes,
+            "sha256": seen,
+            "pinned": pin is not None,
+            "unpacked": True,
+            "files": files,
+        }
+        state["version"] = STATE_VERSION
+        _write_state(root, state)
+        if not keep_archives:
+            final.unlink()
+        report.archives.append(result)
+    try:
+        (root / DOWNLOAD_DIR).rmdir()  # only when empty
+    except OSError:
+        pass
+    return report
+
+
+__all__ = [
+    "DEFAULT_BASE_URL",
+    "DEFAULT_PARTS",
+    "PARTS",
+    "STATE_FILE",
+    "ArchiveResult",
+    "ChecksumError",
+    "DownloadError",
+    "DownloadReport",
+    "archive_name",
+    "download",
+    "parse_parts",
+    "read_state",
+    "sha256_file",
+]
