@@ -8,7 +8,10 @@ The reader and writer follow the dataset's *Data Formats Manual* to the letter (
 - :mod:`.detections` — ``2d_objects``, ``body_pose`` and ``hand_pose`` frames.
 - :mod:`.metadata` — ``metadata.csv`` and ``bimacs_rgbd_data_cam_norm.json``.
 - :mod:`.recording_io` — a whole recording ⇄ :class:`bimanual_bench.recording.Recording`.
-- :mod:`.cli` — ``bimanual-bench kit inspect``.
+- :mod:`.dataset_io` — every recording of a KIT root (the real dataset, ``bimacs-v1``).
+- :mod:`.download` / :mod:`.prepare` — fetching the archives (resumable, hash-checked) and parsing a whole tree
+  into the cache with an anomaly report.
+- :mod:`.cli` / :mod:`.download_cli` — ``bimanual-bench kit inspect``, ``download`` and ``prepare``.
 
 Every bad input raises :class:`bimanual_bench.errors.KitFormatError` naming the file, the frame and the field.
 """
