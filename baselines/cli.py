@@ -1,0 +1,207 @@
+"""``bimanual-bench-baselines``: the paper's tables in one command, and the template baseline.
+
+Subcommands:
+
+- ``reproduce``: train every model (reference and ablations) on every fold, predict, score, write the tables,
+  figures and predictions (see :mod:`baselines.reproduce`). The README's main command::
+
+      bimanual-bench-baselines reproduce --dataset bimacs-sim-v1 --preset quick --out runs/quick
+
+- ``predict``: a saved checkpoint's predictions for its fold's test subject (checked against the dataset hash).
+- ``template``: train and evaluate :mod:`baselines.template` through the evaluation runner.
+- ``presets``: list the models and presets with their full configurations.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Idle OpenMP threads sleep instead of spinning (read when torch loads, so before any import of it): with numpy
+# batch building between torch calls, spinning workers starve the main thread (measured on a busy 2-core machine:
+# 2 threads ran 10x slower than 1 without this, as fast with it).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+from bimanual_bench.errors import BimanualBenchError  # noqa: E402
+
+from .graph_network.config import MODELS, PRESETS, experiment  # noqa: E402
+
+
+def _value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _overrides(items) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise BimanualBenchError(f"--set expects FIELD=VALUE, got {item!r}")
+        out[key.strip()] = _value(value)
+    return out
+
+
+def _threads(n: int | None) -> None:
+    if n is not None:
+        import torch
+
+        torch.set_num_threads(n)
+
+
+def _load(name: str, root: str | None):
+    import bimanual_bench
+
+    return bimanual_bench.load_dataset(name, root=root)
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import check_arguments, reproduce
+
+    _threads(args.threads)
+    check_arguments(args.preset, args.models, args.folds, args.device, _overrides(args.set))  # before loading data
+    t0 = time.perf_counter()
+    dataset = _load(args.dataset, args.root)
+    load_s = time.perf_counter() - t0
+    result = reproduce(
+        dataset,
+        preset=args.preset,
+        models=args.models,
+        folds=args.folds,
+        out=args.out,
+        device=args.device,
+        seed=args.seed,
+        overrides=_overrides(args.set),
+        progress=not args.no_progress,
+    )
+    main = "reference" if "reference" in result.reports else next(iter(result.reports))
+    print(f"\nTable I ({main}; {dataset.id}, preset {args.preset}, folds {args.folds})\n")
+    print(result.reports[main].table_i())
+    from bimanual_bench.scoring import table_ii
+
+    print("\nTable II (macro F1; F1@k per-sequence convention)\n")
+    print(table_ii(result.reports))
+    total = time.perf_counter() - t0
+    print(
+        f"\n{len(result.ran)} pairs trained, {len(result.skipped)} reused; {total:.0f} s "
+        f"(dataset load {load_s:.0f} s). Results in {result.out}/"
+    )
+    return 0
+
+
+def cmd_predict(args) -> int:
+    from bimanual_bench.evaluation import save_predictions
+
+    from .graph_network.checkpoint import load_checkpoint
+    from .graph_network.config import ExperimentConfig
+    from .graph_network.training import predict
+
+    _threads(args.threads)
+    dataset = _load(args.dataset, args.root)
+    model, meta = load_checkpoint(args.checkpoint, dataset=dataset, preset=args.preset, map_location=args.device)
+    config = ExperimentConfig.from_dict(meta["config"])
+    fold = dataset.fold(meta["fold"])
+    preds = predict(model, dataset, fold.test, config, device=args.device, progress=not args.no_progress)
+    save_predictions(args.out, preds)
+    print(f"{config.model_name} fold {meta['fold']}: predictions for {len(preds)} recordings written to {args.out}")
+    return 0
+
+
+def cmd_template(args) -> int:
+    from bimanual_bench.evaluation import evaluate
+    from bimanual_bench.scoring import score
+
+    from .reproduce import parse_folds
+    from .template import TemplateAgent
+
+    _threads(args.threads)
+    dataset = _load(args.dataset, args.root)
+    folds = parse_folds(args.folds)
+    predictions = {}
+    for fold in folds:
+        agent = TemplateAgent.fit(dataset, dataset.fold(fold).train, seed=args.seed * 100 + fold)
+        predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
+    report = score(predictions, dataset, folds)
+    print(report.table_i())
+    s = report.summary()
+    print(f"\nmacro F1 {s['top1_macro_f1']:.3f} (top-1) / {s['top3_macro_f1']:.3f} (top-3)")
+    if args.out:
+        from bimanual_bench.evaluation import save_predictions
+
+        save_predictions(args.out, predictions)
+        print(f"predictions written to {args.out}")
+    return 0
+
+
+def cmd_presets(args) -> int:
+    for name, preset in PRESETS.items():
+        print(f"{name}: {preset.description}")
+        for model in MODELS:
+            print(f"  {model}: {json.dumps(experiment(model, name).to_dict())}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="bimanual-bench-baselines", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp, dataset=True):
+        if dataset:
+            sp.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: bimacs-sim-v1)")
+            sp.add_argument("--root", default=None, help="KIT folder (only for the real dataset bimacs-v1)")
+        sp.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+        sp.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    r = sub.add_parser("reproduce", help="train, predict and score every model on every fold (Tables I and II)")
+    common(r)
+    r.add_argument("--preset", default="quick", help=f"one of {list(PRESETS)} (default: quick)")
+    r.add_argument("--models", default=",".join(MODELS), help=f"comma-separated, from {list(MODELS)} (default: all)")
+    r.add_argument("--folds", default="1-6", help="folds as a range or list: 1-6, 1,3, 2 (default: 1-6)")
+    r.add_argument("--out", default=None, help="output folder (default: baselines-results/<dataset>-<preset>)")
+    r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when available)")
+    r.add_argument("--seed", type=int, default=0, help="base seed; pair (model, fold) uses 100*seed + fold")
+    r.add_argument("--set", action="append", metavar="FIELD=VALUE", help="override a configuration field")
+    r.set_defaults(func=cmd_reproduce)
+
+    q = sub.add_parser("predict", help="predict a checkpoint's fold's test subject")
+    common(q)
+    q.add_argument("--checkpoint", required=True, help="a checkpoint folder (weights.pt + checkpoint.json)")
+    q.add_argument("--preset", default=None, help="refuse a checkpoint of another preset")
+    q.add_argument("--out", required=True, help="predictions .npz to write")
+    q.add_argument("--device", default="cpu")
+    q.set_defaults(func=cmd_predict)
+
+    t = sub.add_parser("template", help="train and evaluate the template baseline (baselines/template.py)")
+    common(t)
+    t.add_argument("--folds", default="1-6")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", default=None, help="predictions .npz to write (optional)")
+    t.set_defaults(func=cmd_template)
+
+    s = sub.add_parser("presets", help="list the models and presets")
+    s.set_defaults(func=cmd_presets)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "command", None) == "reproduce" and args.out is None:
+        args.out = f"baselines-results/{args.dataset}-{args.preset}"
+    try:
+        return args.func(args)
+    except BimanualBenchError as exc:
+        print(f"bimanual-bench-baselines: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; re-run the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,150 @@
+"""Checkpoints: a plain ``state_dict`` (``weights.pt``) beside a JSON description (``checkpoint.json``).
+
+The weights load with ``torch.load(weights_only=True)``, so loading never runs pickled code. The JSON holds the
+full experiment configuration, the dataset id and content hash, the preset, the fold, the seed, the training summary
+and the SHA-256 of ``weights.pt`` (which ties the two files together). :func:`load_checkpoint` checks all of it
+against what the caller expects and refuses a mismatch with a :class:`CheckpointError`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+from bimanual_bench.errors import BimanualBenchError
+
+from .config import ExperimentConfig
+from .training import build_model
+
+FORMAT = "bimanual-bench-baselines/graph-network"
+FORMAT_VERSION = 1
+WEIGHTS, META = "weights.pt", "checkpoint.json"
+
+
+class CheckpointError(BimanualBenchError, ValueError):
+    """A checkpoint that is missing, damaged, or made for another dataset, preset, model or fold."""
+
+
+def sha256_file(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_json(path: str | Path, obj) -> Path:
+    return atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
+
+
+def save_checkpoint(directory: str | Path, model: torch.nn.Module, meta: dict) -> Path:
+    """Write ``weights.pt`` then ``checkpoint.json`` (``meta`` plus format and weights hash) into ``directory``."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    import io
+
+    buf = io.BytesIO()
+    torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()}, buf)
+    atomic_write_bytes(directory / WEIGHTS, buf.getvalue())
+    record = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta}
+    record["weights_sha256"] = sha256_file(directory / WEIGHTS)
+    atomic_write_json(directory / META, record)
+    return directory
+
+
+def read_meta(directory: str | Path) -> dict:
+    path = Path(directory) / META
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no checkpoint description (not a checkpoint folder?)") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{path}: unreadable checkpoint description ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: not a {FORMAT} checkpoint of format version {FORMAT_VERSION}")
+    return meta
+
+
+def check_meta(meta: dict, where: str, **expected) -> None:
+    """Compare checkpoint fields (``dataset_id``, ``content_hash``, ``preset``, ``model_name``, ``fold``, ``seed``)."""
+    actual = {
+        "dataset_id": meta.get("dataset", {}).get("id"),
+        "content_hash": meta.get("dataset", {}).get("content_hash"),
+        "preset": meta.get("config", {}).get("preset"),
+        "model_name": meta.get("config", {}).get("model_name"),
+        "fold": meta.get("fold"),
+        "seed": meta.get("seed"),
+        "config": meta.get("config"),
+    }
+    for name, want in expected.items():
+        if want is None:
+            continue
+        if name not in actual:
+            raise TypeError(f"unknown checkpoint field {name!r}")
+        if actual[name] != want:
+            if name == "config":
+                raise CheckpointError(f"{where}: the checkpoint was trained with another configuration")
+            what = {"content_hash": "dataset content hash"}.get(name, name.replace("_", " "))
+            raise CheckpointError(f"{where}: checkpoint {what} is {actual[name]!r}, expected {want!r}")
+
+
+def load_checkpoint(
+    directory: str | Path,
+    *,
+    dataset=None,
+    preset: str | None = None,
+    model_name: str | None = None,
+    fold: int | None = None,
+    map_location: str | torch.device = "cpu",
+):
+    """Load ``(model, meta)`` from a checkpoint folder, checking it against the expectations given.
+
+    ``dataset`` (a :class:`bimanual_bench.Dataset`) checks the dataset id and content hash.
+    """
+    directory = Path(directory)
+    meta = read_meta(directory)
+    check_meta(
+        meta,
+        str(directory),
+        dataset_id=None if dataset is None else dataset.id,
+        content_hash=None if dataset is None else dataset.content_hash,
+        preset=preset,
+        model_name=model_name,
+        fold=fold,
+    )
+    weights = directory / WEIGHTS
+    if not weights.exists():
+        raise CheckpointError(f"{weights}: missing weights file")
+    if sha256_file(weights) != meta.get("weights_sha256"):
+        raise CheckpointError(f"{weights}: does not match its checkpoint.json (hash differs: damaged or replaced)")
+    config = ExperimentConfig.from_dict(meta["config"])
+    model = build_model(config)
+    try:
+        state = torch.load(weights, map_location=map_location, weights_only=True)
+        model.load_state_dict(state, strict=True)
+    except Exception as exc:
+        raise CheckpointError(f"{weights}: cannot load the weights ({type(exc).__name__}: {exc})") from None
+    model.to(map_location).eval()
+    return model, meta

@@ -1,0 +1,413 @@
+"""The paper's classifier: an encode-process-decode graph network (Battaglia et al. 2018; Dreher et al. 2020).
+
+Everything follows the Graph Nets library's ``EncodeProcessDecode`` demo with the paper's settings:
+
+- every update function is an MLP ``Linear → ReLU → … → Linear → ReLU → LayerNorm`` (``num_layers`` linear layers
+  of ``latent_size`` units; LayerNorm with eps 1e-5 and a learnable scale and shift);
+- the encoder maps edges (16 → N), nodes (16, or 19 with centroids → N) and the global (14 → N) independently;
+- the core is a full graph network block with **sum** aggregation whose weights are shared across the processing
+  steps. It reads the concatenation ``[latent₀, latent]`` (2N wide) of every attribute and updates, in this order,
+  edges ``e′ = φᵉ([e, v_receiver, v_sender, u])``, nodes ``v′ = φᵛ([Σ e′ received, v, u])`` and the global
+  ``u′ = φᵘ([Σ e′, Σ v′, u])``;
+- after every step the decoder (independent MLPs N → N) and a linear output layer turn the global into 14 logits.
+
+Two things the module computes differently from a literal transcription, without changing any result:
+
+- The core's first linear layers act on concatenations. A linear map of a concatenation is the sum of linear maps
+  of its parts, so the edge MLP's first layer is evaluated as ``(e₀ W₀ + b) + e W₁ + (v W_r)[receiver] + (v W_s)
+  [sender] + (u W_u)[graph]``: the node and global products are computed once per node or graph and gathered, and
+  the ``latent₀`` products once per forward pass instead of once per step. The parameters are exactly those of
+  one ``Linear(8N, N)`` (``naive=True`` runs the literal concatenation; the tests check both agree).
+- The input global is a constant (zeros, 14 wide: the paper's ``u`` is the action one-hot of the *target* graph and
+  is not an input); the decoder's edge and node MLPs exist (they are part of the model and its parameter count)
+  but are not evaluated, since their outputs are never used (the paper's grey attributes). Encoded edges are
+  computed once per distinct relation bit pattern in the batch and gathered.
+
+Initialisation as Sonnet's: weights truncated normal with std ``1/√fan_in`` cut at ±2σ, zero biases.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+NUM_ACTIONS = 14
+EDGE_FEATURES = 16
+GLOBAL_FEATURES = NUM_ACTIONS
+NODE_CLASSES = 16
+
+
+def mlp(in_size: int, latent_size: int, num_layers: int = 2) -> nn.Sequential:
+    """The MLP factory: ``num_layers`` × (Linear → ReLU), then LayerNorm, all ``latent_size`` wide."""
+    layers: list[nn.Module] = []
+    for i in range(num_layers):
+        layers += [nn.Linear(in_size if i == 0 else latent_size, latent_size), nn.ReLU()]
+    layers.append(nn.LayerNorm(latent_size, eps=1e-5))
+    return nn.Sequential(*layers)
+
+
+def init_truncated_normal_(module: nn.Module) -> None:
+    """Sonnet's default initialisation on every Linear: N(0, 1/fan_in) truncated at 2σ, zero biases."""
+    for m in module.modules():
+        if isinstance(m, nn.Linear):
+            std = 1.0 / math.sqrt(m.in_features)
+            nn.init.trunc_normal_(m.weight, mean=0.0, std=std, a=-2 * std, b=2 * std)
+            nn.init.zeros_(m.bias)
+        elif isinstance(m, nn.LayerNorm):
+            nn.init.ones_(m.weight)
+            nn.init.zeros_(m.bias)
+
+
+_BIT = 1 << np.arange(EDGE_FEATURES, dtype=np.int64)
+_LOOKUP_LIMIT = 1 << 22
+
+
+def _dense_ids(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(distinct keys, index of each key among them)`` for non-negative int64 keys."""
+    if len(keys) and keys.max() < _LOOKUP_LIMIT:
+        present = np.zeros(int(keys.max()) + 1, dtype=bool)
+        present[keys] = True
+        distinct = np.flatnonzero(present)
+        lookup = np.zeros(len(present), dtype=np.int64)
+        lookup[distinct] = np.arange(len(distinct))
+        return distinct, lookup[keys]
+    distinct, inverse = np.unique(keys, return_inverse=True)
+    return distinct, inverse.reshape(-1)
+
+
+@dataclass
+class GraphInputs:
+    """One batch of graphs as torch tensors (built from a :class:`bimanual_bench.graphs.GraphBatch`).
+
+    Inputs are stored once per distinct value and gathered: edges as distinct bit patterns ``edge_codes`` with an
+    index ``edge_code`` per edge, nodes as distinct feature rows ``node_types`` with ``node_type`` per node. When the
+    node features are symbolic (class one-hots: every mode but centroids) the distinct *(edge pattern, receiver
+    type, sender type)* triples are listed too: the first processing step's edge update depends on nothing else
+    (the input global is a constant), so the model evaluates it once per triple.
+    """
+
+    node_types: torch.Tensor  # float [T, node_size]
+    node_type: torch.Tensor  # int64 [V]
+    edge_codes: torch.Tensor  # float [C, 16]
+    edge_code: torch.Tensor  # int64 [E]
+    senders: torch.Tensor  # int64 [E]
+    receivers: torch.Tensor  # int64 [E]
+    node_graph: torch.Tensor  # int64 [V]
+    edge_graph: torch.Tensor  # int64 [E]
+    num_graphs: int
+    triples: torch.Tensor | None = None  # int64 [K, 3]: (edge code, receiver type, sender type)
+    edge_triple: torch.Tensor | None = None  # int64 [E]
+    identity_types: bool = False  # node_type is arange(V): every node is its own type
+    _ops: dict = field(default_factory=dict, repr=False)
+
+    def op(self, name: str) -> Incidence:
+        """The sparse gathers and sums of this batch, built once: ``name`` says which (see the code)."""
+        if name not in self._ops:
+            v, b = len(self.node_type), self.num_graphs
+            make = {
+                "receive": lambda: Incidence.segment_sum(self.receivers, v),  # [V, E] sum of edges into a node
+                "to_receiver": lambda: Incidence.gather(self.receivers, v),  # [E, V] receiver's row per edge
+                "to_sender": lambda: Incidence.gather(self.senders, v),
+                "graph_nodes": lambda: Incidence.segment_sum(self.node_graph, b),  # [B, V]
+                "node_of_graph": lambda: Incidence.gather(self.node_graph, b),  # [V, B]
+                "edge_of_code": lambda: Incidence.gather(self.edge_code, len(self.edge_codes)),  # [E, C]
+                "node_of_type": lambda: Incidence.gather(self.node_type, len(self.node_types)),  # [V, T]
+                "edge_of_triple": lambda: Incidence.gather(self.edge_triple, len(self.triples)),  # [E, K]
+                "receive_triple": lambda: Incidence(self.receivers, self.edge_triple, (v, len(self.triples))),
+            }
+            self._ops[name] = make[name]()
+        return self._ops[name]
+
+    @classmethod
+    def from_batch(cls, batch, device: str | torch.device = "cpu", *, keep: np.ndarray | None = None) -> GraphInputs:
+        """Convert a ``GraphBatch`` (the benchmark's public batch type), optionally only the graphs where ``keep``."""
+        symbolic = getattr(batch, "feature_mode", "all") != "centroids"
+        # symbolic nodes are their class one-hot, so the class id is the node's type
+        nodes = np.asarray(batch.node_class, dtype=np.int64) if symbolic else batch.node_features()
+        bits = np.asarray(batch.edge_bits, dtype=np.int64)
+        senders, receivers = np.asarray(batch.senders), np.asarray(batch.receivers)
+        n_node, n_edge = np.asarray(batch.n_node), np.asarray(batch.n_edge)
+        if keep is not None and not np.all(keep):
+            keep = np.asarray(keep, dtype=bool)
+            node_keep = np.repeat(keep, n_node)
+            edge_keep = np.repeat(keep, n_edge)
+            new_index = np.cumsum(node_keep) - 1
+            nodes = nodes[node_keep]
+            bits = bits[edge_keep]
+            senders, receivers = new_index[senders[edge_keep]], new_index[receivers[edge_keep]]
+            n_node, n_edge = n_node[keep], n_edge[keep]
+        num_graphs = len(n_node)
+        codes, edge_code = _dense_ids(bits)
+        code_features = ((codes[:, None] & _BIT) != 0).astype(np.float32)
+        triples = edge_triple = None
+        if symbolic:
+            types, node_type = _dense_ids(nodes)
+            node_types = np.zeros((len(types), NODE_CLASSES), dtype=np.float32)
+            node_types[np.arange(len(types)), types] = 1.0
+            t = len(types)
+            keys = (edge_code * t + node_type[receivers]) * t + node_type[senders]
+            distinct, edge_triple = _dense_ids(keys)
+            triples = np.stack([distinct // (t * t), (distinct // t) % t, distinct % t], axis=1)
+        else:
+            node_types, node_type = nodes, np.arange(len(nodes))
+
+        def tensor(a, dtype=torch.int64):
+            return torch.from_numpy(np.ascontiguousarray(a)).to(device=device, dtype=dtype)
+
+        graph_ids = np.arange(num_graphs)
+        return cls(
+            node_types=tensor(node_types, torch.float32),
+            node_type=tensor(node_type),
+            edge_codes=tensor(code_features, torch.float32),
+            edge_code=tensor(edge_code),
+            senders=tensor(senders),
+            receivers=tensor(receivers),
+            node_graph=tensor(np.repeat(graph_ids, n_node)),
+            edge_graph=tensor(np.repeat(graph_ids, n_edge)),
+            num_graphs=num_graphs,
+            triples=None if triples is None else tensor(triples),
+            edge_triple=None if edge_triple is None else tensor(edge_triple),
+            identity_types=not symbolic,
+        )
+
+    @property
+    def nodes(self) -> torch.Tensor:
+        """Dense node features ``[V, node_size]``."""
+        return self.node_types[self.node_type]
+
+    @property
+    def edges(self) -> torch.Tensor:
+        """Dense edge features ``[E, 16]``."""
+        return self.edge_codes[self.edge_code]
+
+    @property
+    def num_nodes(self) -> int:
+        return len(self.node_type)
+
+
+class Incidence:
+    """The sparse matrix ``A [shape]`` with a one at ``(rows[i], cols[i])`` for every ``i`` (duplicates add up).
+
+    ``A @ x`` and its gradient ``Aᵀ @ g`` run as CSR sparse-dense products (much faster on CPU than ``index_add_``
+    over many short rows). Two special cases: ``cols = arange`` is a *segment sum* (``Aᵀ @ g`` is the gather
+    ``g[rows]``), ``rows = arange`` is a *gather* (``A @ x`` is ``x[cols]``). CSR matrices are built on first use.
+    """
+
+    def __init__(self, rows: torch.Tensor | None, cols: torch.Tensor | None, shape: tuple[int, int]) -> None:
+        self.rows, self.cols, self.shape = rows, cols, shape
+        self._csr: dict = {}
+
+    @classmethod
+    def segment_sum(cls, index: torch.Tensor, size: int) -> Incidence:
+        return cls(index, None, (size, len(index)))
+
+    @classmethod
+    def gather(cls, index: torch.Tensor, size: int) -> Incidence:
+        return cls(None, index, (len(index), size))
+
+    def _index(self, which: str) -> torch.Tensor:
+        idx = self.rows if which == "rows" else self.cols
+        if idx is None:
+            other = self.cols if which == "rows" else self.rows
+            idx = torch.arange(len(other), device=other.device)
+        return idx
+
+    def csr(self, transpose: bool, dtype: torch.dtype) -> torch.Tensor:
+        key = (transpose, dtype)
+        if key not in self._csr:
+            rows, cols = self._index("rows"), self._index("cols")
+            nrows, ncols = self.shape
+            if transpose:
+                rows, cols, nrows, ncols = cols, rows, ncols, nrows
+            if rows.device.type == "cpu":
+                r = rows.numpy()
+                order = None if len(r) < 2 or bool(np.all(r[1:] >= r[:-1])) else torch.from_numpy(np.argsort(r))
+            else:
+                order = torch.argsort(rows)
+            if order is not None:
+                rows, cols = rows[order], cols[order]
+            crow = torch.zeros(nrows + 1, dtype=torch.int64, device=rows.device)
+            torch.cumsum(torch.bincount(rows, minlength=nrows), 0, out=crow[1:])
+            values = torch.ones(len(cols), dtype=dtype, device=rows.device)
+            with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
+                warnings.simplefilter("ignore", UserWarning)
+                self._csr[key] = torch.sparse_csr_tensor(crow, cols, values, (nrows, ncols), check_invariants=False)
+        return self._csr[key]
+
+    def __matmul__(self, x: torch.Tensor) -> torch.Tensor:
+        return _IncidenceProduct.apply(x, self)
+
+
+class _IncidenceProduct(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, inc: Incidence):
+        ctx.inc = inc
+        if inc.rows is None:  # a gather
+            return x.index_select(0, inc.cols)
+        return inc.csr(False, x.dtype) @ x
+
+    @staticmethod
+    def backward(ctx, grad):
+        inc = ctx.inc
+        if inc.cols is None:  # the transpose of a segment sum is a gather
+            return grad.index_select(0, inc.rows), None
+        return inc.csr(True, grad.dtype) @ grad.contiguous(), None
+
+
+def _segment_sum(values: torch.Tensor, index: torch.Tensor, size: int) -> torch.Tensor:
+    out = values.new_zeros((size, values.shape[1]))
+    return out.index_add_(0, index, values)
+
+
+class EncodeProcessDecode(nn.Module):
+    """The encode-process-decode graph network; ``forward`` returns the logits of every step ``[steps, B, 14]``."""
+
+    def __init__(
+        self,
+        node_size: int = 16,
+        *,
+        latent_size: int = 256,
+        num_layers: int = 2,
+        num_steps: int = 10,
+        edge_size: int = EDGE_FEATURES,
+        global_size: int = GLOBAL_FEATURES,
+        num_actions: int = NUM_ACTIONS,
+    ) -> None:
+        super().__init__()
+        n, layers = latent_size, num_layers
+        self.latent_size, self.num_steps, self.global_size = n, num_steps, global_size
+        self.encoder = nn.ModuleDict(
+            {
+                "edge": mlp(edge_size, n, layers),
+                "node": mlp(node_size, n, layers),
+                "global": mlp(global_size, n, layers),
+            }
+        )
+        self.core = nn.ModuleDict(
+            {"edge": mlp(8 * n, n, layers), "node": mlp(5 * n, n, layers), "global": mlp(4 * n, n, layers)}
+        )
+        self.decoder = nn.ModuleDict(
+            {"edge": mlp(n, n, layers), "node": mlp(n, n, layers), "global": mlp(n, n, layers)}
+        )
+        self.output = nn.Linear(n, num_actions)
+        init_truncated_normal_(self)
+
+    @staticmethod
+    def _rest(seq: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+        """Everything of an MLP after its first Linear, applied to that Linear's output ``x``."""
+        for m in list(seq)[1:]:
+            x = m(x)
+        return x
+
+    def _readout(self, u: torch.Tensor) -> torch.Tensor:
+        return self.output(self.decoder["global"](u))
+
+    def forward(self, g: GraphInputs, *, steps_out: str = "all", naive: bool = False) -> torch.Tensor:
+        """Logits ``[steps, B, 14]`` of every processing step (``steps_out="last"``: ``[1, B, 14]``, the last)."""
+        if naive:
+            return self._forward_naive(g)
+        n = self.latent_size
+        we, wv, wu = self.core["edge"][0].weight, self.core["node"][0].weight, self.core["global"][0].weight
+        be, bv, bu = self.core["edge"][0].bias, self.core["node"][0].bias, self.core["global"][0].bias
+        # Column blocks of the core's first layers, by the input they multiply (0: latent₀ half, 1: latent half).
+        E0, E1, R0, R1, S0, S1, U0, U1 = (we[:, i * n : (i + 1) * n] for i in range(8))  # [e, v_r, v_s, u]
+        A, V0, V1, NU0, NU1 = (wv[:, i * n : (i + 1) * n] for i in range(5))  # [sum e', v, u]
+        GE, GV, GU0, GU1 = (wu[:, i * n : (i + 1) * n] for i in range(4))  # [sum e', sum v', u]
+        of_type, of_graph, graph_sum = g.op("node_of_type"), g.op("node_of_graph"), g.op("graph_nodes")
+        per_node = (lambda x: x) if g.identity_types else (lambda x: of_type @ x)
+        # Encoder. The input global is the constant zeros(14), so u₀ is one row shared by every graph.
+        e0_codes = self.encoder["edge"](g.edge_codes)  # [C, N]
+        v0_types = self.encoder["node"](g.node_types)  # [T, N]
+        u0_row = self.encoder["global"](g.node_types.new_zeros((1, self.global_size)))  # [1, N]
+
+        # Step 1: latent = latent₀, so both halves of every concatenation hold the same input and their weight
+        # blocks add up; inputs are per bit pattern, per node type and one global row.
+        code_1 = F.linear(e0_codes, E0 + E1, be)  # [C, N]
+        # the three products of the node types in one: receiver and sender terms of φᵉ, own term of φᵛ
+        recv_1, send_1, own_1 = F.linear(v0_types, torch.cat([R0 + R1, S0 + S1, V0 + V1])).split(n, dim=1)
+        recv_1 = recv_1 + F.linear(u0_row, U0 + U1)  # [T, N]: the global's term rides on the receiver
+        own_1 = own_1 + F.linear(u0_row, NU0 + NU1, bv)
+        if g.triples is not None:
+            # every input of the first edge update is a function of the edge's triple: evaluate it per triple
+            tr = g.triples
+            pre = code_1.index_select(0, tr[:, 0]) + recv_1.index_select(0, tr[:, 1]) + send_1.index_select(0, tr[:, 2])
+            e_triple = self._rest(self.core["edge"], pre)
+            received = g.op("receive_triple") @ e_triple  # [V, N]
+            e = (g.op("edge_of_triple") @ e_triple) if self.num_steps > 1 else None
+        else:
+            pre = (
+                g.op("edge_of_code") @ code_1
+                + g.op("to_receiver") @ per_node(recv_1)
+                + g.op("to_sender") @ per_node(send_1)
+            )
+            e = self._rest(self.core["edge"], pre)
+            received = g.op("receive") @ e
+        v = self._rest(self.core["node"], F.linear(received, A) + per_node(own_1))
+        pre_u = F.linear(graph_sum @ received, GE) + F.linear(graph_sum @ v, GV) + F.linear(u0_row, GU0 + GU1, bu)
+        u = self._rest(self.core["global"], pre_u)
+        outputs = [self._readout(u)] if steps_out == "all" or self.num_steps == 1 else []
+        if self.num_steps == 1:
+            return torch.stack(outputs)
+
+        # Steps 2..: the latent₀ halves are the same at every step (biases folded in).
+        e_const = g.op("edge_of_code") @ F.linear(e0_codes, E0, be)
+        r_const = per_node(F.linear(v0_types, R0))
+        s_const = per_node(F.linear(v0_types, S0))
+        v_const = per_node(F.linear(v0_types, V0, bv))
+        eu_const, vu_const, u_const = F.linear(u0_row, U0), F.linear(u0_row, NU0), F.linear(u0_row, GU0, bu)
+        for step in range(1, self.num_steps):
+            # edge block: e' = phi_e([e, v_receiver, v_sender, u]); the global's term rides on the receiver node
+            recv = r_const + F.linear(v, R1) + of_graph @ (eu_const + F.linear(u, U1))
+            send = s_const + F.linear(v, S1)
+            pre = torch.addmm(e_const, e, E1.t()) + g.op("to_receiver") @ recv + g.op("to_sender") @ send
+            e = self._rest(self.core["edge"], pre)
+            received = g.op("receive") @ e
+            # node block: v' = phi_v([sum of e' received, v, u])
+            pre_v = F.linear(received, A) + v_const + F.linear(v, V1) + of_graph @ (vu_const + F.linear(u, NU1))
+            v = self._rest(self.core["node"], pre_v)
+            # global block: u' = phi_u([sum of e', sum of v', u]); sum of e' = sum over nodes of what they received
+            pre_u = F.linear(graph_sum @ received, GE) + F.linear(graph_sum @ v, GV) + u_const + F.linear(u, GU1)
+            u = self._rest(self.core["global"], pre_u)
+            if steps_out == "all" or step == self.num_steps - 1:
+                outputs.append(self._readout(u))
+        return torch.stack(outputs)
+
+    def _forward_naive(self, g: GraphInputs) -> torch.Tensor:
+        """The literal transcription (concatenations, decoder on every attribute); for tests and reading."""
+        e0 = self.encoder["edge"](g.edges)
+        v0 = self.encoder["node"](g.nodes)
+        u0 = self.encoder["global"](g.nodes.new_zeros((g.num_graphs, self.global_size)))
+        e, v, u = e0, v0, u0
+        outputs = []
+        for _ in range(self.num_steps):
+            e_in, v_in, u_in = torch.cat([e0, e], 1), torch.cat([v0, v], 1), torch.cat([u0, u], 1)
+            e = self.core["edge"](torch.cat([e_in, v_in[g.receivers], v_in[g.senders], u_in[g.edge_graph]], 1))
+            v = self.core["node"](torch.cat([_segment_sum(e, g.receivers, len(v_in)), v_in, u_in[g.node_graph]], 1))
+            agg_e = _segment_sum(e, g.edge_graph, g.num_graphs)
+            agg_v = _segment_sum(v, g.node_graph, g.num_graphs)
+            u = self.core["global"](torch.cat([agg_e, agg_v, u_in], 1))
+            self.decoder["edge"](e), self.decoder["node"](v)  # computed and unused, as in the original
+            outputs.append(self.output(self.decoder["global"](u)))
+        return torch.stack(outputs)
+
+
+def step_losses(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """Softmax cross-entropy of every step's logits ``[steps, B, 14]`` against the actions ``[B]``: ``[steps]``."""
+    steps, b, k = logits.shape
+    ce = F.cross_entropy(logits.reshape(steps * b, k), targets.repeat(steps), reduction="none")
+    return ce.reshape(steps, b).mean(dim=1)
+
+
+def training_loss(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """The training loss: the mean over the step outputs of the softmax cross-entropy."""
+    return step_losses(logits, targets).mean()
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())

@@ -1,0 +1,317 @@
+"""Training and prediction: one sample is one hand of one frame, the paper's recipe, early stopping on validation.
+
+Samples: every frame of a split gives a right-hand sample (its windowed scene graph) and a left-hand sample (the
+mirrored graph, target = the left hand's action). Training walks seeded random permutations of all samples of the
+training recordings in chunks of ``batch_size``; within each chunk, as the paper does, samples without a label and
+graphs without edges are dropped, then 2 of every 3 *idle* and 2 of every 3 *hold* samples (the 1st, 4th, 7th …
+of each are kept), so a batch holds at most ``batch_size`` samples. Adam; the loss is the mean over the step outputs
+of the softmax cross-entropy.
+
+Validation: a fixed set of samples of the validation recordings (take 7 of the training subjects) filtered the same
+way, drawn once with the run's seed (all of them, or ``val_samples``). Every ``eval_every`` iterations the last
+step's cross-entropy on it is computed; the state with the lowest value is kept and training stops after
+``patience`` checks without improvement or at ``max_iterations``. The test subject's recordings are never touched
+by :func:`train` — it is given the fold and reads only ``fold.train`` and ``fold.validation``.
+
+Prediction: softmax of the last step's logits for both hands of every frame; a graph without edges gets no
+prediction in the original code, i.e. an all-zero score vector (the scorer then ranks *idle* first).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+from tqdm.auto import tqdm
+
+from bimanual_bench import vocab
+
+from .config import ExperimentConfig
+from .model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs, training_loss
+
+RIGHT, LEFT = 0, 1
+
+
+def build_model(config: ExperimentConfig) -> EncodeProcessDecode:
+    m = config.model
+    return EncodeProcessDecode(m.node_size, latent_size=m.latent_size, num_layers=m.num_layers, num_steps=m.num_steps)
+
+
+# -- samples ----------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Samples:
+    """Samples as parallel arrays: global frame index, hand (0 right, 1 left = mirrored graph), action (−1 none)."""
+
+    frames: np.ndarray
+    hands: np.ndarray
+    labels: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def take(self, index) -> Samples:
+        return Samples(self.frames[index], self.hands[index], self.labels[index])
+
+
+def recording_frames(dataset, keys) -> np.ndarray:
+    """Global frame indices (into ``dataset.scene_graphs``) of every frame of the recordings ``keys``."""
+    starts = dataset.scene_graphs.recording_starts
+    parts = [np.arange(starts[i], starts[i + 1]) for i in (dataset.index(k) for k in keys)]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
+def hand_samples(dataset, keys) -> Samples:
+    """Both hands' samples of every frame of ``keys`` (right hand first, then left)."""
+    frames = recording_frames(dataset, keys)
+    labels = dataset.scene_graphs.labels
+    return Samples(
+        np.concatenate([frames, frames]),
+        np.repeat(np.array([RIGHT, LEFT]), len(frames)),
+        np.concatenate([labels[RIGHT, frames], labels[LEFT, frames]]).astype(np.int64),
+    )
+
+
+def keep_one_in(labels: np.ndarray, actions: tuple[int, ...], every: int = 3) -> np.ndarray:
+    """Mask that keeps, for each action in ``actions``, its 1st, (1+every)th, … occurrence; all other samples."""
+    labels = np.asarray(labels)
+    keep = np.ones(len(labels), dtype=bool)
+    for a in actions:
+        where = np.flatnonzero(labels == a)
+        keep[where] = (np.arange(len(where)) % every) == 0
+    return keep
+
+
+def make_batch(graphs, samples: Samples, config: ExperimentConfig, device="cpu"):
+    """The paper's in-batch filtering of a chunk of samples; returns ``(GraphInputs, labels, kept Samples)``.
+
+    Drops unlabelled samples and edgeless graphs, then keeps 1 in ``keep_one_in`` of each subsampled action.
+    ``(None, None, empty)`` when nothing is left.
+    """
+    t = config.train
+    samples = samples.take(samples.labels >= 0)
+    if len(samples) == 0:
+        return None, None, samples
+    batch = graphs.batch(
+        samples.frames, window=config.model.window, mirror=samples.hands == LEFT, features=config.model.features
+    )
+    keep = batch.n_edge > 0
+    sub = tuple(vocab.ACTION_ID[a] for a in t.subsampled_actions)
+    keep[keep] = keep_one_in(samples.labels[keep], sub, t.keep_one_in)
+    if not keep.any():
+        return None, None, samples.take(keep)
+    inputs = GraphInputs.from_batch(batch, device, keep=keep)
+    kept = samples.take(keep)
+    return inputs, torch.from_numpy(kept.labels).to(device), kept
+
+
+def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Generator, device="cpu"):
+    """The fixed validation batches and their sample count.
+
+    All samples of ``keys`` in a seeded random order, through the training filters (unlabelled and edgeless
+    dropped, 1 in ``keep_one_in`` idle/hold kept, counted over the whole ordered set), the first ``val_samples``.
+    """
+    tc, mc = config.train, config.model
+    graphs = dataset.scene_graphs
+    samples = hand_samples(dataset, keys)
+    samples = samples.take(rng.permutation(len(samples)))
+    samples = samples.take(samples.labels >= 0)
+    sub = tuple(vocab.ACTION_ID[a] for a in tc.subsampled_actions)
+    has_edges = np.zeros(len(samples), dtype=bool)
+    step = 4096
+    for start in range(0, len(samples), step):
+        part = samples.take(slice(start, start + step))
+        # mirroring swaps bits but never clears one, so it cannot change whether a graph has edges
+        has_edges[start : start + step] = graphs.batch(part.frames, window=mc.window, features=mc.features).n_edge > 0
+        kept = has_edges[: start + step]
+        if (
+            tc.val_samples is not None
+            and keep_one_in(samples.labels[: start + step][kept], sub, tc.keep_one_in).sum() >= tc.val_samples
+        ):
+            break
+    samples = samples.take(has_edges)
+    samples = samples.take(keep_one_in(samples.labels, sub, tc.keep_one_in))
+    if tc.val_samples is not None:
+        samples = samples.take(slice(0, tc.val_samples))
+    batches = []
+    for start in range(0, len(samples), tc.predict_batch):
+        part = samples.take(slice(start, start + tc.predict_batch))
+        b = graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
+        batches.append((GraphInputs.from_batch(b, device), torch.from_numpy(part.labels).to(device)))
+    return batches, len(samples)
+
+
+@torch.no_grad()
+def validation_loss(model, batches) -> float:
+    """Mean cross-entropy of the last step over the validation samples."""
+    model.eval()
+    total, n = 0.0, 0
+    for inputs, labels in batches:
+        logits = model(inputs, steps_out="last")[-1]
+        total += float(F.cross_entropy(logits, labels, reduction="sum"))
+        n += len(labels)
+    model.train()
+    return total / max(n, 1)
+
+
+# -- training ---------------------------------------------------------------------------------------------------------
+@dataclass
+class TrainResult:
+    """A trained model (the best-validation state) and how it got there."""
+
+    model: EncodeProcessDecode
+    best_iteration: int
+    best_val_loss: float
+    iterations: int
+    samples_seen: int
+    seconds: float
+    stopped_early: bool
+    history: list[dict] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        return {
+            "best_iteration": self.best_iteration,
+            "best_val_loss": self.best_val_loss,
+            "iterations": self.iterations,
+            "samples_seen": self.samples_seen,
+            "seconds": round(self.seconds, 2),
+            "stopped_early": self.stopped_early,
+            "history": self.history,
+        }
+
+
+def train(
+    dataset,
+    fold,
+    config: ExperimentConfig,
+    *,
+    seed: int,
+    device: str | torch.device = "cpu",
+    progress: bool = True,
+    desc: str = "train",
+) -> TrainResult:
+    """Train ``config``'s model on ``fold.train``, selecting the state by validation loss on ``fold.validation``.
+
+    ``fold`` is a :class:`bimanual_bench.splits.Fold`; its test recordings are not read.
+    """
+    assert not set(fold.test) & (set(fold.train) | set(fold.validation)), "test subject in train/validation"
+    if not fold.train or not fold.validation:
+        raise ValueError(f"fold {fold.fold} has no training or no validation recordings")
+    t0 = time.perf_counter()
+    tc = config.train
+    torch.manual_seed(seed)
+    model = build_model(config).to(device)
+    # the fused implementation is the same Adam in one kernel (much less per-step overhead than the loop)
+    optimizer = torch.optim.Adam(model.parameters(), lr=tc.learning_rate, fused=True)
+    sample_rng = np.random.default_rng([seed, 1])
+    val_batches, n_val = validation_set(dataset, fold.validation, config, np.random.default_rng([seed, 2]), device)
+    if n_val == 0:
+        raise ValueError(f"fold {fold.fold}: no usable validation samples (labelled, with edges)")
+    graphs = dataset.scene_graphs
+    pool = hand_samples(dataset, fold.train)
+    order, cursor = sample_rng.permutation(len(pool)), 0
+
+    best_state, best_val, best_it = copy.deepcopy(model.state_dict()), math.inf, 0
+    history: list[dict] = []
+    seen, checks_without_gain, stopped_early = 0, 0, False
+    window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
+    bar = tqdm(total=tc.max_iterations, desc=desc, unit="it", disable=not progress, leave=False)
+    it = empty = 0
+    model.train()
+    while it < tc.max_iterations:
+        if cursor >= len(order):
+            order, cursor = sample_rng.permutation(len(pool)), 0
+        chunk = pool.take(order[cursor : cursor + tc.batch_size])
+        cursor += tc.batch_size
+        inputs, labels, _ = make_batch(graphs, chunk, config, device)
+        if inputs is None:
+            empty += 1
+            if empty > len(pool) // tc.batch_size + 1:  # a whole epoch without a usable sample
+                raise ValueError(f"fold {fold.fold}: no training sample is labelled and has edges")
+            continue
+        empty = 0
+        loss = training_loss(model(inputs), labels)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        it += 1
+        seen += len(labels)
+        window_loss += float(loss.detach()) * len(labels)
+        window_n += len(labels)
+        bar.update(1)
+        if it % tc.eval_every == 0 or it == tc.max_iterations:
+            val = validation_loss(model, val_batches)
+            elapsed = time.perf_counter() - window_t
+            history.append(
+                {"iteration": it, "loss": window_loss / window_n, "val_loss": val, "samples_per_s": window_n / elapsed}
+            )
+            bar.set_postfix(loss=f"{window_loss / window_n:.3f}", val=f"{val:.3f}", sps=f"{window_n / elapsed:.0f}")
+            window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
+            if val < best_val:
+                best_val, best_it, checks_without_gain = val, it, 0
+                best_state = copy.deepcopy(model.state_dict())
+            else:
+                checks_without_gain += 1
+                if checks_without_gain >= tc.patience:
+                    stopped_early = True
+                    break
+        elif it % 5 == 0 and window_n:
+            elapsed = time.perf_counter() - window_t
+            bar.set_postfix(
+                loss=f"{window_loss / window_n:.3f}",
+                val="-" if best_val == math.inf else f"{history[-1]['val_loss']:.3f}",
+                sps=f"{window_n / elapsed:.0f}",
+            )
+    bar.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    return TrainResult(model, best_it, best_val, it, seen, time.perf_counter() - t0, stopped_early, history)
+
+
+# -- prediction -------------------------------------------------------------------------------------------------------
+@torch.no_grad()
+def predict(
+    model: EncodeProcessDecode,
+    dataset,
+    keys,
+    config: ExperimentConfig,
+    *,
+    device: str | torch.device = "cpu",
+    progress: bool = True,
+    desc: str = "predict",
+) -> dict[str, np.ndarray]:
+    """Scores ``[T, 2, 14]`` (softmax of the last step; all zeros for an edgeless graph) for every frame of ``keys``."""
+    model.eval()
+    graphs = dataset.scene_graphs
+    keys = list(keys)
+    samples = hand_samples(dataset, keys)
+    n = len(samples)
+    scores = np.zeros((n, NUM_ACTIONS), dtype=np.float32)
+    chunk = config.train.predict_batch
+    bar = tqdm(total=n, desc=desc, unit="sample", disable=not progress, leave=False)
+    t0 = time.perf_counter()
+    for start in range(0, n, chunk):
+        part = samples.take(slice(start, start + chunk))
+        b = graphs.batch(
+            part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
+        )
+        has_edges = b.n_edge > 0
+        if has_edges.any():
+            inputs = GraphInputs.from_batch(b, device, keep=has_edges)
+            probs = torch.softmax(model(inputs, steps_out="last")[-1], dim=-1).float().cpu().numpy()
+            scores[start + np.flatnonzero(has_edges)] = probs
+        bar.update(len(part))
+        bar.set_postfix(sps=f"{(start + len(part)) / (time.perf_counter() - t0):.0f}")
+    bar.close()
+    frames = len(samples) // 2
+    per_frame = np.stack([scores[:frames], scores[frames:]], axis=1)  # [frames, 2, 14]
+    out, offset = {}, 0
+    for key in keys:
+        t = dataset[key].num_frames
+        out[key] = per_frame[offset : offset + t]
+        offset += t
+    return out

@@ -1,0 +1,77 @@
+"""The template baseline and the graph-network agent, through the benchmark's evaluation runner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from builders import make_recording, tiny_dataset
+
+from baselines.graph_network import experiment, predict
+from baselines.graph_network.agent import GraphNetworkAgent
+from baselines.graph_network.training import build_model
+from baselines.template import FEATURES, TemplateAgent, bag_of_relations, observation_features
+from bimanual_bench import vocab
+from bimanual_bench.env import BimanualActionsEnv
+from bimanual_bench.evaluation import evaluate
+from bimanual_bench.graphs import SceneGraphs
+from bimanual_bench.scoring import score
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return tiny_dataset()
+
+
+def test_bag_of_relations_of_each_hand():
+    frames = [["RightHand_0", "LeftHand_1", "bowl_2"]]
+    rel = [{(0, 2): ["contact", "left of"], (1, 2): ["above"], (2, 0): ["contact", "right of"]}]
+    rec = make_recording(frames, rel)
+    b = SceneGraphs([rec]).batch([0], window=1)
+    x = bag_of_relations(b.node_class, b.edge_features(), b.senders, b.receivers, b.edge_graph(), 1)[0]
+    bowl = vocab.OBJECT_ID["bowl"]
+    on = {divmod(int(i), 16) for i in np.flatnonzero(x)}
+    assert on == {(bowl, vocab.RELATION_ID["contact"]), (bowl, vocab.RELATION_ID["left of"])}
+    mirrored = SceneGraphs([rec]).batch([0], window=1, mirror=True)
+    y = bag_of_relations(
+        mirrored.node_class, mirrored.edge_features(), mirrored.senders, mirrored.receivers, mirrored.edge_graph(), 1
+    )[0]
+    assert {divmod(int(i), 16) for i in np.flatnonzero(y)} == {(bowl, vocab.RELATION_ID["above"])}
+
+
+def test_template_agent_through_the_evaluation_runner(dataset):
+    fold = dataset.fold(1)
+    agent = TemplateAgent.fit(dataset, fold.train, seed=1, epochs=2)
+    batched = evaluate(agent, dataset, folds=[1], batched=True, progress=False)
+    stepped = evaluate(agent, dataset, folds=[1], batched=False, progress=False)
+    assert set(batched.predictions) == set(fold.test)
+    for key in fold.test:
+        np.testing.assert_allclose(batched.predictions[key], stepped.predictions[key], rtol=1e-5, atol=1e-6)
+    report = score(batched.predictions, dataset, [1])
+    assert 0.0 <= report.summary()["top1_macro_f1"] <= 1.0
+    env = BimanualActionsEnv(dataset, fold=1, split="test")
+    obs, _ = env.reset()
+    assert observation_features(obs).shape == (2, FEATURES)
+
+
+def test_graph_network_agent_matches_batched_prediction(dataset):
+    for name in ("reference", "no-temporal"):
+        config = experiment(name, "quick", latent_size=16, num_steps=2)
+        torch.manual_seed(0)
+        model = build_model(config).eval()
+        agent = GraphNetworkAgent(model, config)
+        assert agent.window == config.model.window
+        via_env = evaluate(agent, dataset, folds=[2], batched=True, progress=False).predictions
+        direct = predict(model, dataset, dataset.fold(2).test, config, progress=False)
+        for key in direct:
+            np.testing.assert_allclose(via_env[key], direct[key], rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="all relations"):
+        GraphNetworkAgent(model, experiment("contact", "quick"))

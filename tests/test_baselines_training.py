@@ -1,0 +1,206 @@
+"""Training samples and batches, mirroring, early stopping, prediction and checkpoints of the graph network."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from builders import make_recording, tiny_dataset
+
+from baselines.graph_network import (
+    CheckpointError,
+    GraphInputs,
+    experiment,
+    hand_samples,
+    keep_one_in,
+    load_checkpoint,
+    make_batch,
+    predict,
+    save_checkpoint,
+    train,
+)
+from baselines.graph_network import training as training_module
+from baselines.graph_network.training import Samples, build_model, validation_set
+from bimanual_bench import vocab
+from bimanual_bench.data import Dataset
+
+IDLE, HOLD, LIFT = vocab.ACTION_ID["idle"], vocab.ACTION_ID["hold"], vocab.ACTION_ID["lift"]
+TINY = {"latent_size": 8, "num_steps": 2, "max_iterations": 6, "eval_every": 2, "patience": 2, "val_samples": 64}
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def dataset():
+    return tiny_dataset()
+
+
+def test_keep_one_in_three_of_idle_and_hold():
+    labels = np.array([IDLE] * 9 + [HOLD] * 6 + [LIFT] * 4)
+    labels = labels[np.random.default_rng(0).permutation(len(labels))]
+    keep = keep_one_in(labels, (IDLE, HOLD), 3)
+    assert (labels[keep] == IDLE).sum() == 3 and (labels[keep] == HOLD).sum() == 2 and (labels[keep] == LIFT).sum() == 4
+    idle_positions = np.flatnonzero(labels == IDLE)
+    assert list(np.flatnonzero(keep & (labels == IDLE))) == list(idle_positions[[0, 3, 6]])  # 1st, 4th, 7th
+    assert keep_one_in(np.array([IDLE] * 10), (IDLE,), 3).sum() == 4  # ceil(10 / 3)
+
+
+def _recording(key, labels):
+    """Three frames: RightHand left of a bowl and touching it (frames 0, 1), no relation at all in frame 2."""
+    frames = [["RightHand_0", "LeftHand_1", "bowl_2"]] * 3
+    rel = {(0, 2): ["left of", "contact"], (2, 0): ["right of", "contact"]}
+    return make_recording(frames, [rel, rel, {}], key=key, labels=np.asarray(labels, dtype=np.int16))
+
+
+def test_batch_drops_unlabelled_and_edgeless_and_subsamples(dataset):
+    config = experiment("no-temporal", "quick")
+    rec = _recording("subject_1/task_1_k_cooking/take_0", [[LIFT, -1, LIFT], [IDLE, IDLE, IDLE]])
+    ds = Dataset("t", (rec,), "1" * 64)
+    samples = hand_samples(ds, ds.keys)
+    assert list(samples.hands) == [0, 0, 0, 1, 1, 1] and list(samples.labels) == [LIFT, -1, LIFT, IDLE, IDLE, IDLE]
+    inputs, labels, kept = make_batch(ds.scene_graphs, samples, config)
+    # frame 1 right: unlabelled; frame 2: no edges (both hands); left idle at frames 0, 1: 1st kept, 2nd dropped
+    assert list(kept.frames) == [0, 0] and list(kept.hands) == [0, 1]
+    assert labels.tolist() == [LIFT, IDLE] and inputs.num_graphs == 2
+    # the real dataset-sized rule: at most batch_size samples, idle/hold thinned
+    pool = hand_samples(dataset, dataset.fold(1).train)
+    inputs, labels, kept = make_batch(dataset.scene_graphs, pool.take(slice(0, 512)), experiment("reference", "quick"))
+    chunk = pool.take(slice(0, 512))
+    labelled = chunk.labels[chunk.labels >= 0]
+    assert len(labels) <= 512 and (kept.labels >= 0).all()
+    assert (labels == IDLE).sum() <= int(np.ceil((labelled == IDLE).sum() / 3))
+
+
+def test_left_hand_sample_is_the_mirrored_graph():
+    rec = _recording("subject_1/task_1_k_cooking/take_0", [[LIFT] * 3, [HOLD] * 3])
+    ds = Dataset("t", (rec,), "1" * 64)
+    samples = Samples(np.array([0, 0]), np.array([0, 1]), np.array([LIFT, HOLD]))
+    inputs, labels, _ = make_batch(ds.scene_graphs, samples, experiment("no-temporal", "quick", keep_one_in=1))
+    classes = inputs.nodes.argmax(1).view(2, 3)
+    names = [[vocab.OBJECTS[c] for c in row] for row in classes.tolist()]
+    assert names[0] == ["RightHand", "LeftHand", "bowl"]
+    assert names[1] == ["LeftHand", "RightHand", "bowl"]  # the hands swap
+    edges = inputs.edges.view(2, 2, 16)  # two edges per graph: node 0 -> bowl, bowl -> node 0
+    left_of, right_of, contact = (
+        vocab.RELATION_ID["left of"],
+        vocab.RELATION_ID["right of"],
+        vocab.RELATION_ID["contact"],
+    )
+    assert edges[0, 0, left_of] == 1 and edges[0, 0, right_of] == 0
+    assert edges[1, 0, left_of] == 0 and edges[1, 0, right_of] == 1  # left/right of swap
+    assert edges[0, 0, contact] == edges[1, 0, contact] == 1  # nothing else changes
+    assert labels.tolist() == [LIFT, HOLD]  # the target of the mirrored graph is the left hand's action
+
+
+def test_prediction_rows_come_from_graph_and_mirrored_graph(dataset):
+    config = experiment("reference", "quick", latent_size=16)
+    torch.manual_seed(0)
+    model = build_model(config).eval()
+    keys = dataset.fold(2).test[:3]
+    preds = predict(model, dataset, keys, config, progress=False)
+    graphs = dataset.scene_graphs
+    for key in keys:
+        i = dataset.index(key)
+        frames = np.arange(graphs.recording_starts[i], graphs.recording_starts[i + 1])
+        assert preds[key].shape == (len(frames), 2, 14) and preds[key].dtype == np.float32
+        for hand in (0, 1):
+            batch = graphs.batch(frames, window=10, mirror=hand == 1)
+            with torch.no_grad():
+                expect = torch.softmax(model(GraphInputs.from_batch(batch))[-1], -1).numpy()
+            expect[batch.n_edge == 0] = 0.0  # an edgeless graph gets no prediction: all zeros
+            np.testing.assert_allclose(preds[key][:, hand], expect, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(preds[keys[0]][:, 0], preds[keys[0]][:, 1])
+
+
+def test_edgeless_graph_scores_zero():
+    rec = _recording("subject_1/task_1_k_cooking/take_0", [[LIFT] * 3, [HOLD] * 3])
+    ds = Dataset("t", (rec,), "1" * 64)
+    config = experiment("no-temporal", "quick", latent_size=8)
+    preds = predict(build_model(config), ds, ds.keys, config, progress=False)[rec.key]
+    assert np.all(preds[2] == 0)  # frame 2 has no relation
+    np.testing.assert_allclose(preds[:2].sum(-1), 1.0, rtol=1e-5)
+
+
+def test_train_reads_no_test_recording_and_keeps_best_state(dataset, monkeypatch):
+    read = []
+    original = training_module.recording_frames
+    monkeypatch.setattr(training_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
+    fold = dataset.fold(3)
+    config = experiment("reference", "quick", **TINY)
+    result = train(dataset, fold, config, seed=5, progress=False)
+    assert read and not set(read) & set(fold.test)
+    assert set(read) <= set(fold.train) | set(fold.validation)
+    vals = [h["val_loss"] for h in result.history]
+    assert result.best_val_loss == min(vals)
+    assert result.best_iteration == result.history[int(np.argmin(vals))]["iteration"]
+    batches, _ = validation_set(dataset, fold.validation, config, np.random.default_rng([5, 2]))
+    assert training_module.validation_loss(result.model, batches) == pytest.approx(result.best_val_loss, rel=1e-6)
+    assert set(result.history[0]) == {"iteration", "loss", "val_loss", "samples_per_s"}
+
+
+def test_training_is_deterministic_given_the_seed(dataset):
+    config = experiment("no-temporal", "quick", **TINY)
+    a = train(dataset, dataset.fold(1), config, seed=3, progress=False).model.state_dict()
+    b = train(dataset, dataset.fold(1), config, seed=3, progress=False).model.state_dict()
+    c = train(dataset, dataset.fold(1), config, seed=4, progress=False).model.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_early_stopping_patience(dataset):
+    config = experiment("no-temporal", "quick", **{**TINY, "max_iterations": 200, "eval_every": 1, "patience": 1})
+    result = train(dataset, dataset.fold(1), config, seed=0, progress=False)
+    assert result.stopped_early and result.iterations < 200
+    assert result.history[-1]["val_loss"] >= result.best_val_loss
+
+
+def test_validation_set_is_fixed_and_capped(dataset):
+    config = experiment("reference", "quick", val_samples=20)
+    keys = dataset.fold(1).validation
+    a, n = validation_set(dataset, keys, config, np.random.default_rng(7))
+    b, _ = validation_set(dataset, keys, config, np.random.default_rng(7))
+    assert n == 20 and sum(len(y) for _, y in a) == 20
+    assert all(torch.equal(ya, yb) for (_, ya), (_, yb) in zip(a, b))
+    assert all((y >= 0).all() for _, y in a)
+
+
+def test_checkpoint_round_trip_and_refusals(dataset, tmp_path):
+    config = experiment("contact", "quick", latent_size=8)
+    torch.manual_seed(0)
+    model = build_model(config)
+    meta = {
+        "config": config.to_dict(),
+        "dataset": {"id": dataset.id, "content_hash": dataset.content_hash},
+        "fold": 2,
+        "seed": 7,
+    }
+    save_checkpoint(tmp_path, model, meta)
+    state = torch.load(tmp_path / "weights.pt", weights_only=True)  # plain tensors, no pickled code
+    assert set(state) == set(model.state_dict())
+    loaded, got = load_checkpoint(tmp_path, dataset=dataset, preset="quick", model_name="contact", fold=2)
+    assert got["seed"] == 7 and got["config"] == config.to_dict()
+    assert all(torch.equal(loaded.state_dict()[k], v) for k, v in model.state_dict().items())
+
+    other = Dataset(dataset.id, dataset.recordings, "f" * 64)
+    with pytest.raises(CheckpointError, match="dataset content hash"):
+        load_checkpoint(tmp_path, dataset=other)
+    with pytest.raises(CheckpointError, match="preset is 'quick', expected 'paper'"):
+        load_checkpoint(tmp_path, preset="paper")
+    with pytest.raises(CheckpointError, match="fold"):
+        load_checkpoint(tmp_path, fold=3)
+    (tmp_path / "weights.pt").write_bytes((tmp_path / "weights.pt").read_bytes()[:-10])
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_checkpoint(tmp_path)
+    (tmp_path / "checkpoint.json").write_text(json.dumps({"format": "something else"}))
+    with pytest.raises(CheckpointError, match="not a"):
+        load_checkpoint(tmp_path)
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "nowhere")
