@@ -116,9 +116,9 @@ PRESETS: dict[str, Preset] = {
     ),
     "quick": Preset(
         "quick",
-        "small and short, for 2 CPU cores: 2 x 64 MLPs, 1 step, up to 300 iterations, 2048 validation samples",
+        "small and short, for 2 CPU cores: 2 x 64 MLPs, 1 step, up to 200 iterations, 2048 validation samples",
         model={"latent_size": 64, "num_layers": 2, "num_steps": 1},
-        train=TrainConfig(max_iterations=300, eval_every=50, patience=3, val_samples=2048, predict_batch=1024),
+        train=TrainConfig(max_iterations=200, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
     ),
 }
 

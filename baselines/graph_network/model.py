@@ -124,6 +124,28 @@ class GraphInputs:
             self._ops[name] = make[name]()
         return self._ops[name]
 
+    def prepare(self, num_steps: int, *, training: bool, dtype: torch.dtype = torch.float32) -> GraphInputs:
+        """Build now the sparse matrices a forward (and, if ``training``, backward) pass will use.
+
+        Optional (they are built on first use otherwise); lets a data-loading thread do the sorting work.
+        """
+        names = {"graph_nodes"} | (set() if self.identity_types else {"node_of_type"})
+        if self.triples is not None:
+            names.add("receive_triple")
+        else:
+            names |= {"edge_of_code", "to_receiver", "to_sender", "receive"}
+        if num_steps > 1:
+            names |= {"node_of_graph", "receive", "to_receiver", "to_sender", "edge_of_code"}
+            if self.triples is not None:
+                names.add("edge_of_triple")
+        for name in sorted(names):
+            inc = self.op(name)
+            if inc.rows is not None:  # a segment sum or a full incidence: the forward product
+                inc.csr(False, dtype)
+            if training and inc.cols is not None:  # a gather or a full incidence: the backward product
+                inc.csr(True, dtype)
+        return self
+
     @classmethod
     def from_batch(cls, batch, device: str | torch.device = "cpu", *, keep: np.ndarray | None = None) -> GraphInputs:
         """Convert a ``GraphBatch`` (the benchmark's public batch type), optionally only the graphs where ``keep``."""
@@ -227,7 +249,12 @@ class Incidence:
                 rows, cols, nrows, ncols = cols, rows, ncols, nrows
             if rows.device.type == "cpu":
                 r = rows.numpy()
-                order = None if len(r) < 2 or bool(np.all(r[1:] >= r[:-1])) else torch.from_numpy(np.argsort(r))
+                if len(r) < 2 or bool(np.all(r[1:] >= r[:-1])):
+                    order = None
+                elif nrows <= 1 << 16:  # a stable sort of 16-bit keys is numpy's radix sort: twice as fast
+                    order = torch.from_numpy(np.argsort(r.astype(np.uint16), kind="stable"))
+                else:
+                    order = torch.from_numpy(np.argsort(r))
             else:
                 order = torch.argsort(rows)
             if order is not None:

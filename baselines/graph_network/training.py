@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -141,7 +142,8 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     for start in range(0, len(samples), tc.predict_batch):
         part = samples.take(slice(start, start + tc.predict_batch))
         b = graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
-        batches.append((GraphInputs.from_batch(b, device), torch.from_numpy(part.labels).to(device)))
+        inputs = GraphInputs.from_batch(b, device).prepare(mc.num_steps, training=False)
+        batches.append((inputs, torch.from_numpy(part.labels).to(device)))
     return batches, len(samples)
 
 
@@ -213,59 +215,75 @@ def train(
         raise ValueError(f"fold {fold.fold}: no usable validation samples (labelled, with edges)")
     graphs = dataset.scene_graphs
     pool = hand_samples(dataset, fold.train)
-    order, cursor = sample_rng.permutation(len(pool)), 0
+    state = {"order": sample_rng.permutation(len(pool)), "cursor": 0, "empty": 0}
+    steps = config.model.num_steps
+
+    def next_batch():
+        """The next usable batch of the epoch walk (runs in the loader thread, so draws stay in order)."""
+        while True:
+            if state["cursor"] >= len(state["order"]):
+                state["order"], state["cursor"] = sample_rng.permutation(len(pool)), 0
+            chunk = pool.take(state["order"][state["cursor"] : state["cursor"] + tc.batch_size])
+            state["cursor"] += tc.batch_size
+            inputs, labels, _ = make_batch(graphs, chunk, config, device)
+            if inputs is not None:
+                state["empty"] = 0
+                return inputs.prepare(steps, training=True), labels
+            state["empty"] += 1
+            if state["empty"] > len(pool) // tc.batch_size + 1:  # a whole epoch without a usable sample
+                raise ValueError(f"fold {fold.fold}: no training sample is labelled and has edges")
 
     best_state, best_val, best_it = copy.deepcopy(model.state_dict()), math.inf, 0
     history: list[dict] = []
     seen, checks_without_gain, stopped_early = 0, 0, False
     window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
     bar = tqdm(total=tc.max_iterations, desc=desc, unit="it", disable=not progress, leave=False)
-    it = empty = 0
+    it = 0
     model.train()
-    while it < tc.max_iterations:
-        if cursor >= len(order):
-            order, cursor = sample_rng.permutation(len(pool)), 0
-        chunk = pool.take(order[cursor : cursor + tc.batch_size])
-        cursor += tc.batch_size
-        inputs, labels, _ = make_batch(graphs, chunk, config, device)
-        if inputs is None:
-            empty += 1
-            if empty > len(pool) // tc.batch_size + 1:  # a whole epoch without a usable sample
-                raise ValueError(f"fold {fold.fold}: no training sample is labelled and has edges")
-            continue
-        empty = 0
-        loss = training_loss(model(inputs), labels)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        it += 1
-        seen += len(labels)
-        window_loss += float(loss.detach()) * len(labels)
-        window_n += len(labels)
-        bar.update(1)
-        if it % tc.eval_every == 0 or it == tc.max_iterations:
-            val = validation_loss(model, val_batches)
-            elapsed = time.perf_counter() - window_t
-            history.append(
-                {"iteration": it, "loss": window_loss / window_n, "val_loss": val, "samples_per_s": window_n / elapsed}
-            )
-            bar.set_postfix(loss=f"{window_loss / window_n:.3f}", val=f"{val:.3f}", sps=f"{window_n / elapsed:.0f}")
-            window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
-            if val < best_val:
-                best_val, best_it, checks_without_gain = val, it, 0
-                best_state = copy.deepcopy(model.state_dict())
-            else:
-                checks_without_gain += 1
-                if checks_without_gain >= tc.patience:
-                    stopped_early = True
-                    break
-        elif it % 5 == 0 and window_n:
-            elapsed = time.perf_counter() - window_t
-            bar.set_postfix(
-                loss=f"{window_loss / window_n:.3f}",
-                val="-" if best_val == math.inf else f"{history[-1]['val_loss']:.3f}",
-                sps=f"{window_n / elapsed:.0f}",
-            )
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
+        upcoming = loader.submit(next_batch)
+        while it < tc.max_iterations:
+            inputs, labels = upcoming.result()
+            if it + 1 < tc.max_iterations:
+                upcoming = loader.submit(next_batch)  # built while this one trains
+            loss = training_loss(model(inputs), labels)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            it += 1
+            seen += len(labels)
+            window_loss += float(loss.detach()) * len(labels)
+            window_n += len(labels)
+            bar.update(1)
+            if it % tc.eval_every == 0 or it == tc.max_iterations:
+                val = validation_loss(model, val_batches)
+                elapsed = time.perf_counter() - window_t
+                history.append(
+                    {
+                        "iteration": it,
+                        "loss": window_loss / window_n,
+                        "val_loss": val,
+                        "samples_per_s": window_n / elapsed,
+                    }
+                )
+                bar.set_postfix(loss=f"{window_loss / window_n:.3f}", val=f"{val:.3f}", sps=f"{window_n / elapsed:.0f}")
+                window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
+                if val < best_val:
+                    best_val, best_it, checks_without_gain = val, it, 0
+                    best_state = copy.deepcopy(model.state_dict())
+                else:
+                    checks_without_gain += 1
+                    if checks_without_gain >= tc.patience:
+                        stopped_early = True
+                        break
+            elif it % 5 == 0 and window_n:
+                elapsed = time.perf_counter() - window_t
+                bar.set_postfix(
+                    loss=f"{window_loss / window_n:.3f}",
+                    val="-" if not history else f"{history[-1]['val_loss']:.3f}",
+                    sps=f"{window_n / elapsed:.0f}",
+                )
+        upcoming.cancel()
     bar.close()
     model.load_state_dict(best_state)
     model.eval()
@@ -294,18 +312,31 @@ def predict(
     chunk = config.train.predict_batch
     bar = tqdm(total=n, desc=desc, unit="sample", disable=not progress, leave=False)
     t0 = time.perf_counter()
-    for start in range(0, n, chunk):
+
+    def build(start: int):
         part = samples.take(slice(start, start + chunk))
         b = graphs.batch(
             part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
         )
         has_edges = b.n_edge > 0
-        if has_edges.any():
-            inputs = GraphInputs.from_batch(b, device, keep=has_edges)
-            probs = torch.softmax(model(inputs, steps_out="last")[-1], dim=-1).float().cpu().numpy()
-            scores[start + np.flatnonzero(has_edges)] = probs
-        bar.update(len(part))
-        bar.set_postfix(sps=f"{(start + len(part)) / (time.perf_counter() - t0):.0f}")
+        if not has_edges.any():
+            return None, has_edges
+        inputs = GraphInputs.from_batch(b, device, keep=has_edges)
+        return inputs.prepare(config.model.num_steps, training=False), has_edges
+
+    starts = list(range(0, n, chunk))
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
+        upcoming = loader.submit(build, starts[0]) if starts else None
+        for i, start in enumerate(starts):
+            inputs, has_edges = upcoming.result()
+            if i + 1 < len(starts):
+                upcoming = loader.submit(build, starts[i + 1])
+            if inputs is not None:
+                probs = torch.softmax(model(inputs, steps_out="last")[-1], dim=-1).float().cpu().numpy()
+                scores[start + np.flatnonzero(has_edges)] = probs
+            done = min(start + chunk, n)
+            bar.update(done - start)
+            bar.set_postfix(sps=f"{done / (time.perf_counter() - t0):.0f}")
     bar.close()
     frames = len(samples) // 2
     per_frame = np.stack([scores[:frames], scores[frames:]], axis=1)  # [frames, 2, 14]
