@@ -26,8 +26,17 @@ KEYS = ("subject_1/task_9_w_sawing/take_0", "subject_2/task_3_k_pouring/take_1",
 FULL_ENV = "BIMANUAL_BENCH_PREPARE_FULL"
 
 _CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
 from bimanual_bench.kit.prepare import prepare
+
+
+def peak_rss_mb():
+    # VmHWM of this process's own memory map: ru_maxrss would carry the forking parent's size across exec.
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return round(int(line.split()[1]) / 1024)
+
 start = time.perf_counter()
 report, dataset = prepare(sys.argv[1], progress=False, force=True)
 seconds = time.perf_counter() - start
@@ -36,7 +45,7 @@ files = sum(sum(r.files.get(m, 0) for m in modalities) for r in report.recording
 print(json.dumps({
     "recordings": len(dataset), "frames": int(dataset.num_frames.sum()), "json_files": files,
     "seconds": round(seconds, 2), "json_files_per_s": round(files / seconds),
-    "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+    "peak_rss_mb": peak_rss_mb(),
 }))
 """
 
@@ -57,16 +66,13 @@ def small_tree(tmp_path_factory):
     return out
 
 
-def test_prepare_small_tree(small_tree, tmp_path, benchmark):
+def test_prepare_small_tree(small_tree, tmp_path, benchmark, monkeypatch):
     from bimanual_bench.kit.prepare import prepare
 
-    os.environ["BIMANUAL_BENCH_CACHE"] = str(tmp_path / "cache")
-    try:
-        report, dataset = benchmark.pedantic(
-            lambda: prepare(small_tree, progress=False, force=True), rounds=3, iterations=1
-        )
-    finally:
-        del os.environ["BIMANUAL_BENCH_CACHE"]
+    monkeypatch.setenv("BIMANUAL_BENCH_CACHE", str(tmp_path / "cache"))
+    report, dataset = benchmark.pedantic(
+        lambda: prepare(small_tree, progress=False, force=True), rounds=3, iterations=1
+    )
     assert sorted(dataset.keys) == sorted(KEYS)
     figures = measure_prepare(small_tree, tmp_path / "cache-child")
     print(json.dumps(figures))
