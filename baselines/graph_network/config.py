@@ -19,7 +19,10 @@ The stopping rule — "training stops when the validation loss starts rising" �
 
 ``quick`` is a smaller configuration sized so that ``bimanual-bench-baselines reproduce --preset quick`` (4 models ×
 6 folds on ``bimacs-sim-v1``) runs on two CPU cores within 15 minutes; its numbers are the README's. It changes only
-sizes and budgets (latent size, steps, iterations, validation sample count), never the protocol.
+sizes and budgets (latent size, steps, iterations, validation sample count), never the protocol. Measured choices
+(2 shared cores): one processing step — two steps at half the latent size cost twice as much and scored lower
+(0.50 vs 0.63 top-1 macro F1, folds 1-2, 300 batches of 256); latent 64 rather than 32 (0.65 vs 0.55, six folds);
+300 iterations of at most 512 samples (about 13 minutes in all; 200 iterations gave 0.61).
 """
 
 from __future__ import annotations
@@ -116,9 +119,9 @@ PRESETS: dict[str, Preset] = {
     ),
     "quick": Preset(
         "quick",
-        "small and short, for 2 CPU cores: 2 x 64 MLPs, 1 step, up to 200 iterations, 2048 validation samples",
+        "small and short, for 2 CPU cores: 2 x 64 MLPs, 1 step, up to 300 iterations, 2048 validation samples",
         model={"latent_size": 64, "num_layers": 2, "num_steps": 1},
-        train=TrainConfig(max_iterations=200, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
+        train=TrainConfig(max_iterations=300, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
     ),
 }
 

@@ -15,6 +15,11 @@ by :func:`train` — it is given the fold and reads only ``fold.train`` and ``fo
 
 Prediction: softmax of the last step's logits for both hands of every frame; a graph without edges gets no
 prediction in the original code, i.e. an all-zero score vector (the scorer then ranks *idle* first).
+
+Batches are built (and their sparse matrices sorted) in one loader thread while the model trains on the previous
+one; every random draw happens in that thread in order, so a seed gives the same batches. Results are bit-for-bit
+repeatable for the same seed, torch version and thread count (the thread count changes floating-point summation
+order, hence, after a few hundred Adam steps, the weights).
 """
 
 from __future__ import annotations
