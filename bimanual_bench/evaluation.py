@@ -13,7 +13,7 @@ path it is the episode's call time divided by its frames. The leaderboard record
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,12 +84,15 @@ def evaluate(
     *,
     folds: Iterable[int] = FOLDS,
     batched: bool = False,
+    recordings: Sequence[str] | None = None,
     root: str | None = None,
     progress: bool = True,
 ) -> EvaluationResult:
     """Run ``agent`` through the test episodes of ``folds`` and collect its scores and latency.
 
     ``batched=True`` hands each whole episode to ``agent.act_batch`` instead of stepping frame by frame.
+    ``recordings`` restricts the run to these test recordings of ``folds`` (e.g. to measure the online latency on a
+    few episodes); the predictions then cover only them, so score or submit a run over all of them.
     """
     if not isinstance(dataset, Dataset):
         dataset = load_dataset(dataset, root=root)
@@ -102,13 +105,27 @@ def evaluate(
     predictions: dict[str, np.ndarray] = {}
     latencies: list[float] = []
     folds = _folds(folds)
-    total = sum(len(dataset.fold(f).test) for f in folds)
+    episodes = {f: list(dataset.fold(f).test) for f in folds}
+    if recordings is not None:
+        wanted = list(dict.fromkeys(recordings))
+        known = {k for keys in episodes.values() for k in keys}
+        stray = [k for k in wanted if k not in known]
+        if stray or not wanted:
+            raise PredictionsError(
+                f"recordings must be test recordings of folds {list(folds)}; "
+                f"not among them: {stray[:3] or 'none given'}"
+            )
+        chosen = set(wanted)
+        episodes = {f: [k for k in keys if k in chosen] for f, keys in episodes.items()}
+    total = sum(len(keys) for keys in episodes.values())
     bar = tqdm(total=total, desc=f"evaluate {dataset.id}", unit="rec", disable=not progress)
     for fold in folds:
+        if not episodes[fold]:
+            continue
         env = BimanualActionsEnv(dataset, fold=fold, split="test", include_boxes=include_boxes)
         if window > 1:
             env = TemporalWindow(env, frames=window)
-        for key in env.unwrapped.keys:
+        for key in episodes[fold]:
             n = dataset[key].num_frames
             scores = np.empty((n, 2, NUM_ACTIONS), dtype=np.float32)
             if hasattr(agent, "reset"):

@@ -59,6 +59,23 @@ def test_evaluate_online_and_batched_agree(dataset):
         assert online.predictions[k].shape == (dataset[k].num_frames, 2, 14)
 
 
+def test_evaluate_a_subset_of_recordings(dataset):
+    """``recordings`` runs only those test episodes (in fold order), with the same scores as the full run."""
+    keys = list(dataset.fold(1).test + dataset.fold(2).test)
+    pick = [keys[-1], keys[0]]
+    agent = CountingAgent()
+    part = evaluate(agent, dataset, folds=(1, 2), recordings=pick, progress=False)
+    full = evaluate(CountingAgent(), dataset, folds=(1, 2), progress=False)
+    assert list(part.predictions) == [keys[0], keys[-1]] and agent.resets == [keys[0], keys[-1]]
+    assert len(part.latencies_ms) == dataset[keys[0]].num_frames + dataset[keys[-1]].num_frames
+    for k in pick:
+        assert np.array_equal(part.predictions[k], full.predictions[k])
+    with pytest.raises(PredictionsError, match="not among them"):
+        evaluate(CountingAgent(), dataset, folds=(1,), recordings=[keys[-1]], progress=False)
+    with pytest.raises(PredictionsError, match="none given"):
+        evaluate(CountingAgent(), dataset, folds=(1,), recordings=[], progress=False)
+
+
 def test_score_pools_both_hands_and_all_folds(dataset):
     result = evaluate(CountingAgent(), dataset, progress=False)
     report = score(result.predictions, dataset)

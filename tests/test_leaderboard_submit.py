@@ -109,6 +109,17 @@ def test_round_trip_submit_render_verify(tmp_path, submission, result, dataset):
     assert verify(lb).entries == [f"{DATASET}/counting-agent"]
 
 
+def test_code_kept_in_the_repository_is_linked_relatively(tmp_path, submission):
+    meta = json.loads(submission.meta.read_text())
+    meta["code"] = "baselines/graph_network"
+    path = tmp_path / "in-repo.json"
+    path.write_text(json.dumps(meta))
+    lb = tmp_path / "lb"
+    submit(submission.predictions, path, leaderboard=lb, entry="in-repo")
+    table = (lb / DATASET / "README.md").read_text()
+    assert "[Counting agent](../../baselines/graph_network)" in table
+
+
 def test_full_scores_from_evaluate_submit_directly(tmp_path, result, submission):
     full = tmp_path / "full.npz"
     result.save(full)
@@ -226,7 +237,9 @@ def _bad_meta(kind: str, submission) -> dict:
     elif kind == "missing-fold":
         del meta["validation"]["4"]
     elif kind == "bad-link":
-        meta["code"] = "example.org"
+        meta["code"] = "ftp://example.org/code"
+    elif kind == "escaping-path":
+        meta["code"] = "baselines/../../etc"
     elif kind == "unknown-field":
         meta["paramters"] = 3
     elif kind == "unknown-dataset":
@@ -241,7 +254,8 @@ BAD_META = {
     "foreign-hash": "foreign dataset hash",
     "missing-input": "lacks ['rgb']",
     "missing-fold": "lacks fold(s) ['4']",
-    "bad-link": "field 'code' must be an http(s):// link",
+    "bad-link": "field 'code' must be an http(s):// link or a path inside this repository",
+    "escaping-path": "field 'code' must be an http(s):// link or a path inside this repository",
     "unknown-field": "unknown metadata field(s) ['paramters']",
     "unknown-dataset": "unknown dataset 'bimacs-sim-v0'",
 }

@@ -4,7 +4,8 @@ Required fields (``validate_meta`` rejects a missing, mistyped or unknown field 
 
     method             str    the method's name, e.g. "Graph network (Dreher et al.)"
     description        str    one or two sentences
-    code               str    http(s) link to the code that produced the predictions
+    code               str    http(s) link to the code that produced the predictions, or for code kept in this
+                              repository a path inside it, e.g. "baselines/graph_network" (linked relatively)
     inputs             dict   bool for each of INPUTS: what the method reads
     parameters         int    trainable parameter count (0 for a method without any)
     seeds              list   training seeds (ints), one per run; [] for a method with no randomness
@@ -45,7 +46,7 @@ INPUT_LABELS: dict[str, str] = {
 REQUIRED: dict[str, str] = {
     "method": "str",
     "description": "str",
-    "code": "url",
+    "code": "code",
     "inputs": "inputs",
     "parameters": "count",
     "seeds": "seeds",
@@ -61,6 +62,12 @@ OPTIONAL: dict[str, str] = {"paper": "url-or-null", "authors": "str", "notes": "
 
 _URL = re.compile(r"^https?://\S+$")
 _HASH = re.compile(r"^[0-9a-f]{64}$")
+_REPO_PATH = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*(/[A-Za-z0-9_][A-Za-z0-9_.\-]*)*/?$")
+
+
+def is_repository_path(value: str) -> bool:
+    """A relative path inside this repository (no ``..``, no leading ``/``): code kept next to the leaderboard."""
+    return bool(_REPO_PATH.match(value)) and ".." not in value.split("/")
 
 
 class MetadataError(SubmissionError):
@@ -81,6 +88,9 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
     elif kind == "url":
         if not isinstance(value, str) or not _URL.match(value):
             bad("an http(s):// link")
+    elif kind == "code":
+        if not isinstance(value, str) or not (_URL.match(value) or is_repository_path(value)):
+            bad("an http(s):// link or a path inside this repository such as 'baselines/graph_network'")
     elif kind == "url-or-null":
         if value is not None and (not isinstance(value, str) or not _URL.match(value)):
             bad("an http(s):// link or null")
