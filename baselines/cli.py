@@ -7,8 +7,12 @@ Subcommands:
 
       bimanual-bench-baselines reproduce --dataset bimacs-sim-v1 --preset quick --out runs/quick
 
+  ``--executor ray [--address auto] [--cpus-per-task C] [--gpus-per-task G]`` runs each pair as a Ray task
+  (:mod:`baselines.executors`); it exits 1, naming the failed pairs, if some failed after a retry.
+
 - ``predict``: a saved checkpoint's predictions for its fold's test subject (checked against the dataset hash).
 - ``template``: train and evaluate :mod:`baselines.template` through the evaluation runner.
+- ``submit``: a reproduce run's models and the template as leaderboard entries (see :mod:`baselines.submission`).
 - ``presets``: list the models and presets with their full configurations.
 """
 
@@ -28,6 +32,7 @@ import time  # noqa: E402
 
 from bimanual_bench.errors import BimanualBenchError  # noqa: E402
 
+from .executors import EXECUTORS  # noqa: E402
 from .graph_network.config import MODELS, PRESETS, experiment  # noqa: E402
 
 
@@ -62,24 +67,39 @@ def _load(name: str, root: str | None):
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce import check_arguments, reproduce
+    from .executors import make_executor
+    from .reproduce import PairsFailedError, check_arguments, reproduce
 
     _threads(args.threads)
-    check_arguments(args.preset, args.models, args.folds, args.device, _overrides(args.set))  # before loading data
+    executor = make_executor(
+        args.executor,
+        address=args.address,
+        cpus_per_task=args.cpus_per_task,
+        gpus_per_task=args.gpus_per_task,
+        threads=args.threads,
+    )
+    # before loading data
+    check_arguments(args.preset, args.models, args.folds, args.device, _overrides(args.set), executor=executor)
     t0 = time.perf_counter()
     dataset = _load(args.dataset, args.root)
     load_s = time.perf_counter() - t0
-    result = reproduce(
-        dataset,
-        preset=args.preset,
-        models=args.models,
-        folds=args.folds,
-        out=args.out,
-        device=args.device,
-        seed=args.seed,
-        overrides=_overrides(args.set),
-        progress=not args.no_progress,
-    )
+    try:
+        result = reproduce(
+            dataset,
+            preset=args.preset,
+            models=args.models,
+            folds=args.folds,
+            out=args.out,
+            device=args.device,
+            seed=args.seed,
+            overrides=_overrides(args.set),
+            progress=not args.no_progress,
+            executor=executor,
+            root=args.root,
+        )
+    except PairsFailedError as exc:  # everything that did not need the failed pairs is written
+        print(f"\nbimanual-bench-baselines: {exc}", file=sys.stderr)
+        return 1
     main = "reference" if "reference" in result.reports else next(iter(result.reports))
     print(f"\nTable I ({main}; {dataset.id}, preset {args.preset}, folds {args.folds})\n")
     print(result.reports[main].table_i())
@@ -139,6 +159,24 @@ def cmd_template(args) -> int:
     return 0
 
 
+def cmd_submit(args) -> int:
+    from .submission import submit_baselines
+
+    _threads(args.threads)
+    names = [n.strip() for n in args.models.split(",") if n.strip()]
+    dataset = _load(args.dataset, args.root)
+    submit_baselines(
+        names,
+        dataset,
+        run=args.run,
+        leaderboard=args.leaderboard,
+        overwrite=args.overwrite,
+        seed=args.seed,
+        latency_recordings=args.latency_recordings,
+    )
+    return 0
+
+
 def cmd_presets(args) -> int:
     for name, preset in PRESETS.items():
         print(f"{name}: {preset.description}")
@@ -167,6 +205,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when available)")
     r.add_argument("--seed", type=int, default=0, help="base seed; pair (model, fold) uses 100*seed + fold")
     r.add_argument("--set", action="append", metavar="FIELD=VALUE", help="override a configuration field")
+    r.add_argument(
+        "--executor",
+        default="local",
+        choices=EXECUTORS,
+        help="where the (model, fold) pairs run: local (here, in order; default) or ray (one Ray task each; "
+        "needs the ray extra, and an --out that every node reaches)",
+    )
+    r.add_argument(
+        "--address", default=None, help="ray: the cluster to join (auto, or HEAD:6379; default: start a local one)"
+    )
+    r.add_argument("--cpus-per-task", type=float, default=None, help="ray: CPUs per pair (default: 1)")
+    r.add_argument("--gpus-per-task", type=float, default=None, help="ray: GPUs per pair (default: 0)")
     r.set_defaults(func=cmd_reproduce)
 
     q = sub.add_parser("predict", help="predict a checkpoint's fold's test subject")
@@ -183,6 +233,30 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--out", default=None, help="predictions .npz to write (optional)")
     t.set_defaults(func=cmd_template)
+
+    u = sub.add_parser(
+        "submit",
+        help="submit a reproduce run's models (and/or the template) as leaderboard entries",
+        description="Each name becomes leaderboards/<dataset>/<name>/: the run's predictions with full metadata "
+        "(parameters, seeds, per-fold validation scores, online latency measured here with evaluate).",
+    )
+    common(u)
+    u.add_argument("--run", default=None, help="the reproduce --out folder (for graph-network models)")
+    u.add_argument(
+        "--models",
+        default="reference,contact,centroids,no-temporal,template",
+        help="comma-separated entries to submit (default: the four models and the template)",
+    )
+    u.add_argument("--leaderboard", default="leaderboards", help="leaderboard folder (default: leaderboards)")
+    u.add_argument("--overwrite", action="store_true", help="replace existing entries of these names")
+    u.add_argument("--seed", type=int, default=0, help="the template's base seed (fold k trains with 100*seed + k)")
+    u.add_argument(
+        "--latency-recordings",
+        type=int,
+        default=3,
+        help="fold-1 test recordings the online latency is measured on (default: 3)",
+    )
+    u.set_defaults(func=cmd_submit)
 
     s = sub.add_parser("presets", help="list the models and presets")
     s.set_defaults(func=cmd_presets)

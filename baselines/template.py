@@ -65,6 +65,22 @@ def observation_features(obs) -> np.ndarray:
     return np.stack(rows)
 
 
+def _frames(dataset, keys) -> np.ndarray:
+    starts = dataset.scene_graphs.recording_starts
+    return np.concatenate([np.arange(starts[i], starts[i + 1]) for i in map(dataset.index, keys)])
+
+
+def _hand_features(dataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bag-of-relations features of ``frames`` for the right hand (the graph) and the left (the mirrored graph)."""
+    out = []
+    for hand in (0, 1):
+        b = dataset.scene_graphs.batch(frames, window=1, mirror=hand == 1)
+        out.append(
+            bag_of_relations(b.node_class, b.edge_features(), b.senders, b.receivers, b.edge_graph(), b.num_graphs)
+        )
+    return out[0], out[1]
+
+
 class TemplateAgent:
     """A per-frame MLP over the bag of hand relations; an agent for :func:`bimanual_bench.evaluate`."""
 
@@ -76,17 +92,10 @@ class TemplateAgent:
     @classmethod
     def fit(cls, dataset, train_keys, *, seed: int = 0, epochs: int = 3, hidden: int = 64) -> TemplateAgent:
         """Train on both hands of every labelled frame of ``train_keys`` (never give it test recordings)."""
+        frames = _frames(dataset, train_keys)
         graphs = dataset.scene_graphs
-        starts = graphs.recording_starts
-        frames = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in map(dataset.index, train_keys)])
-        xs, ys = [], []
-        for hand in (0, 1):  # right hand: the graph; left hand: the mirrored graph
-            b = graphs.batch(frames, window=1, mirror=hand == 1)
-            xs.append(
-                bag_of_relations(b.node_class, b.edge_features(), b.senders, b.receivers, b.edge_graph(), b.num_graphs)
-            )
-            ys.append(graphs.labels[hand, frames])
-        x, y = np.concatenate(xs), np.concatenate(ys).astype(np.int64)
+        x = np.concatenate(_hand_features(dataset, frames))
+        y = np.concatenate([graphs.labels[hand, frames] for hand in (0, 1)]).astype(np.int64)
         x, y = torch.from_numpy(x[y >= 0]), torch.from_numpy(y[y >= 0])
         torch.manual_seed(seed)
         net = nn.Sequential(nn.Linear(FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, len(vocab.ACTIONS)))
@@ -99,6 +108,15 @@ class TemplateAgent:
                 loss.backward()
                 opt.step()
         return cls(net)
+
+    @torch.no_grad()
+    def predict(self, dataset, keys) -> dict[str, np.ndarray]:
+        """Scores ``[T, 2, 14]`` for every frame of ``keys`` straight from the dataset (e.g. its validation take)."""
+        keys = list(keys)
+        right, left = _hand_features(dataset, _frames(dataset, keys))
+        scores = torch.softmax(self.net(torch.from_numpy(np.stack([right, left], axis=1))), -1).numpy()
+        bounds = np.cumsum([0] + [dataset[k].num_frames for k in keys])
+        return {k: scores[a:b] for k, a, b in zip(keys, bounds[:-1], bounds[1:])}
 
     @torch.no_grad()
     def act(self, observation, info) -> np.ndarray:

@@ -1,0 +1,253 @@
+"""Leaderboard entries for the baselines, from a ``reproduce`` run's folder (and the template, trained here).
+
+A submission needs more than the predictions: the parameter count, the seeds, the scores on each fold's
+validation take, and the online latency of the package's runner (:func:`bimanual_bench.evaluation.evaluate`).
+For a reproduce run these come from its folder: the checkpoints (parameter count, validation scores: each fold's
+best-validation model re-run on that fold's validation take) and ``models/<model>/fold_<k>/result.json`` (seeds).
+The latency is measured online, frame by frame through the environment, with fold 1's model on the first
+``latency_recordings`` test recordings of fold 1 (the runner's per-frame median and p95 over their frames); the
+predictions themselves are the run's, scored by the leaderboard's own re-scoring. Everything goes through
+``bimanual_bench``'s public API (``make_submission`` then ``submit``), as a new user's submission would.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bimanual_bench.errors import BimanualBenchError
+from bimanual_bench.evaluation import evaluate, load_predictions
+from bimanual_bench.leaderboard import make_submission, submit
+from bimanual_bench.scoring import classification_report
+from bimanual_bench.splits import FOLDS
+
+from .graph_network.agent import GraphNetworkAgent
+from .graph_network.checkpoint import load_checkpoint
+from .graph_network.config import ExperimentConfig
+from .graph_network.model import count_parameters
+from .graph_network.training import predict
+
+PAPER = "https://bimanual-actions.humanoids.kit.edu"
+"""The KIT Bimanual Actions page (the paper and the dataset), as the paper itself gives it."""
+
+RELATIONS_ONLY = {"symbolic_relations": True, "boxes_3d": False, "poses": False, "rgb": False}
+
+METHODS: dict[str, dict] = {
+    "reference": {
+        "method": "Graph network (Dreher et al. 2020)",
+        "description": "The paper's encode-process-decode graph network on 10-frame scene graphs with every "
+        "spatial relation (baselines/graph_network, quick preset).",
+        "inputs": RELATIONS_ONLY,
+    },
+    "contact": {
+        "method": "Graph network, contact only",
+        "description": "The paper's contact-only ablation: spatial relations other than contact zeroed, temporal "
+        "edges kept (quick preset).",
+        "inputs": RELATIONS_ONLY,
+    },
+    "centroids": {
+        "method": "Graph network, centroids",
+        "description": "The paper's centroid ablation: no spatial relations, 3D box centroids on the nodes "
+        "(quick preset).",
+        "inputs": {**RELATIONS_ONLY, "boxes_3d": True},
+    },
+    "no-temporal": {
+        "method": "Graph network, no temporal",
+        "description": "The paper's no-temporal ablation: a single frame's scene graph (quick preset).",
+        "inputs": RELATIONS_ONLY,
+    },
+    "template": {
+        "method": "Template: bag of hand relations + MLP",
+        "description": "The template baseline (baselines/template.py): a per-frame MLP over the relation bits "
+        "between each hand and each object class.",
+        "inputs": RELATIONS_ONLY,
+    },
+}
+"""The leaderboard metadata of each baseline (entry name = model name)."""
+
+CODE = {"template": "baselines/template.py"}
+"""In-repository code paths; every graph-network model is ``baselines/graph_network``."""
+
+
+class SubmissionRunError(BimanualBenchError):
+    """A reproduce run folder that cannot be submitted (incomplete, or for another dataset)."""
+
+
+def _meta_base(name: str) -> dict:
+    m = METHODS[name]
+    return {
+        "method": m["method"],
+        "description": m["description"],
+        "code": CODE.get(name, "baselines/graph_network"),
+        "paper": PAPER,
+        "inputs": {**m["inputs"], "external_pretrained": False},
+    }
+
+
+def validation_scores(dataset, keys: Sequence[str], predictions: dict[str, np.ndarray]) -> dict[str, float]:
+    """Top-1 / top-3 macro F1 of ``predictions`` over the labelled frames of ``keys`` (both hands)."""
+    y_true = np.concatenate([dataset[k].labels.T.reshape(-1) for k in keys])
+    y_score = np.concatenate([np.asarray(predictions[k]).reshape(-1, predictions[k].shape[-1]) for k in keys])
+    keep = y_true >= 0
+    y_true, y_score = y_true[keep], y_score[keep]
+    return {
+        "top1_macro_f1": round(float(classification_report(y_true, y_score, top_k=1)["macro"]["f1"]), 6),
+        "top3_macro_f1": round(float(classification_report(y_true, y_score, top_k=3)["macro"]["f1"]), 6),
+    }
+
+
+def latency_keys(dataset, fold: int, n: int) -> list[str]:
+    """The test recordings the online latency is measured on: the first ``n`` of ``fold``'s test subject."""
+    if n < 1:
+        raise SubmissionRunError(f"latency needs at least one recording, got {n}")
+    return list(dataset.fold(fold).test)[:n]
+
+
+def _pair_dir(run: Path, model: str, fold: int) -> Path:
+    return run / "models" / model / f"fold_{fold}"
+
+
+def _read_run(run: Path, dataset) -> dict:
+    path = run / "run.json"
+    if not path.exists():
+        raise SubmissionRunError(f"{run}: not a reproduce run folder (no run.json)")
+    record = json.loads(path.read_text())
+    if record["dataset"]["content_hash"] != dataset.content_hash:
+        raise SubmissionRunError(
+            f"{path}: the run is for {record['dataset']['id']} with content hash "
+            f"{record['dataset']['content_hash'][:16]}…, not {dataset.id} {dataset.content_hash[:16]}…"
+        )
+    return record
+
+
+def run_submission(
+    run: str | Path,
+    model: str,
+    dataset,
+    path: str | Path,
+    *,
+    latency_recordings: int = 3,
+    device: str = "cpu",
+    log: Callable[[str], None] = print,
+):
+    """Write ``path`` (+ ``.meta.json``) for ``model`` of the reproduce run in ``run``: ready for ``submit``."""
+    run = Path(run)
+    record = _read_run(run, dataset)
+    preds_path = run / "predictions" / f"{model}.npz"
+    missing = [f for f in FOLDS if not (_pair_dir(run, model, f) / "result.json").exists()]
+    if missing or not preds_path.exists():
+        raise SubmissionRunError(
+            f"{run}: {model} is not finished on every fold (missing folds {missing or 'none'}; "
+            f"{preds_path.name} {'present' if preds_path.exists() else 'missing'}): re-run reproduce first"
+        )
+    seeds, validation, agent_model, config = [], {}, None, None
+    for fold in FOLDS:
+        pair = _pair_dir(run, model, fold)
+        result = json.loads((pair / "result.json").read_text())
+        net, meta = load_checkpoint(pair, dataset=dataset, model_name=model, fold=fold, map_location=device)
+        cfg = ExperimentConfig.from_dict(meta["config"])
+        val_keys = dataset.fold(fold).validation
+        val_preds = predict(net, dataset, val_keys, cfg, device=device, progress=False)
+        validation[str(fold)] = {
+            "val_loss": round(float(result["training"]["best_val_loss"]), 6),
+            **validation_scores(dataset, val_keys, val_preds),
+        }
+        seeds.append(int(result["seed"]))
+        if fold == FOLDS[0]:
+            agent_model, config = net, cfg
+        log(f"{model} fold {fold}: validation {validation[str(fold)]}")
+    predictions = load_predictions(preds_path)
+    agent = GraphNetworkAgent(agent_model, config, device=device)
+    timing = evaluate(
+        agent, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
+    )
+    log(f"{model}: online latency median {timing.latency_ms_median:.2f} ms, p95 {timing.latency_ms_p95:.2f} ms")
+    meta = {
+        **_meta_base(model),
+        "parameters": count_parameters(agent_model),
+        "seeds": seeds,
+        "validation": validation,
+        "latency_ms_median": round(timing.latency_ms_median, 3),
+        "latency_ms_p95": round(timing.latency_ms_p95, 3),
+        "latency_batched": False,
+        "notes": (
+            f"bimanual-bench-baselines reproduce --preset {record['preset']} --seed {record['seed']}"
+            f"{' with overrides ' + json.dumps(record['overrides']) if record['overrides'] else ''}; latency: fold 1's "
+            f"model online on {latency_recordings} test recordings of fold 1, torch threads {torch.get_num_threads()}"
+        ),
+    }
+    return make_submission(predictions, meta, path, dataset=dataset)
+
+
+def template_submission(
+    dataset, path: str | Path, *, seed: int = 0, latency_recordings: int = 3, log: Callable[[str], None] = print
+):
+    """Train the template on every fold (seed ``100 * seed + fold``), predict, and write a ready submission."""
+    from .template import TemplateAgent
+
+    predictions, validation, seeds, first = {}, {}, [], None
+    for fold in FOLDS:
+        split = dataset.fold(fold)
+        s = seed * 100 + fold
+        agent = TemplateAgent.fit(dataset, split.train, seed=s)
+        predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
+        val = agent.predict(dataset, split.validation)
+        validation[str(fold)] = validation_scores(dataset, split.validation, val)
+        seeds.append(s)
+        first = first or agent
+        log(f"template fold {fold}: validation {validation[str(fold)]}")
+    timing = evaluate(
+        first, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
+    )
+    log(f"template: online latency median {timing.latency_ms_median:.3f} ms, p95 {timing.latency_ms_p95:.3f} ms")
+    meta = {
+        **_meta_base("template"),
+        "parameters": sum(p.numel() for p in first.net.parameters()),
+        "seeds": seeds,
+        "validation": validation,
+        "latency_ms_median": round(timing.latency_ms_median, 3),
+        "latency_ms_p95": round(timing.latency_ms_p95, 3),
+        "latency_batched": False,
+        "notes": f"bimanual-bench-baselines template --seed {seed} --submit; latency: fold 1's model online on "
+        f"{latency_recordings} test recordings of fold 1",
+    }
+    return make_submission(predictions, meta, path, dataset=dataset)
+
+
+def submit_baselines(
+    names: Sequence[str],
+    dataset,
+    *,
+    run: str | Path | None = None,
+    leaderboard: str | Path = "leaderboards",
+    overwrite: bool = False,
+    seed: int = 0,
+    latency_recordings: int = 3,
+    log: Callable[[str], None] = print,
+) -> list:
+    """Submit each of ``names`` (models of the run in ``run``, or ``template``) as the entry of that name."""
+    unknown = [n for n in names if n not in METHODS]
+    if unknown:
+        raise SubmissionRunError(f"no leaderboard metadata for {unknown}; expected names from {list(METHODS)}")
+    if any(n != "template" for n in names) and run is None:
+        raise SubmissionRunError("submitting graph-network models needs the reproduce run folder (--run DIR)")
+    entries = []
+    with tempfile.TemporaryDirectory(prefix="bimanual-submit-") as tmp:
+        for name in names:
+            path = Path(tmp) / f"{name}.npz"
+            if name == "template":
+                sub = template_submission(dataset, path, seed=seed, latency_recordings=latency_recordings, log=log)
+            else:
+                sub = run_submission(run, name, dataset, path, latency_recordings=latency_recordings, log=log)
+            entry = submit(sub.predictions, sub.meta, leaderboard=leaderboard, entry=name, overwrite=overwrite)
+            log(
+                f"{name}: entry {entry.path} — top-1 macro F1 {entry.scores['top1_macro_f1']:.3f}, "
+                f"top-3 {entry.scores['top3_macro_f1']:.3f}, F1@50 {entry.scores['f1@50']:.3f}"
+            )
+            entries.append(entry)
+    return entries
