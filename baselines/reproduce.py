@@ -13,17 +13,28 @@ Layout of ``--out``::
     table_i.md, table_i.json         Table I (per class P/R/F1, top-1 | top-3) of the reference model
     table_ii.md, table_ii.json       Table II (macro F1 top-1 / top-3, per-fold spread, segmental F1@k)
     figures/confusion_<model>_top{1,3}.png, figures/timeline.png
+    failures.json                    only after a run with failed pairs: each pair's error (removed by a full run)
 
 Every file is written atomically (temporary file, then rename). A pair is finished when its ``result.json``
 exists; re-running skips finished pairs after checking that they were made with the same configuration, dataset
 hash and seed, and redoes a pair whose folder holds only partial files. A folder made with another dataset hash,
 preset, seed or configuration is an error, never a silent mix.
+
+Each pair to run is one task of an executor (:mod:`baselines.executors`): ``local`` (default) runs them here one
+after another and stops at the first error; ``ray`` runs each as a Ray task (:func:`run_pair_job`, which loads the
+dataset itself by id), retries a failed one once and lets the others finish. With failed pairs, everything that
+does not need them is still written — the finished pairs' folders, and ``predictions/``, ``reports/`` and the
+confusion figures of every model whose pairs all finished — but not Table I, Table II or the timeline (they need
+every pair; earlier files of those names are left as they were), and :class:`PairsFailedError` is raised naming
+the failed pairs; ``failures.json`` keeps their errors. Re-running the same command runs only the missing pairs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import socket
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -32,11 +43,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bimanual_bench.data import DATASETS, REAL_DATASETS
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import load_predictions, save_predictions
 from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score, table_ii
 from bimanual_bench.splits import FOLDS
 
+from .executors import Executor, Task, make_executor
 from .graph_network.checkpoint import (
     META,
     WEIGHTS,
@@ -52,11 +65,44 @@ from .graph_network.training import predict, train
 
 RUN_FORMAT = "bimanual-bench-baselines/reproduce"
 RUN_FORMAT_VERSION = 1
-RESULT, PREDICTIONS = "result.json", "predictions.npz"
+RESULT, PREDICTIONS, FAILURES = "result.json", "predictions.npz", "failures.json"
+FAIL_PAIRS_ENV = "BIMANUAL_BENCH_BASELINES_FAIL_PAIRS"
+"""Test hook: ``model:fold[,model:fold...]`` pairs whose task raises at its start (read by :func:`reproduce`)."""
 
 
 class ReproduceError(BimanualBenchError, ValueError):
     """Bad arguments or an output folder that holds results of another run."""
+
+
+@dataclass(frozen=True)
+class PairFailure:
+    """A (model, fold) pair whose task failed on every attempt."""
+
+    model: str
+    fold: int
+    error: str
+    attempts: int
+    traceback: str | None = None
+
+    def __str__(self) -> str:
+        return f"{self.model} fold {self.fold} ({self.error}; {self.attempts} attempt{'s' * (self.attempts > 1)})"
+
+
+class PairsFailedError(BimanualBenchError):
+    """Some pairs failed; everything that did not need them was written (``result`` says what ran)."""
+
+    def __init__(self, result: ReproduceResult) -> None:
+        self.result = result
+        self.failures = list(result.failed)
+        total = len(result.ran) + len(result.skipped) + len(self.failures)
+        written = ", ".join(result.complete_models) or "none"
+        super().__init__(
+            f"{len(self.failures)} of {total} pairs failed:\n"
+            + "".join(f"  {f}\n" for f in self.failures)
+            + f"Finished pairs are kept in {result.out}/models; predictions and reports written for: {written}; "
+            f"Tables I and II not written (they need every pair). Errors with tracebacks: {result.out / FAILURES}. "
+            "Re-run the same command to run only the missing pairs."
+        )
 
 
 # -- arguments --------------------------------------------------------------------------------------------------------
@@ -114,13 +160,16 @@ def pair_seed(seed: int, fold: int) -> int:
     return seed * 100 + fold
 
 
-def check_arguments(preset, models, folds, device=None, overrides=None):
-    """Validate the arguments of :func:`reproduce`: ``(models, folds, device, configs)`` or a ReproduceError."""
+def check_arguments(preset, models, folds, device=None, overrides=None, *, executor: Executor | None = None):
+    """Validate the arguments of :func:`reproduce`: ``(models, folds, device, configs)`` or a ReproduceError.
+
+    The device is checked by the ``executor`` (default local: against this machine's torch).
+    """
     if preset not in PRESETS:
         raise ReproduceError(f"unknown preset {preset!r}; expected one of {list(PRESETS)}")
     models = parse_models(models)
     folds = parse_folds(folds)
-    device = pick_device(device)
+    device = pick_device(device) if executor is None else executor.resolve_device(device)
     try:
         configs = {m: experiment(m, preset, **dict(overrides or {})) for m in models}
     except ConfigError as exc:
@@ -149,6 +198,8 @@ class ReproduceResult:
     skipped: list[tuple[str, int]] = field(default_factory=list)
     wall_seconds: float = 0.0
     files: list[Path] = field(default_factory=list)
+    failed: list[PairFailure] = field(default_factory=list)
+    complete_models: list[str] = field(default_factory=list)  # models whose pairs all finished (reports written)
 
 
 def _run_record(dataset, preset: str, seed: int, overrides: dict) -> dict:
@@ -226,7 +277,8 @@ def _write_npz(path: Path, predictions: dict[str, np.ndarray]) -> Path:
     return path
 
 
-def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Path, device: str, progress: bool, log):
+def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Path, device: str, progress: bool):
+    """Train, predict and save one pair into ``pair``: ``(predictions, summary line)``."""
     split = dataset.fold(fold)
     label = f"{config.model_name} fold {fold}"
     result = train(dataset, split, config, seed=seed, device=device, progress=progress, desc=f"train {label}")
@@ -252,12 +304,121 @@ def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Pat
         "predictions_sha256": sha256_file(pair / PREDICTIONS),
     }
     atomic_write_json(pair / RESULT, record)
-    log(
+    message = (
         f"{label}: {result.iterations} iterations ({result.samples_seen} samples) in {result.seconds:.1f} s, "
         f"best val loss {result.best_val_loss:.4f} at iteration {result.best_iteration}; "
         f"test predicted in {predict_seconds:.1f} s"
     )
-    return preds
+    return preds, message
+
+
+_LOADED: dict = {}  # (dataset id, root) -> Dataset, per worker process
+
+
+def _load_cached(dataset_id: str, root: str | None):
+    key = (dataset_id, root)
+    if key not in _LOADED:
+        import bimanual_bench
+
+        _LOADED.clear()  # one dataset per worker process at a time
+        _LOADED[key] = bimanual_bench.load_dataset(dataset_id, root=root, progress=False)
+    return _LOADED[key]
+
+
+def run_pair_job(
+    dataset_id: str,
+    root: str | None,
+    fold: int,
+    config: dict,
+    seed: int,
+    pair_dir: str,
+    device: str | None,
+    *,
+    content_hash: str | None = None,
+    threads: int | None = None,
+    dataset=None,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+    return_predictions: bool = False,
+    inject_failure: bool = False,
+) -> dict:
+    """Train and test one (model, fold) pair into ``pair_dir``: the unit of work an executor runs.
+
+    Picklable (a top-level function of ids, a config dict and paths): a remote worker loads the dataset itself with
+    :func:`bimanual_bench.load_dataset` (from its cache, once per worker process) and refuses one whose content hash
+    differs from ``content_hash``. An in-process run passes the loaded ``dataset``. ``threads`` sets torch's thread
+    count first (deterministic results across workers). Returns ``{"message", "node", "predictions"}`` (predictions
+    only with ``return_predictions``; otherwise they are in ``pair_dir``). ``inject_failure`` is the test hook of
+    :data:`FAIL_PAIRS_ENV`.
+    """
+    node = socket.gethostname()
+    cfg = ExperimentConfig.from_dict(config)
+    if inject_failure:
+        raise RuntimeError(f"injected failure of {cfg.model_name} fold {fold} on {node} (test hook {FAIL_PAIRS_ENV})")
+    if threads is not None:
+        torch.set_num_threads(threads)
+    device = pick_device(device)
+    if dataset is None:
+        dataset = _load_cached(dataset_id, root)
+    if content_hash is not None and dataset.content_hash != content_hash:
+        raise ReproduceError(
+            f"{dataset_id} on {node} has content hash {dataset.content_hash[:12]}, the driver's is {content_hash[:12]}:"
+            " every node must load the same version of the dataset"
+        )
+    pair = Path(pair_dir)
+    _clear_partial(pair)
+    preds, message = _run_pair(dataset, fold, cfg, seed, pair, device, progress)
+    if log is not None:
+        log(message)
+    return {"message": message, "node": node, "predictions": preds if return_predictions else None}
+
+
+def _injected_failures() -> set[tuple[str, int]]:
+    out = set()
+    for item in os.environ.get(FAIL_PAIRS_ENV, "").split(","):
+        model, sep, fold = item.strip().partition(":")
+        if sep and fold.strip().isdigit():
+            out.add((model.strip(), int(fold)))
+    return out
+
+
+def _check_loadable(dataset, root) -> None:
+    """A remote worker loads the dataset by id: it has to be a registered one, with its root if it is real."""
+    if dataset.id not in DATASETS:
+        raise ReproduceError(
+            f"dataset {dataset.id!r} is not a registered dataset ({list(DATASETS)}): remote workers load the dataset "
+            "by id, so use the local executor for an in-memory dataset"
+        )
+    if dataset.id in REAL_DATASETS and root is None:
+        raise ReproduceError(f"{dataset.id}: pass root=<KIT folder> (--root), a path every node can read")
+
+
+def _collect(outcome, out: Path, config: ExperimentConfig, dataset, seed: int) -> dict[str, np.ndarray]:
+    """A finished task's predictions: as returned in process, else read back from ``out`` after checking the pair."""
+    value = outcome.value
+    if value.get("predictions") is not None:
+        return value["predictions"]
+    pair = _pair_dir(out, *outcome.task.key)
+    if not _finished(pair, config, dataset, seed):
+        raise ReproduceError(
+            f"the task ran on {value.get('node')}, but {pair / RESULT} is not here: --out must be a folder that every "
+            "node of the cluster reaches at the same path (a shared file system)"
+        )
+    return load_predictions(pair / PREDICTIONS)
+
+
+def _failures_record(result: ReproduceResult, dataset, preset: str, seed: int, executor: Executor) -> dict:
+    return {
+        **_meta(dataset, preset, seed, result.folds),
+        "executor": executor.describe(),
+        "failed": [
+            {"model": f.model, "fold": f.fold, "error": f.error, "attempts": f.attempts, "traceback": f.traceback}
+            for f in result.failed
+        ],
+        "pairs_run": [list(p) for p in result.ran],
+        "pairs_reused": [list(p) for p in result.skipped],
+        "complete_models": result.complete_models,
+    }
 
 
 def reproduce(
@@ -272,16 +433,25 @@ def reproduce(
     overrides: dict | None = None,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    executor: str | Executor = "local",
+    root: str | Path | None = None,
 ) -> ReproduceResult:
     """Train, predict and score every model on every fold; write tables, figures and predictions to ``out``.
 
     ``dataset`` is a loaded :class:`bimanual_bench.Dataset` (any dataset with the fixed folds; injectable for
-    tests). ``overrides`` change configuration fields of every model (recorded in ``run.json``).
+    tests). ``overrides`` change configuration fields of every model (recorded in ``run.json``). ``executor``
+    runs the pairs: ``"local"`` (here, in order), ``"ray"`` (a local Ray instance) or an
+    :class:`~baselines.executors.Executor`; a remote one loads the dataset by id (and ``root``, for the real
+    dataset) on its workers and needs ``out`` to be a folder every node can reach. If pairs fail (remote executors
+    only; the local one stops at the first error), the rest is written and :class:`PairsFailedError` raised.
     """
     t_start = time.perf_counter()
-    models, folds, device, configs = check_arguments(preset, models, folds, device, overrides)
+    executor = make_executor(executor) if isinstance(executor, str) else executor
+    models, folds, device, configs = check_arguments(preset, models, folds, device, overrides, executor=executor)
     overrides = dict(overrides or {})
     _check_folds_exist(dataset, folds)
+    if executor.remote:
+        _check_loadable(dataset, root)
     out = Path(out)
     record = _run_record(dataset, preset, seed, overrides)
     _check_run(out, record)
@@ -290,23 +460,60 @@ def reproduce(
         atomic_write_json(out / "run.json", record)
 
     result = ReproduceResult({}, out, folds)
-    predictions: dict[str, dict[str, np.ndarray]] = {m: {} for m in models}
-    for model in models:
-        for fold in folds:
-            pair = _pair_dir(out, model, fold)
-            s = pair_seed(seed, fold)
-            if _finished(pair, configs[model], dataset, s):
-                predictions[model].update(load_predictions(pair / PREDICTIONS))
-                result.skipped.append((model, fold))
-                log(f"{model} fold {fold}: finished earlier, reusing {pair}")
-                continue
-            _clear_partial(pair)
-            predictions[model].update(_run_pair(dataset, fold, configs[model], s, pair, device, progress, log))
-            result.ran.append((model, fold))
+    order = [(m, f) for m in models for f in folds]
+    pair_predictions: dict[tuple[str, int], dict[str, np.ndarray]] = {}
+    inject = _injected_failures()
+    tasks = []
+    for model, fold in order:
+        pair = _pair_dir(out, model, fold)
+        s = pair_seed(seed, fold)
+        if _finished(pair, configs[model], dataset, s):
+            pair_predictions[(model, fold)] = load_predictions(pair / PREDICTIONS)
+            result.skipped.append((model, fold))
+            log(f"{model} fold {fold}: finished earlier, reusing {pair}")
+            continue
+        kwargs = {
+            "dataset_id": dataset.id,
+            "root": None if root is None else str(root),
+            "fold": fold,
+            "config": configs[model].to_dict(),
+            "seed": s,
+            "pair_dir": str(pair),
+            "device": device,
+            "content_hash": dataset.content_hash,
+            "threads": executor.threads,
+        }
+        if (model, fold) in inject:
+            kwargs["inject_failure"] = True
+        local = {"dataset": dataset, "progress": progress, "log": log, "return_predictions": True}
+        tasks.append(Task((model, fold), f"{model} fold {fold}", run_pair_job, kwargs, local))
+
+    with contextlib.closing(executor.run(tasks, log=log)) as outcomes:  # closed (pending tasks cancelled) on errors
+        for outcome in outcomes:
+            model, fold = key = outcome.task.key
+            if outcome.ok:
+                try:
+                    pair_predictions[key] = _collect(outcome, out, configs[model], dataset, pair_seed(seed, fold))
+                    result.ran.append(key)
+                    if executor.remote:  # an in-process task logged its line itself
+                        retried = f", attempt {outcome.attempts}" if outcome.attempts > 1 else ""
+                        log(f"{outcome.value['message']} [{outcome.value['node']}{retried}]")
+                    continue
+                except ReproduceError as exc:
+                    outcome.error, outcome.traceback = str(exc), None
+            result.failed.append(PairFailure(model, fold, outcome.error, outcome.attempts, outcome.traceback))
+            log(f"{model} fold {fold}: FAILED after {outcome.attempts} attempt(s): {outcome.error}")
+    result.ran.sort(key=order.index)
+    result.failed.sort(key=lambda f: order.index((f.model, f.fold)))
 
     files: list[Path] = []
     figures = out / "figures"
+    predictions: dict[str, dict[str, np.ndarray]] = {}
     for model in models:
+        if any((model, f) not in pair_predictions for f in folds):
+            continue
+        predictions[model] = {k: v for f in folds for k, v in pair_predictions[(model, f)].items()}
+        result.complete_models.append(model)
         files.append(_write_npz(_mkparent(out / "predictions" / f"{model}.npz"), predictions[model]))
         report = score(predictions[model], dataset, folds)
         result.reports[model] = report
@@ -320,6 +527,12 @@ def reproduce(
                     ),
                 )
             )
+    if result.failed:
+        files.append(atomic_write_json(out / FAILURES, _failures_record(result, dataset, preset, seed, executor)))
+        result.files = files
+        result.wall_seconds = time.perf_counter() - t_start
+        raise PairsFailedError(result)
+    (out / FAILURES).unlink(missing_ok=True)
     main_model = "reference" if "reference" in models else models[0]
     timeline_key = dataset.fold(folds[0]).test[0]
     files.append(
