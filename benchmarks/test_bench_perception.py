@@ -7,8 +7,9 @@ depth noise grows with distance² (1.5 mm at 1 m) and 3 % of the pixels have no 
 - ``test_bench_stages_2_3[workers]``: :meth:`FrameExtractor.process` on decoded depth frames and parsed stage-1
   frames (stage 2: 3D boxes, tracking, smoothing; stage 3: relations), the patches of a frame on 1 or 2 threads.
   ``extra_info``: ``frames_per_s`` (best round), ``frames_per_s_mean``, ``cpu_ms_per_frame`` (process CPU time, all
-  threads), the object points per frame before and after the voxel grid, and the machine's load average (the
-  benchmark shares its 2 cores with whatever else runs).
+  threads) and ``frames_per_cpu_s`` (its inverse: with 1 worker the rate of one core of its own, the figure that
+  does not depend on what else runs), the object points per frame before and after the voxel grid, and the
+  machine's load average (the benchmark shares its 2 cores with whatever else runs).
 - ``test_bench_extract_recording[workers]``: the same from files (PNG decoding and JSON parsing included).
 - ``test_bench_without_voxel_grid`` / ``test_bench_plain_kdtree_clustering`` / ``test_bench_bfs_clustering``: the
   straightforward ways on a subset of the frames, with ``speedup`` = their time / the optimised time on the same
@@ -50,8 +51,8 @@ def scene():
 
 def run_frames(scene, frames: int = FRAMES, **options) -> list:
     sc, table, depths, dets, poses = scene
-    ex = FrameExtractor(sc.camera, table, **options)
-    return [ex.process(depths[t], dets[t], poses[t], t * 1000 / 30) for t in range(frames)]
+    with FrameExtractor(sc.camera, table, **options) as ex:
+        return [ex.process(depths[t], dets[t], poses[t], t * 1000 / 30) for t in range(frames)]
 
 
 def best_time(fn, repeat: int = 3) -> float:
@@ -97,6 +98,7 @@ def test_bench_stages_2_3(benchmark, scene, workers):
         FRAMES,
         workers=workers,
         cpu_ms_per_frame=round(cpu_ms, 1),
+        frames_per_cpu_s=round(1000 / cpu_ms, 1),
         object_points_per_frame=raw,
         after_voxel_grid=down,
         target_frames_per_s=TARGET_FPS,

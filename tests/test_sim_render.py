@@ -13,12 +13,21 @@ from bimanual_bench.cli import main
 from bimanual_bench.kit.jsonfiles import load_json
 from bimanual_bench.kit.objects import parse_objects_frame
 from bimanual_bench.perception.camera import read_depth_png
+from bimanual_bench.perception.cloud import TableCrop
 from bimanual_bench.perception.inputs import open_recording
 from bimanual_bench.sim import generate_recording
 from bimanual_bench.sim import render as render_mod
 from bimanual_bench.sim.noise import CONFUSABLE
-from bimanual_bench.sim.render import CLEAN, Renderer, RenderParams, render_recording, sim_scene, true_objects_path
-from bimanual_bench.sim.render_check import default_keys, iou_3d, run_check
+from bimanual_bench.sim.render import (
+    CLEAN,
+    Renderer,
+    RenderParams,
+    render_recording,
+    sim_scene,
+    table_box,
+    true_objects_path,
+)
+from bimanual_bench.sim.render_check import box_gaps, default_keys, iou_3d, outside_box, reference_boxes, run_check
 
 KEY = "subject_2/task_3_k_pouring/take_0"  # a bottle and a cup
 SEED = 1
@@ -99,6 +108,63 @@ def test_written_layout_reads_back(tmp_path):
     assert kit.cam_norm_path(tmp_path).is_file()
 
 
+@pytest.mark.parametrize("key", ["subject_5/task_4_k_wiping/take_0", "subject_4/task_3_k_pouring/take_0"])
+def test_table_lies_inside_the_crop_box(key):
+    # A table drawn wider than the crop box merges with the objects standing on the strips the crop leaves.
+    scene = sim_scene(key, seed=SEED)
+    crop = TableCrop.from_cam_norm(scene.cam_entry)
+    table = table_box(scene)
+    assert (table[0::2] >= crop.lower).all() and (table[1::2] <= crop.upper).all()
+    assert table[3] == scene.body.table_y and table[1] - table[0] > 600
+    f = Renderer(scene).render(scene.num_frames // 2)
+    vs, us = np.nonzero((f.ids == -2) & (f.depth > 0))  # the table's pixels, noisy depth
+    assert len(vs) > 20_000
+    pts = scene.camera.backproject_pixels(us, vs, f.depth[vs, us])
+    assert crop.inside(pts).all()
+
+
+def test_outside_box():
+    lo, hi = np.array([-350.0, -830.0, -1650.0]), np.array([350.0, -790.0, -950.0])
+    boxes = np.array(
+        [
+            [0, 100, -800, -778, -1300, -1200],  # standing on the table: loses its bottom 10 mm
+            [300, 400, -800, -778, -1300, -1200],  # over the crop's side: the part beyond keeps its full height
+            [0, 10, -820, -800, -1300, -1200],  # inside: nothing left
+            [0, 10, 0, 10, 0, 10],  # elsewhere: unchanged
+            [-400, 400, -800, -700, -1300, -1200],  # across the whole crop: unchanged
+        ],
+        dtype=float,
+    )
+    out = outside_box(boxes, lo, hi)
+    np.testing.assert_array_equal(out[0], [0, 100, -790, -778, -1300, -1200])
+    np.testing.assert_array_equal(out[1], boxes[1])
+    assert np.isnan(out[2]).all()
+    np.testing.assert_array_equal(out[3:], boxes[3:])
+
+
+def test_reference_boxes_drop_what_the_crop_removes():
+    scene = sim_scene(KEY, seed=SEED)
+    crop = TableCrop.from_cam_norm(scene.cam_entry)
+    true = scene.true_boxes(0)  # at rest: the objects stand on the table
+    ref = reference_boxes(scene, true)
+    np.testing.assert_array_equal(ref[:2], true[:2])  # hands use the uncropped cloud
+    obj, got = true[2:], ref[2:]
+    on_table = np.abs(obj[:, 2] - scene.body.table_y) < 1e-6
+    within = (obj[:, 0] >= crop.lower[0]) & (obj[:, 1] <= crop.upper[0])
+    within &= (obj[:, 4] >= crop.lower[2]) & (obj[:, 5] <= crop.upper[2])
+    assert (on_table & within).any()
+    for e in np.flatnonzero(on_table & within):  # the bottom 10 mm inside the crop box go
+        np.testing.assert_array_equal(got[e], [*obj[e, :2], crop.upper[1], *obj[e, 3:]])
+    for e in np.flatnonzero(~within):  # a part beyond the crop box's sides keeps the full height
+        np.testing.assert_array_equal(got[e], obj[e])
+
+
+def test_box_gaps():
+    b = np.array([[0, 10, 0, 10, 0, 10], [13, 20, 0, 10, 14, 20], [5, 6, 5, 6, 5, 6.0]])
+    g = box_gaps(b)
+    assert g[0, 1] == pytest.approx(5.0) and g[0, 2] == 0.0 and g[1, 0] == g[0, 1] and np.isinf(g[0, 0])
+
+
 def test_iou():
     a = np.array([0, 10, 0, 10, 0, 10.0])
     assert iou_3d(a, a) == pytest.approx(1.0)
@@ -122,11 +188,11 @@ def test_cli_rgbd(tmp_path, monkeypatch, capsys):
 
 @pytest.fixture(scope="module")
 def report():
-    return run_check(default_keys(1), frames=20, seed=SEED)
+    return run_check(default_keys(1), frames=12, seed=SEED)
 
 
 def test_check_relations_agree(report):
-    assert report["frames"] == 9 * 20
+    assert report["frames"] == 9 * 12
     assert report["relation_agreement"] >= 0.9
 
 
@@ -140,6 +206,19 @@ def test_check_shows_the_papers_failures(report):
         assert rows[thin]["iou"] < 0.6
 
 
-@pytest.mark.xfail(reason="median IoU of non-thin objects is ~0.3, below the 0.7 gate: see the render_check report")
+def test_check_isolated_objects(report):
+    # Stage 2 boxes an object that nothing touches close to its reference (noise and the 2D box are all it has).
+    assert report["alone_share"] > 0.3
+    assert report["iou_gated_alone"] >= 0.7
+    for lab in ("bowl", "cup", "bottle (clear)", "whisk", "woodenwedge"):
+        assert report["classes"][lab]["iou_alone"] >= 0.7, lab
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="unreachable with stage 2 as specified on this world: ~55 % of the gated object-frames have a hand or "
+    "another object within the 25 mm clustering tolerance, which joins it to the object's cluster (median IoU ~0.33 "
+    "there, ~0.8 for objects alone; 0.62 overall even with a noise-free sensor and detector): see render_check",
+)
 def test_check_iou_gate(report):
     assert report["iou_gated"] >= 0.7

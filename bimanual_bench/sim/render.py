@@ -4,7 +4,8 @@ For one simulated recording (:func:`sim_scene`: the same script, scene and motio
 before any perception noise) this draws, frame by frame, with the dataset's intrinsics and the recording's cam-norm
 tilt (:func:`~bimanual_bench.perception.inputs.camera_for_size`):
 
-- the table (its top slab, at the cam-norm height), the floor and a back wall;
+- the table (its top slab, at the cam-norm height, over the cam-norm crop box: :func:`table_box`), the floor and a
+  back wall;
 - the subject: torso (the abdomen box of :class:`~.world.Body`), head, both arms (chains of small cubes from the
   shoulders through the elbows to the hands) and both hands (the true hand boxes);
 - every object as a solid box of its true (noise-free) extents, in its class's colour.
@@ -36,7 +37,7 @@ which :func:`bimanual_bench.perception.pipeline.extract_recording` reads directl
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,6 +58,7 @@ from ..kit.paths import (
     rgb_frame_path,
 )
 from ..perception.camera import Camera, box_corners, write_depth_png
+from ..perception.cloud import TableCrop
 from ..perception.inputs import camera_for_size
 from ..perception.smoothing import PAST_WINDOW_MS
 from ..recording import parse_key, recording_number
@@ -217,6 +219,37 @@ def _frame_rng(scene: SimScene, stream: int, t: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, stream, t)))
 
 
+TABLE_THICKNESS_MM = 30.0
+"""The table top slab's thickness, down to the crop box's floor (``offset_h − 20`` = top − 30) less the margin."""
+TABLE_EDGE_MARGIN_MM = 3.0
+"""How far the drawn table top stays inside the crop box's faces (depth noise moves its points ~1 mm across them)."""
+
+
+def table_box(scene: SimScene) -> np.ndarray:
+    """The drawn table top ``(x0, x1, y0, y1, z0, z1)``: the slab under the objects (top at the body's ``table_y``)
+    over the part of the world's table (``TABLE_HALF_X``, ``TABLE_HALF_Z``) inside the cam-norm crop box.
+
+    The cam-norm offsets locate the table, and stage 2 removes it from object clouds with a box of half-extents
+    (350, 20, 350) mm around them; a table drawn wider than that box (the world's is ±480 mm, and the crop is
+    centred ~40 mm off the body) leaves strips that merge with every object standing on them into one Euclidean
+    cluster. Objects laid out beyond the crop box's sides overhang the drawn table (nothing holds them up: the
+    simulator has no physics), and are seen alone, as they would be on a table the crop removes.
+    """
+    crop = TableCrop.from_cam_norm(scene.cam_entry)
+    lo, hi = crop.lower + TABLE_EDGE_MARGIN_MM, crop.upper - TABLE_EDGE_MARGIN_MM
+    bx, ty = scene.body.table_x, scene.body.table_y
+    return np.array(
+        [
+            max(lo[0], bx - TABLE_HALF_X),
+            min(hi[0], bx + TABLE_HALF_X),
+            max(lo[1], ty - TABLE_THICKNESS_MM),
+            ty,
+            max(lo[2], TABLE_CENTRE_Z - TABLE_HALF_Z),
+            min(hi[2], TABLE_CENTRE_Z + TABLE_HALF_Z),
+        ]
+    )
+
+
 # --- ray casting ---------------------------------------------------------------------------------------------------
 
 
@@ -317,18 +350,8 @@ class Renderer:
         self.params = params or RenderParams()
         self.camera = scene.camera
         body = scene.body
-        ty = body.table_y
-        bx = body.table_x
-        self.table = np.array(
-            [
-                bx - TABLE_HALF_X,
-                bx + TABLE_HALF_X,
-                ty - 30.0,
-                ty,
-                TABLE_CENTRE_Z - TABLE_HALF_Z,
-                TABLE_CENTRE_Z + TABLE_HALF_Z,
-            ]
-        )
+        bx, ty = body.table_x, body.table_y
+        self.table = table_box(scene)
         t = body.torso
         shoulder_y = t[3]
         self.head = np.array([bx - 75.0, bx + 75.0, shoulder_y + 40.0, shoulder_y + 260.0, t[4] + 10.0, t[5] + 10.0])
@@ -537,11 +560,15 @@ def render_recording(
     params: RenderParams | None = None,
     progress: bool = False,
     scene: SimScene | None = None,
+    on_frame: Callable[[int, Frame], None] | None = None,
+    rgb: bool = True,
 ) -> Path:
     """Render a simulated recording (or the clip ``frames`` of it, renumbered from 0) under the KIT root ``root``.
 
     Writes RGB and depth PNGs with their ``metadata.csv``, ``2d_objects``, ``hand_pose`` and ``true_3d_objects``,
-    and the seed's cam-norm file if the root has none. Returns the recording's RGB-D folder.
+    and the seed's cam-norm file if the root has none. ``on_frame(t, frame)`` is called with every rendered
+    :class:`Frame` (``t`` the simulator's frame). ``rgb=False`` leaves the RGB stream out (stages 2–3 do not
+    read it; only ``show`` does). Returns the recording's RGB-D folder.
     """
     import cv2
     from tqdm import tqdm
@@ -555,17 +582,20 @@ def render_recording(
     renderer = Renderer(scene, params)
     root = Path(root)
     meta = default_metadata(len(frames), scene.fps)
-    for stream in ("rgb", "depth"):
+    for stream in ("rgb", "depth") if rgb else ("depth",):
         write_metadata(metadata_path(root, key, stream), meta)
     dets, poses = [], []
     t0 = frames[0]
     for n, t in enumerate(tqdm(frames, desc=f"rendering {key}", unit="frame", disable=not progress, leave=False)):
         frame = renderer.render(t)
+        if on_frame is not None:
+            on_frame(t, frame)
         write_depth_png(depth_frame_path(root, key, n), frame.depth)
-        rgb = rgb_frame_path(root, key, n)
-        rgb.parent.mkdir(parents=True, exist_ok=True)
-        if not cv2.imwrite(os.fspath(rgb), frame.bgr, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
-            raise OSError(f"{rgb}: could not write the PNG")
+        if rgb:
+            rgb_path = rgb_frame_path(root, key, n)
+            rgb_path.parent.mkdir(parents=True, exist_ok=True)
+            if not cv2.imwrite(os.fspath(rgb_path), frame.bgr, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+                raise OSError(f"{rgb_path}: could not write the PNG")
         o2d, pose = renderer.detections(t, frame)
         dets.append(o2d)
         poses.append(pose)

@@ -1,21 +1,33 @@
 """The acceptance check of stage 2 on rendered simulator recordings: extracted boxes against the true ones.
 
-For each recording (a clip of ``frames`` frames from its middle) the simulator renders RGB-D frames and the stage-1
+For each recording (a clip of ``frames`` frames from its middle) the simulator renders depth frames and the stage-1
 stand-ins (:mod:`.render`), :func:`bimanual_bench.perception.pipeline.extract_recording` runs stages 2–3 on them,
-and every frame's extracted boxes are matched to the true (noise-free) boxes the frames were drawn from: by class,
-one to one, maximising the 3D IoU (an instance's class is its frame's ``class_name``). Figures, per class:
+and every frame's extracted (tracked, smoothed) boxes are matched to the reference boxes: by class, one to one,
+maximising the 3D IoU (an instance's class is its frame's ``class_name``).
 
-- ``IoU``: median 3D IoU over the frames where the true object is in view, a frame without a matching extracted box
-  counting 0 (missed); ``IoU matched``: the median over matched frames only; ``found``: the share matched;
+The reference (:func:`reference_boxes`) is what stage 2 is specified to measure of the true (noise-free) solids
+the frames were drawn from: a hand's whole box, and for an object the bounding box of its part outside the table
+crop box, since pipeline.md zeroes the object-cloud points inside that box (half-extents (350, 20, 350) mm about
+the cam-norm offsets, whose top lies 10 mm above the table top): an object standing on the table loses its bottom
+10 mm by design, which for a 22 mm knife is alone an IoU of 0.55 against the whole solid. The IoU is the standard
+axis-aligned one (:func:`iou_3d`). Figures, per class:
+
+- ``IoU``: median 3D IoU over the frames where the object is in view (at least ``min_visible_px`` unoccluded
+  pixels, the stand-in detector's own rule: an object hidden under another is nobody's to find), a frame without
+  a matching extracted box counting 0 (missed); ``IoU matched``: the median over matched frames only; ``found``:
+  the share matched; ``IoU solid``: the median IoU against the whole true solid instead;
+- ``alone``: the share of those frames in which no other solid (a hand, an object, the torso; for hands also the
+  table) comes within the clustering tolerance (25 mm) of the object's true box, and the median IoU over those
+  frames (``IoU alone``) and the others (``IoU contact``): touching solids are one Euclidean cluster, so an
+  object in contact is boxed together with whatever touches it inside its 2D box (the pipeline as specified);
 - ``rel agree``: relation bits (:func:`~bimanual_bench.perception.relations.compute_relation_bits`, ``kit`` mode)
   from the extracted boxes and past boxes against those from the true boxes (past boxes 333 ms back), over every
   (ordered pair, relation) entry of the matched objects of a frame; each entry counts for both objects' classes;
   ``rel agree (set)`` the same over the entries set in either.
 
 The gate: median IoU (misses as 0) ≥ 0.7 over all objects but the thin ones (hammer, saw) and the hands, and
-relation agreement ≥ 90 %. The paper's failure shows in the rows: thin objects (their box is often the abdomen
-behind them, the larger depth cluster) and the green bottle (no depth, so never found), listed apart from the
-clear bottle.
+relation agreement ≥ 90 %. The paper's failures show in the rows: thin objects and the green bottle (no depth,
+so never found), listed apart from the clear bottle.
 
 ``python -m bimanual_bench.sim.render_check [--per-task 2] [--frames 40] [--seed N]`` prints the table.
 """
@@ -34,10 +46,12 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .. import vocab
+from ..perception.cloud import TableCrop
+from ..perception.clustering import CLUSTER_TOLERANCE_MM
 from ..perception.pipeline import extract_recording
 from ..perception.relations import compute_relation_bits
 from ..recording import Recording
-from .render import RenderParams, SimScene, render_recording, sim_scene
+from .render import Frame, RenderParams, SimScene, render_recording, sim_scene, table_box
 from .world import THIN_OBJECTS
 
 IOU_GATE = 0.7
@@ -57,6 +71,45 @@ def iou_3d(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.where(inter > 0, inter / (va + vb - inter), 0.0)
 
 
+def outside_box(boxes: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The bounding box of the part of each box ``[..., 6]`` outside the box ``lower..upper`` (corners ``[3]``).
+
+    That part is the union of the slabs of the box beyond each of the other box's six faces; NaN where nothing is
+    left (the box lies inside). A box that misses ``lower..upper`` comes back unchanged.
+    """
+    b = np.asarray(boxes, dtype=np.float64)
+    lo_b, hi_b = b[..., 0::2], b[..., 1::2]
+    out_lo = np.full(lo_b.shape, np.inf)
+    out_hi = np.full(hi_b.shape, -np.inf)
+    for axis in range(3):
+        for side in (0, 1):  # the slab below the lower face, then above the upper face
+            if side == 0:
+                ok = lo_b[..., axis] < lower[axis]
+                p_lo, p_hi = lo_b.copy(), hi_b.copy()
+                p_hi[..., axis] = np.minimum(hi_b[..., axis], lower[axis])
+            else:
+                ok = hi_b[..., axis] > upper[axis]
+                p_lo, p_hi = lo_b.copy(), hi_b.copy()
+                p_lo[..., axis] = np.maximum(lo_b[..., axis], upper[axis])
+            out_lo = np.where(ok[..., None], np.minimum(out_lo, p_lo), out_lo)
+            out_hi = np.where(ok[..., None], np.maximum(out_hi, p_hi), out_hi)
+    out = np.empty(b.shape)
+    out[..., 0::2], out[..., 1::2] = out_lo, out_hi
+    out[~np.isfinite(out).all(axis=-1)] = np.nan
+    return out
+
+
+def reference_boxes(scene: SimScene, boxes: np.ndarray) -> np.ndarray:
+    """What stage 2 is specified to measure of the true boxes ``[E, 6]`` (hands first): the hands' whole boxes
+    (their clouds are not cropped), and of every object the part outside the table crop box (pipeline.md: the
+    object clouds lose the points inside it, e.g. the bottom 10 mm of anything standing on the table)."""
+    crop = TableCrop.from_cam_norm(scene.cam_entry)
+    out = np.array(boxes, dtype=np.float64, copy=True)
+    hands = np.isin(scene.traj.class_ids, [vocab.OBJECT_ID[h] for h in HANDS])
+    out[~hands] = outside_box(out[~hands], crop.lower, crop.upper)
+    return out
+
+
 def class_label(scene: SimScene, e: int) -> str:
     """The row an entity counts in: its class, the bottle split into green and clear."""
     name = scene.class_names[e]
@@ -70,6 +123,8 @@ class Tally:
     """Per-class accumulators."""
 
     ious: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    ious_solid: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    alone: dict[str, list[bool]] = field(default_factory=lambda: defaultdict(list))
     rel_total: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     rel_agree: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     set_total: dict[str, int] = field(default_factory=lambda: defaultdict(int))
@@ -79,8 +134,32 @@ class Tally:
     frames: int = 0
 
 
-def compare(scene: SimScene, frames: Sequence[int], rec: Recording, tally: Tally) -> None:
-    """Match ``rec`` (extracted from the clip ``frames`` of ``scene``) to the true boxes and add to ``tally``."""
+def box_gaps(boxes: np.ndarray) -> np.ndarray:
+    """``[N, N]`` Euclidean distances between axis-aligned boxes ``[N, 6]`` (0 where they touch or overlap; the
+    diagonal is infinite)."""
+    b = np.asarray(boxes, dtype=np.float64)
+    lo, hi = b[:, 0::2], b[:, 1::2]
+    d = np.maximum(0.0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
+    out = np.sqrt((d * d).sum(axis=-1))
+    np.fill_diagonal(out, np.inf)
+    return out
+
+
+def compare(
+    scene: SimScene,
+    frames: Sequence[int],
+    rec: Recording,
+    tally: Tally,
+    visible: Sequence[np.ndarray] | None = None,
+    min_visible_px: int = RenderParams().min_visible_px,
+) -> None:
+    """Match ``rec`` (extracted from the clip ``frames`` of ``scene``) to the reference boxes and add to ``tally``.
+
+    ``visible[n]`` holds the unoccluded pixels of each entity in the clip's frame ``n`` (:func:`run_check` counts
+    them while rendering); an entity counts as in view when it has at least ``min_visible_px`` (the stand-in
+    detector's rule: what the camera cannot see is nobody's to find). Without ``visible``, every entity whose box
+    projects into the image counts.
+    """
     from .render import Renderer
 
     renderer = Renderer(scene)
@@ -88,11 +167,22 @@ def compare(scene: SimScene, frames: Sequence[int], rec: Recording, tally: Tally
     t0 = frames[0]
     nrel = len(vocab.RELATIONS)
     tally.recordings += 1
+    # Besides the entities, what a cluster can merge with: the torso, and for hands (uncropped cloud) the table.
+    solids = np.stack([scene.body.torso, table_box(scene)])
+    is_hand = np.isin(scene.traj.class_ids, [vocab.OBJECT_ID[h] for h in HANDS])
     for n, t in enumerate(frames):
         tally.frames += 1
         true = scene.true_boxes(t)
+        ref = reference_boxes(scene, true)
         true_past = scene.true_boxes(max(t0, t - lag))
-        in_view = [e for e in range(len(true)) if renderer.box_2d(true[e]) is not None]
+        in_view = [
+            e
+            for e in range(len(true))
+            if renderer.box_2d(true[e]) is not None and (visible is None or visible[n][e] >= min_visible_px)
+        ]
+        gaps = box_gaps(np.concatenate([true, solids]))[: len(true)]
+        gaps[~is_hand, -1] = np.inf  # the table is cropped out of object clouds
+        alone = gaps.min(axis=1) > CLUSTER_TOLERANCE_MM
         s = rec.frame_slice(n)
         ext_cls, ext_box, ext_past = rec.class_ids[s], rec.boxes[s], rec.past_boxes[s]
         pairs: list[tuple[int, int]] = []
@@ -100,14 +190,16 @@ def compare(scene: SimScene, frames: Sequence[int], rec: Recording, tally: Tally
             es = [e for e in in_view if scene.traj.class_ids[e] == cid]
             ks = np.flatnonzero(ext_cls == cid)
             if len(ks):
-                m = iou_3d(true[es][:, None], ext_box[ks][None])
+                m = iou_3d(ref[es][:, None], ext_box[ks][None])
                 rows, cols = linear_sum_assignment(-m)
                 pairs += [(es[r], int(ks[c])) for r, c in zip(rows, cols) if m[r, c] > 0]
         matched = {e: k for e, k in pairs}
         for e in in_view:
-            tally.ious[class_label(scene, e)].append(
-                float(iou_3d(true[e], ext_box[matched[e]])) if e in matched else 0.0
-            )
+            lab = class_label(scene, e)
+            found = e in matched
+            tally.ious[lab].append(float(iou_3d(ref[e], ext_box[matched[e]])) if found else 0.0)
+            tally.ious_solid[lab].append(float(iou_3d(true[e], ext_box[matched[e]])) if found else 0.0)
+            tally.alone[lab].append(bool(alone[e]))
         if len(pairs) < 2:
             continue
         es = [e for e, _ in pairs]
@@ -159,17 +251,33 @@ def run_check(
     root: str | None = None,
     progress: bool = False,
 ) -> dict:
-    """Render, extract and compare ``keys`` (clips of ``frames`` frames); returns :func:`summarise`'s dict."""
+    """Render, extract and compare ``keys`` (clips of ``frames`` frames); returns :func:`summarise`'s dict.
+
+    The frames go to a temporary folder without their RGB stream (stages 2–3 do not read it), or to ``root`` with
+    it (kept, for ``bimanual-bench show``).
+    """
     tally = Tally()
     with tempfile.TemporaryDirectory(prefix="render-check-") as tmp:
         base = root or tmp
         for key in keys:
             scene = sim_scene(key, seed=seed, params=params)
             span = clip(scene, frames)
-            path = render_recording(base, key, seed=seed, frames=span, params=params, scene=scene)
+            visible: list[np.ndarray] = []
+            E = len(scene.class_names)
+
+            def count(t: int, frame: Frame, visible: list = visible, E: int = E) -> None:
+                visible.append(np.bincount(frame.ids[frame.ids >= 0], minlength=E))
+
+            path = render_recording(
+                base, key, seed=seed, frames=span, params=params, scene=scene, on_frame=count, rgb=root is not None
+            )
             rec = extract_recording(path, progress=progress, with_labels=False)
-            compare(scene, list(span), rec, tally)
+            compare(scene, list(span), rec, tally, visible, (params or RenderParams()).min_visible_px)
     return summarise(tally)
+
+
+def _median(values: Sequence[float]) -> float:
+    return float(np.median(values)) if len(values) else float("nan")
 
 
 def summarise(tally: Tally) -> dict:
@@ -183,16 +291,27 @@ def summarise(tally: Tally) -> dict:
             "iou": float(np.median(v)),
             "iou_matched": float(np.median(v[hit])) if hit.any() else float("nan"),
             "found": float(hit.mean()),
+            "iou_solid": float(np.median(tally.ious_solid[lab])),
+            "alone": float(np.mean(tally.alone[lab])),
+            "iou_alone": _median([x for x, a in zip(v, tally.alone[lab]) if a]),
+            "iou_contact": _median([x for x, a in zip(v, tally.alone[lab]) if not a]),
             "rel_agree": tally.rel_agree[lab] / tally.rel_total[lab] if tally.rel_total[lab] else float("nan"),
             "rel_agree_set": tally.set_agree[lab] / tally.set_total[lab] if tally.set_total[lab] else float("nan"),
         }
     gated = [x for lab, vals in tally.ious.items() for x in vals if lab not in HANDS and lab not in THIN_OBJECTS]
+    gated_labels = [lab for lab in tally.ious if lab not in HANDS and lab not in THIN_OBJECTS]
+    solid = [x for lab in gated_labels for x in tally.ious_solid[lab]]
+    split = [(x, a) for lab in gated_labels for x, a in zip(tally.ious[lab], tally.alone[lab])]
     a, n, sa, sn = tally.rel_all
     out = {
         "recordings": tally.recordings,
         "frames": tally.frames,
         "classes": rows,
         "iou_gated": float(np.median(gated)) if gated else float("nan"),
+        "iou_gated_solid": _median(solid),
+        "iou_gated_alone": _median([x for x, a in split if a]),
+        "iou_gated_contact": _median([x for x, a in split if not a]),
+        "alone_share": float(np.mean([a for _, a in split])) if split else float("nan"),
         "relation_agreement": a / n if n else float("nan"),
         "relation_agreement_set": sa / sn if sn else float("nan"),
     }
@@ -201,20 +320,31 @@ def summarise(tally: Tally) -> dict:
 
 
 def format_report(report: dict) -> str:
+    """The per-class table and the gate lines of a :func:`summarise` dict."""
     from tabulate import tabulate
 
+    def pct(x: float) -> str:
+        return "-" if np.isnan(x) else f"{100 * x:.1f}"
+
+    def f3(x: float) -> str:
+        return "-" if np.isnan(x) else f"{x:.3f}"
+
     body = [
-        [lab, r["n"], f"{r['iou']:.3f}", f"{r['iou_matched']:.3f}", f"{100 * r['found']:.1f}",
-         f"{100 * r['rel_agree']:.1f}", f"{100 * r['rel_agree_set']:.1f}",
+        [lab, r["n"], f3(r["iou"]), f3(r["iou_matched"]), pct(r["found"]), f3(r["iou_solid"]), pct(r["alone"]),
+         f3(r["iou_alone"]), f3(r["iou_contact"]), pct(r["rel_agree"]), pct(r["rel_agree_set"]),
          "thin" if lab in THIN_OBJECTS else ("hand" if lab in HANDS else "")]
         for lab, r in report["classes"].items()
     ]  # fmt: skip
-    headers = ["class", "frames", "IoU", "IoU matched", "found %", "rel agree %", "rel agree (set) %", "note"]
+    headers = ["class", "frames", "IoU", "IoU matched", "found %", "IoU solid", "alone %", "IoU alone",
+               "IoU contact", "rel agree %", "rel agree (set) %", "note"]  # fmt: skip
     lines = [
         f"{report['recordings']} rendered recordings, {report['frames']} frames",
         tabulate(body, headers=headers, disable_numparse=True, stralign="right"),
         "",
         f"median IoU, objects but thin ones and hands (misses count 0): {report['iou_gated']:.3f} (gate >= {IOU_GATE})",
+        f"  the same against the whole solids: {f3(report['iou_gated_solid'])}; objects alone "
+        f"({pct(report['alone_share'])} % of the frames): {f3(report['iou_gated_alone'])}, "
+        f"within {CLUSTER_TOLERANCE_MM:g} mm of another solid: {f3(report['iou_gated_contact'])}",
         f"relation agreement over (pair, relation) entries: {100 * report['relation_agreement']:.2f} % "
         f"(gate >= {100 * RELATION_GATE:g} %); over entries set in either: "
         f"{100 * report['relation_agreement_set']:.2f} %",
