@@ -14,6 +14,8 @@ Subcommands:
 - ``template``: train and evaluate :mod:`baselines.template` through the evaluation runner.
 - ``submit``: a reproduce run's models and the template as leaderboard entries (see :mod:`baselines.submission`).
 - ``presets``: list the models and presets with their full configurations.
+- ``bench-inference``: online-inference latency (fast, bfloat16, straightforward) and the bfloat16 agreement
+  (see :mod:`baselines.bench_inference`).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import time  # noqa: E402
 from bimanual_bench.errors import BimanualBenchError  # noqa: E402
 
 from .executors import EXECUTORS  # noqa: E402
-from .graph_network.config import MODELS, PRESETS, experiment  # noqa: E402
+from .graph_network.config import ALL_MODELS, MODELS, PRESETS, experiment  # noqa: E402
 
 
 def _value(text: str):
@@ -180,7 +182,7 @@ def cmd_submit(args) -> int:
 def cmd_presets(args) -> int:
     for name, preset in PRESETS.items():
         print(f"{name}: {preset.description}")
-        for model in MODELS:
+        for model in ALL_MODELS:
             print(f"  {model}: {json.dumps(experiment(model, name).to_dict())}")
     return 0
 
@@ -199,7 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="train, predict and score every model on every fold (Tables I and II)")
     common(r)
     r.add_argument("--preset", default="quick", help=f"one of {list(PRESETS)} (default: quick)")
-    r.add_argument("--models", default=",".join(MODELS), help=f"comma-separated, from {list(MODELS)} (default: all)")
+    r.add_argument(
+        "--models",
+        default=",".join(MODELS),
+        help=f"comma-separated, from {list(ALL_MODELS)} (default: the paper's four, {','.join(MODELS)})",
+    )
     r.add_argument("--folds", default="1-6", help="folds as a range or list: 1-6, 1,3, 2 (default: 1-6)")
     r.add_argument("--out", default=None, help="output folder (default: baselines-results/<dataset>-<preset>)")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda when available)")
@@ -260,6 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("presets", help="list the models and presets")
     s.set_defaults(func=cmd_presets)
+
+    from .bench_inference import add_parser as add_bench_inference
+
+    add_bench_inference(sub)
     return p
 
 

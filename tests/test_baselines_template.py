@@ -63,7 +63,8 @@ def test_template_agent_through_the_evaluation_runner(dataset):
 
 
 def test_graph_network_agent_matches_batched_prediction(dataset):
-    for name in ("reference", "no-temporal"):
+    """Every model of Table II runs online through the runner with the scores of the batch builder's graphs."""
+    for name in ("reference", "no-temporal", "contact", "centroids"):
         config = experiment(name, "quick", latent_size=16, num_steps=2)
         torch.manual_seed(0)
         model = build_model(config).eval()
@@ -73,5 +74,5 @@ def test_graph_network_agent_matches_batched_prediction(dataset):
         direct = predict(model, dataset, dataset.fold(2).test, config, progress=False)
         for key in direct:
             np.testing.assert_allclose(via_env[key], direct[key], rtol=1e-4, atol=1e-5)
-    with pytest.raises(ValueError, match="all relations"):
-        GraphNetworkAgent(model, experiment("contact", "quick"))
+    with pytest.raises(ValueError, match="context nodes"):
+        GraphNetworkAgent(model, experiment("table-node", "quick"))

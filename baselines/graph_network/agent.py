@@ -2,9 +2,9 @@
 
 The environment's observation (with the :class:`~bimanual_bench.wrappers.TemporalWindow` the agent asks for via
 ``window``) is the windowed scene graph of the right hand; the left hand is scored on
-:func:`bimanual_bench.env.mirror_observation` of it, as in the paper. Only the ``all``-relations models
-(``reference``, ``no-temporal``) can run this way: the other feature modes are built by the benchmark's batch
-builder, which :func:`baselines.graph_network.predict` uses.
+:func:`bimanual_bench.env.mirror_observation` of it, as in the paper. The ablations' feature modes are applied to
+the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids`` asks the
+environment for the boxes (``include_boxes``) and puts their centroids, in metres, on the nodes.
 """
 
 from __future__ import annotations
@@ -13,8 +13,10 @@ import numpy as np
 import torch
 
 from bimanual_bench.env import mirror_observation
+from bimanual_bench.graphs import NUM_NODE_CLASSES, filter_edges
 
 from .config import ExperimentConfig
+from .fast import resolve_precision
 from .model import NUM_ACTIONS, GraphInputs
 
 _BIT = 1 << np.arange(16, dtype=np.int64)
@@ -23,12 +25,19 @@ _BIT = 1 << np.arange(16, dtype=np.int64)
 class _ObservationBatch:
     """Duck-types the parts of ``GraphBatch`` that :meth:`GraphInputs.from_batch` reads, for observations."""
 
-    def __init__(self, observations) -> None:
+    def __init__(self, observations, features: str = "all") -> None:
         nodes, bits, senders, receivers, n_node, n_edge = [], [], [], [], [], []
         offset = 0
+        width = NUM_NODE_CLASSES + (3 if features == "centroids" else 0)
         for obs in observations:
             links = np.asarray(obs.edge_links, dtype=np.int64).reshape(-1, 2)
-            nodes.append(np.asarray(obs.nodes, dtype=np.float32)[:, :16])
+            raw = np.asarray(obs.nodes, dtype=np.float32)
+            node = np.zeros((len(raw), width), np.float32)
+            node[:, :NUM_NODE_CLASSES] = raw[:, :NUM_NODE_CLASSES]
+            if features == "centroids":  # box (x0, x1, y0, y1, z0, z1) in metres, then its validity flag
+                box, valid = raw[:, NUM_NODE_CLASSES : NUM_NODE_CLASSES + 6], raw[:, NUM_NODE_CLASSES + 6] > 0
+                node[valid, NUM_NODE_CLASSES:] = (box[valid, 0::2] + box[valid, 1::2]) / 2
+            nodes.append(node)
             bits.append((np.asarray(obs.edges) > 0).astype(np.int64) @ _BIT)
             senders.append(links[:, 0] + offset)
             receivers.append(links[:, 1] + offset)
@@ -36,11 +45,15 @@ class _ObservationBatch:
             n_edge.append(len(links))
             offset += len(obs.nodes)
         self._nodes = np.concatenate(nodes)
-        self.node_class = self._nodes.argmax(axis=1)
-        self.feature_mode = "all"
+        self.node_class = self._nodes[:, :NUM_NODE_CLASSES].argmax(axis=1)
+        self.feature_mode = features
         self.edge_bits = np.concatenate(bits)
         self.senders, self.receivers = np.concatenate(senders), np.concatenate(receivers)
         self.n_node, self.n_edge = np.array(n_node), np.array(n_edge)
+        if features != "all":
+            self.senders, self.receivers, self.edge_bits, self.n_edge = filter_edges(
+                self.senders, self.receivers, self.edge_bits, self.n_edge, features
+            )
         self.num_graphs = len(n_node)
 
     def node_features(self) -> np.ndarray:
@@ -48,27 +61,51 @@ class _ObservationBatch:
 
 
 class GraphNetworkAgent:
-    """Scores both hands of a frame: the graph for the right hand, the mirrored graph for the left."""
+    """Scores both hands of a frame: the graph for the right hand, the mirrored graph for the left.
 
-    def __init__(self, model, config: ExperimentConfig, device: str = "cpu") -> None:
-        if config.model.features != "all":
+    Both hands go through the model as one batch of two graphs, on the split-weight pass (:mod:`.fast`) in
+    ``precision`` (``"float32"``, ``"bfloat16"`` or ``"auto"``: bfloat16 where the CPU has bfloat16 matrix
+    instructions), with the model's weights as they are when the agent is built; ``straightforward=True`` runs the
+    literal transcription instead (for speed comparisons).
+    """
+
+    def __init__(
+        self,
+        model,
+        config: ExperimentConfig,
+        device: str = "cpu",
+        *,
+        precision: str = "float32",
+        straightforward: bool = False,
+    ) -> None:
+        if config.model.context:
             raise ValueError(
-                f"the agent runs models on all relations; {config.model_name!r} uses features="
-                f"{config.model.features!r} (use baselines.graph_network.predict instead)"
+                f"the agent runs on the environment's plain scene graphs; {config.model_name!r} uses context nodes "
+                f"{list(config.model.context)} (use baselines.graph_network.predict instead)"
             )
         self.model = model.to(device).eval()
         self.window = config.model.window
+        self.features = config.model.features
+        self.include_boxes = self.features == "centroids"  # the runner then gives the environment's boxes
         self.device = device
+        self.dtype = resolve_precision(precision)
+        self.straightforward = straightforward
+        self._inference = None if straightforward else self.model.inference(self.dtype)
+        self.chunk = max(1, config.train.predict_batch // 2)  # frames per forward pass of act_batch (memory only)
 
     @torch.no_grad()
     def act_batch(self, observations, infos) -> np.ndarray:
+        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
+        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
+
+    def _scores(self, observations) -> np.ndarray:
         views = [v for obs in observations for v in (obs, mirror_observation(obs))]
-        batch = _ObservationBatch(views)
+        batch = _ObservationBatch(views, self.features)
         scores = np.zeros((len(views), NUM_ACTIONS), dtype=np.float32)
         has_edges = batch.n_edge > 0
         if has_edges.any():
             inputs = GraphInputs.from_batch(batch, self.device, keep=has_edges)
-            logits = self.model(inputs, steps_out="last")[-1]
+            logits = self.model(inputs, naive=True)[-1] if self.straightforward else self._inference(inputs)[-1]
             scores[has_edges] = torch.softmax(logits, -1).cpu().numpy()
         return scores.reshape(len(observations), 2, NUM_ACTIONS)
 

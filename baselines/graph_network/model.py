@@ -11,17 +11,19 @@ Everything follows the Graph Nets library's ``EncodeProcessDecode`` demo with th
   ``u′ = φᵘ([Σ e′, Σ v′, u])``;
 - after every step the decoder (independent MLPs N → N) and a linear output layer turn the global into 14 logits.
 
-Two things the module computes differently from a literal transcription, without changing any result:
+What the module computes differently from a literal transcription, without changing any result:
 
 - The core's first linear layers act on concatenations. A linear map of a concatenation is the sum of linear maps
-  of its parts, so the edge MLP's first layer is evaluated as ``(e₀ W₀ + b) + e W₁ + (v W_r)[receiver] + (v W_s)
-  [sender] + (u W_u)[graph]``: the node and global products are computed once per node or graph and gathered, and
-  the ``latent₀`` products once per forward pass instead of once per step. The parameters are exactly those of
-  one ``Linear(8N, N)`` (``naive=True`` runs the literal concatenation; the tests check both agree).
+  of its parts, so the forward pass (:mod:`.fast`) multiplies each part by its block of the weight matrix where it
+  is cheapest: node and global terms once per node or graph and gathered per edge, the ``latent₀`` terms once per
+  pass instead of once per step. The parameters are exactly those of one ``Linear(8N, N)`` (``naive=True`` runs
+  the literal concatenation, the straightforward implementation; the tests check both agree).
 - The input global is a constant (zeros, 14 wide: the paper's ``u`` is the action one-hot of the *target* graph and
   is not an input); the decoder's edge and node MLPs exist (they are part of the model and its parameter count)
   but are not evaluated, since their outputs are never used (the paper's grey attributes). Encoded edges are
   computed once per distinct relation bit pattern in the batch and gathered.
+- :meth:`EncodeProcessDecode.inference` prepares the split weights once for repeated inference, optionally in
+  bfloat16 (the reduced-precision path).
 
 Initialisation as Sonnet's: weights truncated normal with std ``1/√fan_in`` cut at ±2σ, zero biases.
 """
@@ -29,13 +31,14 @@ Initialisation as Sonnet's: weights truncated normal with std ``1/√fan_in`` cu
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from . import fast
 
 NUM_ACTIONS = 14
 EDGE_FEATURES = 16
@@ -112,43 +115,52 @@ class GraphInputs:
             v, b = len(self.node_type), self.num_graphs
             make = {
                 "receive": lambda: Incidence.segment_sum(self.receivers, v),  # [V, E] sum of edges into a node
-                "to_receiver": lambda: Incidence.gather(self.receivers, v),  # [E, V] receiver's row per edge
-                "to_sender": lambda: Incidence.gather(self.senders, v),
                 "graph_nodes": lambda: Incidence.segment_sum(self.node_graph, b),  # [B, V]
                 "node_of_graph": lambda: Incidence.gather(self.node_graph, b),  # [V, B]
-                "edge_of_code": lambda: Incidence.gather(self.edge_code, len(self.edge_codes)),  # [E, C]
                 "node_of_type": lambda: Incidence.gather(self.node_type, len(self.node_types)),  # [V, T]
-                "edge_of_triple": lambda: Incidence.gather(self.edge_triple, len(self.triples)),  # [E, K]
                 "receive_triple": lambda: Incidence(self.receivers, self.edge_triple, (v, len(self.triples))),
+                "edge_inputs": self._edge_inputs,
             }
             self._ops[name] = make[name]()
         return self._ops[name]
 
-    def prepare(self, num_steps: int, *, training: bool, dtype: torch.dtype = torch.float32) -> GraphInputs:
-        """Build now the sparse matrices a forward (and, if ``training``, backward) pass will use.
+    def _edge_inputs(self) -> Incidence:
+        """``[E, 2V + K]``: row ``i`` adds rows receiver(i), V + sender(i) and 2V + key(i) of a stacked table.
+
+        The key is the edge's triple (symbolic nodes) or its bit pattern (centroids): what its constant terms
+        depend on.
+        """
+        symbolic = self.triples is not None
+        key, k = (self.edge_triple, len(self.triples)) if symbolic else (self.edge_code, len(self.edge_codes))
+        v, e = len(self.node_type), len(self.receivers)
+        cols = torch.stack([self.receivers, self.senders + v, key + 2 * v], 1).reshape(-1)
+        rows = torch.arange(e, device=cols.device)[:, None].expand(e, 3).reshape(-1)
+        inc = Incidence(rows, cols, (e, 2 * v + k))
+        inc._bags[False] = (cols, torch.arange(0, 3 * e + 1, 3, device=cols.device))  # already sorted by row
+        return inc
+
+    def prepare(self, num_steps: int, *, training: bool) -> GraphInputs:
+        """Sort now the entries of the sparse products a forward (and, if ``training``, backward) pass will use.
 
         Optional (they are built on first use otherwise); lets a data-loading thread do the sorting work.
         """
         names = {"graph_nodes"} | (set() if self.identity_types else {"node_of_type"})
-        if self.triples is not None:
-            names.add("receive_triple")
-        else:
-            names |= {"edge_of_code", "to_receiver", "to_sender", "receive"}
+        names |= {"receive_triple"} if self.triples is not None else {"edge_inputs", "receive"}
         if num_steps > 1:
-            names |= {"node_of_graph", "receive", "to_receiver", "to_sender", "edge_of_code"}
-            if self.triples is not None:
-                names.add("edge_of_triple")
+            names |= {"node_of_graph", "edge_inputs", "receive"}
         for name in sorted(names):
             inc = self.op(name)
-            if inc.rows is not None:  # a segment sum or a full incidence: the forward product
-                inc.csr(False, dtype)
-            if training and inc.cols is not None:  # a gather or a full incidence: the backward product
-                inc.csr(True, dtype)
+            for transpose in (False, True) if training else (False,):
+                if not inc.is_gather(transpose):
+                    inc.bags(transpose)
         return self
 
     @classmethod
     def from_batch(cls, batch, device: str | torch.device = "cpu", *, keep: np.ndarray | None = None) -> GraphInputs:
-        """Convert a ``GraphBatch`` (the benchmark's public batch type), optionally only the graphs where ``keep``."""
+        """Convert a ``GraphBatch`` (the benchmark's public batch type), optionally only the graphs where ``keep``.
+
+        Symbolic node types are one-hots of the batch's ``num_classes`` (the paper's 16 when it has none).
+        """
         symbolic = getattr(batch, "feature_mode", "all") != "centroids"
         # symbolic nodes are their class one-hot, so the class id is the node's type
         nodes = np.asarray(batch.node_class, dtype=np.int64) if symbolic else batch.node_features()
@@ -170,7 +182,7 @@ class GraphInputs:
         triples = edge_triple = None
         if symbolic:
             types, node_type = _dense_ids(nodes)
-            node_types = np.zeros((len(types), NODE_CLASSES), dtype=np.float32)
+            node_types = np.zeros((len(types), int(getattr(batch, "num_classes", NODE_CLASSES))), dtype=np.float32)
             node_types[np.arange(len(types)), types] = 1.0
             t = len(types)
             keys = (edge_code * t + node_type[receivers]) * t + node_type[senders]
@@ -214,16 +226,17 @@ class GraphInputs:
 
 
 class Incidence:
-    """The sparse matrix ``A [shape]`` with a one at ``(rows[i], cols[i])`` for every ``i`` (duplicates add up).
+    """The 0/1 matrix ``A [shape]`` with a one at ``(rows[i], cols[i])`` for every ``i`` (duplicates add up).
 
-    ``A @ x`` and its gradient ``Aᵀ @ g`` run as CSR sparse-dense products (much faster on CPU than ``index_add_``
-    over many short rows). Two special cases: ``cols = arange`` is a *segment sum* (``Aᵀ @ g`` is the gather
-    ``g[rows]``), ``rows = arange`` is a *gather* (``A @ x`` is ``x[cols]``). CSR matrices are built on first use.
+    ``A @ x`` and its gradient ``Aᵀ @ g`` are sums of gathered rows: ``embedding_bag`` over the row-sorted
+    (column-sorted) entries, in any dtype (on CPU faster than CSR products or ``index_add_``). Two special cases:
+    ``cols = arange`` is a *segment sum* (``Aᵀ @ g`` is the gather ``g[rows]``), ``rows = arange`` is a *gather*
+    (``A @ x`` is ``x[cols]``). The sorted entries are built on first use.
     """
 
     def __init__(self, rows: torch.Tensor | None, cols: torch.Tensor | None, shape: tuple[int, int]) -> None:
         self.rows, self.cols, self.shape = rows, cols, shape
-        self._csr: dict = {}
+        self._bags: dict[bool, tuple[torch.Tensor, torch.Tensor]] = {}
 
     @classmethod
     def segment_sum(cls, index: torch.Tensor, size: int) -> Incidence:
@@ -233,58 +246,58 @@ class Incidence:
     def gather(cls, index: torch.Tensor, size: int) -> Incidence:
         return cls(None, index, (len(index), size))
 
-    def _index(self, which: str) -> torch.Tensor:
-        idx = self.rows if which == "rows" else self.cols
-        if idx is None:
-            other = self.cols if which == "rows" else self.rows
-            idx = torch.arange(len(other), device=other.device)
-        return idx
+    def is_gather(self, transpose: bool) -> bool:
+        return (self.cols if transpose else self.rows) is None
 
-    def csr(self, transpose: bool, dtype: torch.dtype) -> torch.Tensor:
-        key = (transpose, dtype)
-        if key not in self._csr:
-            rows, cols = self._index("rows"), self._index("cols")
-            nrows, ncols = self.shape
+    def bags(self, transpose: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(entries' columns sorted by row, row offsets [rows + 1])`` of ``A`` (of ``Aᵀ`` if ``transpose``)."""
+        if transpose not in self._bags:
+            rows, cols, (nrows, _) = self.rows, self.cols, self.shape
             if transpose:
-                rows, cols, nrows, ncols = cols, rows, ncols, nrows
-            if rows.device.type == "cpu":
+                rows, cols, nrows = cols, rows, self.shape[1]
+            if rows.device.type != "cpu":
+                order = torch.argsort(rows, stable=True)
+                index = order if cols is None else cols[order]
+                offsets = torch.zeros(nrows + 1, dtype=torch.int64, device=rows.device)
+                torch.cumsum(torch.bincount(rows, minlength=nrows), 0, out=offsets[1:])
+            else:  # numpy: much less overhead on the small arrays of online inference
                 r = rows.numpy()
                 if len(r) < 2 or bool(np.all(r[1:] >= r[:-1])):
                     order = None
                 elif nrows <= 1 << 16:  # a stable sort of 16-bit keys is numpy's radix sort: twice as fast
-                    order = torch.from_numpy(np.argsort(r.astype(np.uint16), kind="stable"))
+                    order = np.argsort(r.astype(np.uint16), kind="stable")
                 else:
-                    order = torch.from_numpy(np.argsort(r))
-            else:
-                order = torch.argsort(rows)
-            if order is not None:
-                rows, cols = rows[order], cols[order]
-            crow = torch.zeros(nrows + 1, dtype=torch.int64, device=rows.device)
-            torch.cumsum(torch.bincount(rows, minlength=nrows), 0, out=crow[1:])
-            values = torch.ones(len(cols), dtype=dtype, device=rows.device)
-            with warnings.catch_warnings():  # "sparse CSR support is in beta": the product used here is stable
-                warnings.simplefilter("ignore", UserWarning)
-                self._csr[key] = torch.sparse_csr_tensor(crow, cols, values, (nrows, ncols), check_invariants=False)
-        return self._csr[key]
+                    order = np.argsort(r, kind="stable")
+                c = np.arange(len(r)) if cols is None else cols.numpy()
+                index = torch.from_numpy(c if order is None else c[order])
+                offsets = np.zeros(nrows + 1, dtype=np.int64)
+                np.cumsum(np.bincount(r, minlength=nrows), out=offsets[1:])
+                offsets = torch.from_numpy(offsets)
+            self._bags[transpose] = (index, offsets)
+        return self._bags[transpose]
+
+    def product(self, x: torch.Tensor, transpose: bool = False) -> torch.Tensor:
+        """``A @ x`` (``Aᵀ @ x`` if ``transpose``), without autograd."""
+        if self.is_gather(transpose):
+            return x.index_select(0, self.rows if transpose else self.cols)
+        index, offsets = self.bags(transpose)
+        return F.embedding_bag(index, x, offsets, mode="sum", include_last_offset=True)
 
     def __matmul__(self, x: torch.Tensor) -> torch.Tensor:
-        return _IncidenceProduct.apply(x, self)
+        if x.requires_grad and torch.is_grad_enabled():
+            return _IncidenceProduct.apply(x, self)
+        return self.product(x)
 
 
 class _IncidenceProduct(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, inc: Incidence):
         ctx.inc = inc
-        if inc.rows is None:  # a gather
-            return x.index_select(0, inc.cols)
-        return inc.csr(False, x.dtype) @ x
+        return inc.product(x)
 
     @staticmethod
     def backward(ctx, grad):
-        inc = ctx.inc
-        if inc.cols is None:  # the transpose of a segment sum is a gather
-            return grad.index_select(0, inc.rows), None
-        return inc.csr(True, grad.dtype) @ grad.contiguous(), None
+        return ctx.inc.product(grad.contiguous(), transpose=True), None
 
 
 def _segment_sum(values: torch.Tensor, index: torch.Tensor, size: int) -> torch.Tensor:
@@ -325,85 +338,28 @@ class EncodeProcessDecode(nn.Module):
         self.output = nn.Linear(n, num_actions)
         init_truncated_normal_(self)
 
-    @staticmethod
-    def _rest(seq: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
-        """Everything of an MLP after its first Linear, applied to that Linear's output ``x``."""
-        for m in list(seq)[1:]:
-            x = m(x)
-        return x
+    def forward(
+        self, g: GraphInputs, *, steps_out: str = "all", naive: bool = False, dtype: torch.dtype | None = None
+    ) -> torch.Tensor:
+        """Logits ``[steps, B, 14]`` of every processing step (``steps_out="last"``: ``[1, B, 14]``, the last).
 
-    def _readout(self, u: torch.Tensor) -> torch.Tensor:
-        return self.output(self.decoder["global"](u))
-
-    def forward(self, g: GraphInputs, *, steps_out: str = "all", naive: bool = False) -> torch.Tensor:
-        """Logits ``[steps, B, 14]`` of every processing step (``steps_out="last"``: ``[1, B, 14]``, the last)."""
+        The split-weight pass of :mod:`.fast`; ``naive=True`` runs the literal transcription instead. ``dtype``
+        (without autograd only) runs the per-edge and per-node work in another dtype: bfloat16 is the
+        reduced-precision path (float32 logits). For repeated inference use :meth:`inference`.
+        """
         if naive:
             return self._forward_naive(g)
-        n = self.latent_size
-        we, wv, wu = self.core["edge"][0].weight, self.core["node"][0].weight, self.core["global"][0].weight
-        be, bv, bu = self.core["edge"][0].bias, self.core["node"][0].bias, self.core["global"][0].bias
-        # Column blocks of the core's first layers, by the input they multiply (0: latent₀ half, 1: latent half).
-        E0, E1, R0, R1, S0, S1, U0, U1 = (we[:, i * n : (i + 1) * n] for i in range(8))  # [e, v_r, v_s, u]
-        A, V0, V1, NU0, NU1 = (wv[:, i * n : (i + 1) * n] for i in range(5))  # [sum e', v, u]
-        GE, GV, GU0, GU1 = (wu[:, i * n : (i + 1) * n] for i in range(4))  # [sum e', sum v', u]
-        of_type, of_graph, graph_sum = g.op("node_of_type"), g.op("node_of_graph"), g.op("graph_nodes")
-        per_node = (lambda x: x) if g.identity_types else (lambda x: of_type @ x)
-        # Encoder. The input global is the constant zeros(14), so u₀ is one row shared by every graph.
-        e0_codes = self.encoder["edge"](g.edge_codes)  # [C, N]
-        v0_types = self.encoder["node"](g.node_types)  # [T, N]
-        u0_row = self.encoder["global"](g.node_types.new_zeros((1, self.global_size)))  # [1, N]
+        w = fast.split_weights(self)
+        if dtype is not None and dtype != w.edge_w.dtype:
+            if torch.is_grad_enabled():
+                raise ValueError("a forward in another dtype is for inference: call it under torch.no_grad()")
+            w = w.to(dtype)
+        return fast.run(w, g, steps_out=steps_out)
 
-        # Step 1: latent = latent₀, so both halves of every concatenation hold the same input and their weight
-        # blocks add up; inputs are per bit pattern, per node type and one global row.
-        code_1 = F.linear(e0_codes, E0 + E1, be)  # [C, N]
-        # the three products of the node types in one: receiver and sender terms of φᵉ, own term of φᵛ
-        recv_1, send_1, own_1 = F.linear(v0_types, torch.cat([R0 + R1, S0 + S1, V0 + V1])).split(n, dim=1)
-        recv_1 = recv_1 + F.linear(u0_row, U0 + U1)  # [T, N]: the global's term rides on the receiver
-        own_1 = own_1 + F.linear(u0_row, NU0 + NU1, bv)
-        if g.triples is not None:
-            # every input of the first edge update is a function of the edge's triple: evaluate it per triple
-            tr = g.triples
-            pre = code_1.index_select(0, tr[:, 0]) + recv_1.index_select(0, tr[:, 1]) + send_1.index_select(0, tr[:, 2])
-            e_triple = self._rest(self.core["edge"], pre)
-            received = g.op("receive_triple") @ e_triple  # [V, N]
-            e = (g.op("edge_of_triple") @ e_triple) if self.num_steps > 1 else None
-        else:
-            pre = (
-                g.op("edge_of_code") @ code_1
-                + g.op("to_receiver") @ per_node(recv_1)
-                + g.op("to_sender") @ per_node(send_1)
-            )
-            e = self._rest(self.core["edge"], pre)
-            received = g.op("receive") @ e
-        v = self._rest(self.core["node"], F.linear(received, A) + per_node(own_1))
-        pre_u = F.linear(graph_sum @ received, GE) + F.linear(graph_sum @ v, GV) + F.linear(u0_row, GU0 + GU1, bu)
-        u = self._rest(self.core["global"], pre_u)
-        outputs = [self._readout(u)] if steps_out == "all" or self.num_steps == 1 else []
-        if self.num_steps == 1:
-            return torch.stack(outputs)
-
-        # Steps 2..: the latent₀ halves are the same at every step (biases folded in).
-        e_const = g.op("edge_of_code") @ F.linear(e0_codes, E0, be)
-        r_const = per_node(F.linear(v0_types, R0))
-        s_const = per_node(F.linear(v0_types, S0))
-        v_const = per_node(F.linear(v0_types, V0, bv))
-        eu_const, vu_const, u_const = F.linear(u0_row, U0), F.linear(u0_row, NU0), F.linear(u0_row, GU0, bu)
-        for step in range(1, self.num_steps):
-            # edge block: e' = phi_e([e, v_receiver, v_sender, u]); the global's term rides on the receiver node
-            recv = r_const + F.linear(v, R1) + of_graph @ (eu_const + F.linear(u, U1))
-            send = s_const + F.linear(v, S1)
-            pre = torch.addmm(e_const, e, E1.t()) + g.op("to_receiver") @ recv + g.op("to_sender") @ send
-            e = self._rest(self.core["edge"], pre)
-            received = g.op("receive") @ e
-            # node block: v' = phi_v([sum of e' received, v, u])
-            pre_v = F.linear(received, A) + v_const + F.linear(v, V1) + of_graph @ (vu_const + F.linear(u, NU1))
-            v = self._rest(self.core["node"], pre_v)
-            # global block: u' = phi_u([sum of e', sum of v', u]); sum of e' = sum over nodes of what they received
-            pre_u = F.linear(graph_sum @ received, GE) + F.linear(graph_sum @ v, GV) + u_const + F.linear(u, GU1)
-            u = self._rest(self.core["global"], pre_u)
-            if steps_out == "all" or step == self.num_steps - 1:
-                outputs.append(self._readout(u))
-        return torch.stack(outputs)
+    def inference(self, dtype: torch.dtype | None = None) -> fast.Inference:
+        """The model as it is now, for inference: the split weights prepared once, in ``dtype`` (default: the
+        parameters'). It does not follow later changes of the parameters: take a new one after training."""
+        return fast.Inference(self, dtype)
 
     def _forward_naive(self, g: GraphInputs) -> torch.Tensor:
         """The literal transcription (concatenations, decoder on every attribute); for tests and reading."""

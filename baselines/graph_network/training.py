@@ -16,6 +16,9 @@ by :func:`train` — it is given the fold and reads only ``fold.train`` and ``fo
 Prediction: softmax of the last step's logits for both hands of every frame; a graph without edges gets no
 prediction in the original code, i.e. an all-zero score vector (the scorer then ranks *idle* first).
 
+Graphs: the dataset's scene graphs, with the table or head context node where the configuration asks for it
+(``table-node``, ``head-node``; :mod:`.context`).
+
 Batches are built (and their sparse matrices sorted) in one loader thread while the model trains on the previous
 one; every random draw happens in that thread in order, so a seed gives the same batches. Results are bit-for-bit
 repeatable for the same seed, torch version and thread count (the thread count changes floating-point summation
@@ -38,7 +41,9 @@ from tqdm.auto import tqdm
 from bimanual_bench import vocab
 
 from .config import ExperimentConfig
-from .model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs, training_loss
+from .context import graph_inputs, scene_graphs
+from .fast import resolve_precision
+from .model import NUM_ACTIONS, EncodeProcessDecode, training_loss
 
 RIGHT, LEFT = 0, 1
 
@@ -110,7 +115,7 @@ def make_batch(graphs, samples: Samples, config: ExperimentConfig, device="cpu")
     keep[keep] = keep_one_in(samples.labels[keep], sub, t.keep_one_in)
     if not keep.any():
         return None, None, samples.take(keep)
-    inputs = GraphInputs.from_batch(batch, device, keep=keep)
+    inputs = graph_inputs(batch, device, keep=keep)
     kept = samples.take(keep)
     return inputs, torch.from_numpy(kept.labels).to(device), kept
 
@@ -122,7 +127,7 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     dropped, 1 in ``keep_one_in`` idle/hold kept, counted over the whole ordered set), the first ``val_samples``.
     """
     tc, mc = config.train, config.model
-    graphs = dataset.scene_graphs
+    graphs = scene_graphs(dataset, config)
     samples = hand_samples(dataset, keys)
     samples = samples.take(rng.permutation(len(samples)))
     samples = samples.take(samples.labels >= 0)
@@ -147,7 +152,7 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     for start in range(0, len(samples), tc.predict_batch):
         part = samples.take(slice(start, start + tc.predict_batch))
         b = graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
-        inputs = GraphInputs.from_batch(b, device).prepare(mc.num_steps, training=False)
+        inputs = graph_inputs(b, device).prepare(mc.num_steps, training=False)
         batches.append((inputs, torch.from_numpy(part.labels).to(device)))
     return batches, len(samples)
 
@@ -156,9 +161,10 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
 def validation_loss(model, batches) -> float:
     """Mean cross-entropy of the last step over the validation samples."""
     model.eval()
+    inference = model.inference()
     total, n = 0.0, 0
     for inputs, labels in batches:
-        logits = model(inputs, steps_out="last")[-1]
+        logits = inference(inputs)[-1]
         total += float(F.cross_entropy(logits, labels, reduction="sum"))
         n += len(labels)
     model.train()
@@ -218,7 +224,7 @@ def train(
     val_batches, n_val = validation_set(dataset, fold.validation, config, np.random.default_rng([seed, 2]), device)
     if n_val == 0:
         raise ValueError(f"fold {fold.fold}: no usable validation samples (labelled, with edges)")
-    graphs = dataset.scene_graphs
+    graphs = scene_graphs(dataset, config)
     pool = hand_samples(dataset, fold.train)
     state = {"order": sample_rng.permutation(len(pool)), "cursor": 0, "empty": 0}
     steps = config.model.num_steps
@@ -306,10 +312,15 @@ def predict(
     device: str | torch.device = "cpu",
     progress: bool = True,
     desc: str = "predict",
+    precision: str = "float32",
 ) -> dict[str, np.ndarray]:
-    """Scores ``[T, 2, 14]`` (softmax of the last step; all zeros for an edgeless graph) for every frame of ``keys``."""
+    """Scores ``[T, 2, 14]`` (softmax of the last step; all zeros for an edgeless graph) for every frame of ``keys``.
+
+    ``precision``: ``float32`` (the protocol's), or ``bfloat16``/``auto`` for the reduced-precision path.
+    """
     model.eval()
-    graphs = dataset.scene_graphs
+    inference = model.inference(resolve_precision(precision))
+    graphs = scene_graphs(dataset, config)
     keys = list(keys)
     samples = hand_samples(dataset, keys)
     n = len(samples)
@@ -326,7 +337,7 @@ def predict(
         has_edges = b.n_edge > 0
         if not has_edges.any():
             return None, has_edges
-        inputs = GraphInputs.from_batch(b, device, keep=has_edges)
+        inputs = graph_inputs(b, device, keep=has_edges)
         return inputs.prepare(config.model.num_steps, training=False), has_edges
 
     starts = list(range(0, n, chunk))
@@ -337,7 +348,7 @@ def predict(
             if i + 1 < len(starts):
                 upcoming = loader.submit(build, starts[i + 1])
             if inputs is not None:
-                probs = torch.softmax(model(inputs, steps_out="last")[-1], dim=-1).float().cpu().numpy()
+                probs = torch.softmax(inference(inputs)[-1], dim=-1).cpu().numpy()
                 scores[start + np.flatnonzero(has_edges)] = probs
             done = min(start + chunk, n)
             bar.update(done - start)

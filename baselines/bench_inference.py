@@ -1,0 +1,271 @@
+"""``bimanual-bench-baselines bench-inference``: the graph network's online-inference figures, re-measurable anywhere.
+
+One call scores both hands of one frame (the right hand's windowed scene graph and its mirror image, one batch of two
+graphs), exactly as :func:`bimanual_bench.evaluate`'s online runner calls an agent and times it. Three agents score
+the same test frames of a fold, interleaved frame by frame so that machine load hits them alike:
+
+- ``fast``: the split-weight pass (:mod:`baselines.graph_network.fast`) in float32, the exact path;
+- ``reduced``: the same pass in bfloat16 (bfloat16 matrix units where the CPU has them);
+- ``straightforward``: the literal model (concatenate, then ``Linear``) with the same weights.
+
+It reports their median and p95 per-frame latency, the ratio straightforward / fast (of the medians), the largest
+score difference between fast and straightforward, and the top-1 agreement of the reduced path with float32 on the
+fold's test frames (batched prediction of both hands of every frame; edgeless graphs, scored all-zero by both, are
+left out). Agreement is only meaningful for a trained model: pass ``--checkpoint`` (a pair folder of ``reproduce``,
+e.g. ``runs/paper/models/reference/fold_1``); without it the model is a seeded, untrained one of ``--preset`` and the
+agreement is reported with a warning (its latencies are valid: they do not depend on the weights).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+import warnings
+
+import numpy as np
+
+DEFAULT_FRAMES = 40
+DEFAULT_AGREEMENT_FRAMES = 600
+AGENTS = ("fast", "reduced", "straightforward")
+
+
+def online_observations(dataset, fold: int, frames: int, window: int, *, stride: int = 7) -> list:
+    """``frames`` observations (with edges) of fold ``fold``'s test recordings, as the evaluation runner's environment
+    produces them: every ``stride``-th frame from the first full window on, of recordings spread over the list."""
+    from bimanual_bench.env import BimanualActionsEnv
+    from bimanual_bench.wrappers import TemporalWindow
+
+    env = BimanualActionsEnv(dataset, fold=fold, split="test")
+    if window > 1:
+        env = TemporalWindow(env, frames=window)
+    keys = list(env.unwrapped.keys)
+    spread = keys[:: max(1, len(keys) // 8)]
+    per_recording = -(-frames // len(spread))
+    out: list = []
+    zeros = np.zeros((2, 14), np.float32)
+    for key in spread + [k for k in keys if k not in spread]:
+        if len(out) >= frames:
+            break
+        obs, _ = env.reset(options={"recording": key})
+        n = dataset[key].num_frames
+        first, taken = min(window, n) - 1, 0
+        for t in range(n):
+            if t >= first and (t - first) % stride == 0 and len(obs.edge_links):
+                out.append(obs)
+                taken += 1
+                if taken >= per_recording or len(out) >= frames:
+                    break
+            if t + 1 < n:
+                obs, *_ = env.step(zeros)
+    return out
+
+
+def time_agents(agents: dict, observations: list, *, warmup: int = 2) -> tuple[dict[str, np.ndarray], dict]:
+    """Per-frame ``act`` latencies (ms) of every agent on every observation, and their scores.
+
+    The agents take turns on each frame, in an order rotated from frame to frame.
+    """
+    names = list(agents)
+    for obs in observations[:warmup]:
+        for name in names:
+            agents[name].act(obs, {})
+    times: dict[str, list[float]] = {name: [] for name in names}
+    scores: dict[str, list[np.ndarray]] = {name: [] for name in names}
+    for i, obs in enumerate(observations):
+        for name in names[i % len(names) :] + names[: i % len(names)]:
+            t0 = time.perf_counter()
+            s = agents[name].act(obs, {})
+            times[name].append((time.perf_counter() - t0) * 1000.0)
+            scores[name].append(s)
+    return {k: np.asarray(v) for k, v in times.items()}, {k: np.stack(v) for k, v in scores.items()}
+
+
+def precision_agreement(model, dataset, fold: int, config, frames: int, precision: str = "bfloat16") -> dict:
+    """Top-1 agreement of ``precision`` with float32 over both hands of test frames of ``fold`` (batched).
+
+    ``frames`` > 0 takes whole test recordings, spread over the fold's list, until at least that many frames; 0
+    takes every test frame of the fold. Also the batched frames/s of both precisions.
+    """
+    from .graph_network.training import predict
+
+    keys = list(dataset.fold(fold).test)
+    if frames > 0:
+        spread = keys[:: max(1, len(keys) // 8)]
+        chosen, total = [], 0
+        for key in spread + [k for k in keys if k not in spread]:
+            if total >= frames:
+                break
+            chosen.append(key)
+            total += dataset[key].num_frames
+        keys = chosen
+    out: dict = {"recordings": len(keys)}
+    scores = {}
+    for p in ("float32", precision):
+        t0 = time.perf_counter()
+        scores[p] = np.concatenate(list(predict(model, dataset, keys, config, progress=False, precision=p).values()))
+        out[f"{p}_batched_frames_per_s"] = len(scores[p]) / (time.perf_counter() - t0)
+    ref, low = scores["float32"].reshape(-1, 14), scores[precision].reshape(-1, 14)
+    scored = ref.sum(axis=1) > 0  # edgeless graphs score all-zero in both
+    out["frames"] = len(scores["float32"])
+    out["samples"] = int(scored.sum())
+    out["agreement"] = float((ref[scored].argmax(1) == low[scored].argmax(1)).mean()) if scored.any() else float("nan")
+    out["max_abs_score_diff"] = float(np.abs(ref - low).max()) if len(ref) else 0.0
+    return out
+
+
+def machine() -> str:
+    """CPU model, core count and torch version, for reports."""
+    import os
+
+    import torch
+
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)"
+
+
+def run(args) -> int:
+    """The ``bench-inference`` command."""
+    import torch
+
+    import bimanual_bench
+    from bimanual_bench.errors import BimanualBenchError
+
+    from .graph_network import experiment, load_checkpoint
+    from .graph_network.agent import GraphNetworkAgent
+    from .graph_network.config import ExperimentConfig
+    from .graph_network.fast import bfloat16_native
+    from .graph_network.training import build_model
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    dataset = bimanual_bench.load_dataset(args.dataset, root=args.root, progress=False)
+    if args.checkpoint:
+        model, meta = load_checkpoint(args.checkpoint, dataset=dataset, preset=args.preset)
+        config = ExperimentConfig.from_dict(meta["config"])
+        fold = meta["fold"] if args.fold is None else args.fold
+        if fold != meta["fold"]:
+            raise BimanualBenchError(
+                f"the checkpoint was trained for fold {meta['fold']}: its test subject is that one"
+            )
+        source = f"checkpoint {args.checkpoint}"
+    else:
+        config = experiment("reference", args.preset or "paper")
+        torch.manual_seed(args.seed)
+        model = build_model(config)
+        fold = args.fold or 1
+        source = f"untrained (seed {args.seed})"
+    if config.model.features != "all":
+        raise BimanualBenchError(f"the online agent runs models on all relations, not {config.model.features!r}")
+    model.eval()
+    agents = {
+        "fast": GraphNetworkAgent(model, config, precision="float32"),
+        "reduced": GraphNetworkAgent(model, config, precision="bfloat16"),
+        "straightforward": GraphNetworkAgent(model, config, straightforward=True),
+    }
+    observations = online_observations(dataset, fold, args.frames, config.model.window)
+    if not observations:
+        raise BimanualBenchError(f"fold {fold}: no test frame with edges to time")
+    times, scores = time_agents(agents, observations)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    p95 = {k: float(np.percentile(v, 95)) for k, v in times.items()}
+    agree = precision_agreement(model, dataset, fold, config, args.agreement_frames)
+    m = config.model
+    result = {
+        "fast_ms": med["fast"],
+        "reduced_ms": med["reduced"],
+        "straightforward_ms": med["straightforward"],
+        "ratio": med["straightforward"] / med["fast"],
+        "reduced_ratio": med["straightforward"] / med["reduced"],
+        "agreement": agree["agreement"],
+        "trained": bool(args.checkpoint),
+        "fast_p95_ms": p95["fast"],
+        "reduced_p95_ms": p95["reduced"],
+        "straightforward_p95_ms": p95["straightforward"],
+        "max_abs_score_diff": float(np.abs(scores["fast"] - scores["straightforward"]).max()),
+        "frames": len(observations),
+        "edges_per_frame": float(np.mean([len(o.edge_links) for o in observations])),
+        "nodes_per_frame": float(np.mean([len(o.nodes) for o in observations])),
+        "agreement_detail": agree,
+        "bfloat16_native": bfloat16_native(),
+        "model": {
+            "source": source,
+            "preset": config.preset,
+            "latent_size": m.latent_size,
+            "num_steps": m.num_steps,
+            "num_layers": m.num_layers,
+            "window": m.window,
+        },
+        "dataset": dataset.id,
+        "fold": fold,
+        "machine": machine(),
+    }
+    if not args.checkpoint:
+        warnings.warn(
+            "agreement measured on an untrained model says little about a trained one: pass --checkpoint DIR",
+            stacklevel=1,
+        )
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        print()
+        return 0
+    print(
+        f"bench-inference: {source}, preset {config.preset} ({m.num_layers} x {m.latent_size}, {m.num_steps} steps, "
+        f"window {m.window})"
+    )
+    print(
+        f"{dataset.id} fold {fold} test: {len(observations)} frames, both hands per call "
+        f"(~{result['nodes_per_frame']:.0f} nodes, {result['edges_per_frame']:.0f} edges per window graph)"
+    )
+    print(f"machine: {result['machine']}; bfloat16 matrix units: {'yes' if result['bfloat16_native'] else 'no'}\n")
+    print(f"  {'path':34s} {'median ms':>10s} {'p95 ms':>10s}")
+    for name, label in zip(AGENTS, ("fast (float32, exact)", "reduced (bfloat16)", "straightforward (float32)")):
+        print(f"  {label:34s} {med[name]:10.2f} {p95[name]:10.2f}")
+    print(
+        f"\n  ratio straightforward / fast: {result['ratio']:.2f}x (bfloat16: {result['reduced_ratio']:.2f}x); "
+        f"max |score difference| fast vs straightforward {result['max_abs_score_diff']:.1e}"
+    )
+    print(
+        f"  top-1 agreement bfloat16 vs float32: {100 * agree['agreement']:.2f} % of {agree['samples']} samples "
+        f"({agree['frames']} frames of {agree['recordings']} test recordings)"
+        + ("" if args.checkpoint else " [untrained model]")
+    )
+    print(
+        f"  batched frames/s: float32 {agree['float32_batched_frames_per_s']:.0f}, "
+        f"bfloat16 {agree['bfloat16_batched_frames_per_s']:.0f}"
+    )
+    return 0
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``bench-inference`` subcommand to a ``bimanual-bench-baselines`` parser."""
+    p = subparsers.add_parser(
+        "bench-inference",
+        help="time online inference (fast, bfloat16, straightforward) and the bfloat16 agreement",
+        description=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--preset", default=None, help="model size without --checkpoint (default: paper); with it, a check")
+    p.add_argument("--checkpoint", default=None, help="a reproduce pair folder (weights.pt + checkpoint.json)")
+    p.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: bimacs-sim-v1)")
+    p.add_argument("--root", default=None, help="KIT folder (only for the real dataset)")
+    p.add_argument("--fold", type=int, default=None, help="test subject's fold (default: the checkpoint's, or 1)")
+    p.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help=f"frames timed (default {DEFAULT_FRAMES})")
+    p.add_argument(
+        "--agreement-frames",
+        type=int,
+        default=DEFAULT_AGREEMENT_FRAMES,
+        help=f"test frames for the agreement, whole recordings (default {DEFAULT_AGREEMENT_FRAMES}; 0: the whole fold)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the untrained model (without --checkpoint)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.set_defaults(func=run)
+    return p
