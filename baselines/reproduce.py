@@ -50,6 +50,7 @@ from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score,
 from bimanual_bench.splits import FOLDS
 
 from .executors import Executor, Task, make_executor
+from .graph_network import training as graph_network
 from .graph_network.checkpoint import (
     META,
     WEIGHTS,
@@ -60,8 +61,15 @@ from .graph_network.checkpoint import (
     save_checkpoint,
     sha256_file,
 )
-from .graph_network.config import MODELS, PRESETS, ConfigError, ExperimentConfig, experiment
-from .graph_network.training import predict, train
+from .graph_network.config import (
+    ALL_MODELS,
+    MODELS,
+    PRESETS,
+    SEQUENCE_MODELS,
+    ConfigError,
+    ExperimentConfig,
+    experiment,
+)
 
 RUN_FORMAT = "bimanual-bench-baselines/reproduce"
 RUN_FORMAT_VERSION = 1
@@ -131,13 +139,22 @@ def parse_folds(text: str | Iterable[int]) -> tuple[int, ...]:
     return tuple(sorted(set(folds)))
 
 
+def model_family(name: str):
+    """The module whose ``train`` / ``predict`` run model ``name``: the graph network, or the long-context model."""
+    if name in SEQUENCE_MODELS:
+        from . import long_context
+
+        return long_context
+    return graph_network
+
+
 def parse_models(text: str | Sequence[str]) -> tuple[str, ...]:
     """Models from ``"reference,contact"`` (or a sequence of names), in the given order, de-duplicated."""
     names = [m.strip() for m in text.split(",")] if isinstance(text, str) else list(text)
     out = []
     for name in names:
-        if name not in MODELS:
-            raise ReproduceError(f"unknown model {name!r}; expected one of {list(MODELS)}")
+        if name not in ALL_MODELS:
+            raise ReproduceError(f"unknown model {name!r}; expected one of {list(ALL_MODELS)}")
         if name not in out:
             out.append(name)
     if not out:
@@ -281,9 +298,12 @@ def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Pat
     """Train, predict and save one pair into ``pair``: ``(predictions, summary line)``."""
     split = dataset.fold(fold)
     label = f"{config.model_name} fold {fold}"
-    result = train(dataset, split, config, seed=seed, device=device, progress=progress, desc=f"train {label}")
+    impl = model_family(config.model_name)
+    result = impl.train(dataset, split, config, seed=seed, device=device, progress=progress, desc=f"train {label}")
     t0 = time.perf_counter()
-    preds = predict(result.model, dataset, split.test, config, device=device, progress=progress, desc=f"test {label}")
+    preds = impl.predict(
+        result.model, dataset, split.test, config, device=device, progress=progress, desc=f"test {label}"
+    )
     predict_seconds = time.perf_counter() - t0
     meta = {
         "config": config.to_dict(),

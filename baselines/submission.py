@@ -30,7 +30,7 @@ from .graph_network.agent import GraphNetworkAgent
 from .graph_network.checkpoint import load_checkpoint
 from .graph_network.config import ExperimentConfig
 from .graph_network.model import count_parameters
-from .graph_network.training import predict
+from .reproduce import model_family
 
 PAPER = "https://bimanual-actions.humanoids.kit.edu"
 """The KIT Bimanual Actions page (the paper and the dataset), as the paper itself gives it."""
@@ -61,6 +61,12 @@ METHODS: dict[str, dict] = {
         "description": "The paper's no-temporal ablation: a single frame's scene graph (quick preset).",
         "inputs": RELATIONS_ONLY,
     },
+    "long-context": {
+        "method": "Graph network + causal GRU (long context)",
+        "description": "The reference graph network embeds every frame; a causal GRU over the whole recording so "
+        "far scores it (baselines/long_context, quick preset): the paper's long-term sequence idea.",
+        "inputs": RELATIONS_ONLY,
+    },
     "template": {
         "method": "Template: bag of hand relations + MLP",
         "description": "The template baseline (baselines/template.py): a per-frame MLP over the relation bits "
@@ -70,7 +76,7 @@ METHODS: dict[str, dict] = {
 }
 """The leaderboard metadata of each baseline (entry name = model name)."""
 
-CODE = {"template": "baselines/template.py"}
+CODE = {"template": "baselines/template.py", "long-context": "baselines/long_context"}
 """In-repository code paths; every graph-network model is ``baselines/graph_network``."""
 
 
@@ -106,6 +112,15 @@ def latency_keys(dataset, fold: int, n: int) -> list[str]:
     if n < 1:
         raise SubmissionRunError(f"latency needs at least one recording, got {n}")
     return list(dataset.fold(fold).test)[:n]
+
+
+def _agent(model, config: ExperimentConfig, device: str):
+    """The online agent of a trained model, as a user would run it through ``evaluate``."""
+    if config.sequence is not None:
+        from .long_context import LongContextAgent
+
+        return LongContextAgent(model, config, device=device)
+    return GraphNetworkAgent(model, config, device=device)
 
 
 def _pair_dir(run: Path, model: str, fold: int) -> Path:
@@ -152,7 +167,7 @@ def run_submission(
         net, meta = load_checkpoint(pair, dataset=dataset, model_name=model, fold=fold, map_location=device)
         cfg = ExperimentConfig.from_dict(meta["config"])
         val_keys = dataset.fold(fold).validation
-        val_preds = predict(net, dataset, val_keys, cfg, device=device, progress=False)
+        val_preds = model_family(model).predict(net, dataset, val_keys, cfg, device=device, progress=False)
         validation[str(fold)] = {
             "val_loss": round(float(result["training"]["best_val_loss"]), 6),
             **validation_scores(dataset, val_keys, val_preds),
@@ -162,7 +177,7 @@ def run_submission(
             agent_model, config = net, cfg
         log(f"{model} fold {fold}: validation {validation[str(fold)]}")
     predictions = load_predictions(preds_path)
-    agent = GraphNetworkAgent(agent_model, config, device=device)
+    agent = _agent(agent_model, config, device)
     timing = evaluate(
         agent, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
     )

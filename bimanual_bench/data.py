@@ -8,7 +8,7 @@ its fixed folds, and a content hash that identifies exactly what a score was com
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -95,6 +95,29 @@ class Dataset:
     def scene_graphs(self) -> SceneGraphs:
         """Scene-graph tables of every recording, in dataset order (recording ``i`` is ``SceneGraphs`` number i)."""
         return SceneGraphs(self.recordings)
+
+    def context_scene_graphs(self, context: Sequence[str] = (), *, root: str | Path | None = None) -> SceneGraphs:
+        """:attr:`scene_graphs` with the context nodes ``context`` (``"table"``, ``"head"``) added to every frame.
+
+        The boxes are computed on first use (:func:`bimanual_bench.scene_context.context_provider`; the real ids
+        need their KIT folder ``root``) and the tables are kept per ``(context, root)``; the recordings, the cache
+        and :attr:`content_hash` are untouched. No context gives :attr:`scene_graphs` itself.
+        """
+        from .graphs import check_context
+        from .scene_context import context_provider
+
+        names = check_context(context)
+        if not names:
+            return self.scene_graphs
+        memo = self.__dict__.setdefault("_context_graphs", {})
+        key = (names, None if root is None else str(Path(root).resolve()))
+        if root is None:  # graphs built earlier with a root serve later calls without one (trainers pass none)
+            key = next((k for k in memo if k[0] == names), key)
+        if key not in memo:
+            memo[key] = SceneGraphs(
+                self.recordings, context=names, context_boxes=context_provider(self, names, root=root)
+            )
+        return memo[key]
 
 
 def _cache_path(name: str, root: Path | None) -> Path:

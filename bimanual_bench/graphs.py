@@ -10,6 +10,17 @@ feature: the temporal bit only). Spatial and temporal edges are mutually exclusi
 Mirroring gives the left hand's view: the LeftHand/RightHand one-hots and the *left of*/*right of* bits swap;
 nothing else changes.
 
+Context nodes (off by default; the paper's future work): ``SceneGraphs(..., context=("table", "head"))`` adds to
+every frame, after its tracked instances, one node per named context object — the *table* (class 16) and the
+subject's *head* (class 17) of :data:`NODE_CLASSES` — with the recording's static box (the caller supplies the
+boxes, e.g. :func:`bimanual_bench.scene_context.context_provider`). Their edges are the relation engine's
+(:func:`bimanual_bench.perception.relations.compute_relation_bits`, ``mode="kit"`` like the dataset's files, a
+static box being its own past box), and they get temporal edges like any instance. Any context node switches the
+node one-hot to the extended 18-class vocabulary (the table-only graph has an all-zero head column), so class id
+and one-hot column stay the same thing; with no context the graphs, their arrays and their 16-wide features are
+exactly the paper's. Mirroring treats context nodes like objects: class and box unchanged, *left of*/*right of*
+bits of their edges swapped.
+
 Feature modes (the paper's ablations), one rule for all of them: a mode keeps a subset of the 16 edge bits, and an
 edge exists iff it keeps at least one bit (as in the full graph, where an edge exists iff a relation holds).
 
@@ -27,8 +38,8 @@ per-frame edge tables of whole recordings once, so cutting a batch of windows is
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -48,13 +59,137 @@ _KEEP_BITS = {
 }
 _EDGE_BIT = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
 NUM_NODE_CLASSES: int = len(vocab.OBJECTS)
+"""16: the dataset's classes, the width of the paper's node one-hot."""
+
+CONTEXT_NODES: tuple[str, ...] = ("table", "head")
+"""The optional context nodes, in the order they follow a frame's instances."""
+NODE_CLASSES: tuple[str, ...] = (*vocab.OBJECTS, *CONTEXT_NODES)
+"""The extended class vocabulary of graphs with context nodes: the 16 dataset classes, then table (16), head (17)."""
+CONTEXT_CLASS: dict[str, int] = {name: NUM_NODE_CLASSES + i for i, name in enumerate(CONTEXT_NODES)}
+ContextBoxes = Callable[[Recording], Mapping[str, np.ndarray]]
+"""Gives a recording's static context boxes by name (``(x0, x1, y0, y1, z0, z1)`` mm; NaN = unknown)."""
 
 
 def mirror_classes(class_ids: np.ndarray) -> np.ndarray:
-    """Swap the LeftHand and RightHand class ids; every other class is unchanged."""
+    """Swap the LeftHand and RightHand class ids; every other class (context classes included) is unchanged."""
     class_ids = np.asarray(class_ids)
-    hand = class_ids >= min(vocab.LEFT_HAND, vocab.RIGHT_HAND)
+    hand = (class_ids == vocab.LEFT_HAND) | (class_ids == vocab.RIGHT_HAND)
     return np.where(hand, vocab.LEFT_HAND + vocab.RIGHT_HAND - class_ids, class_ids).astype(class_ids.dtype)
+
+
+def check_context(context: Sequence[str] | str) -> tuple[str, ...]:
+    """Context node names in canonical order (:data:`CONTEXT_NODES`); ``ValueError`` on an unknown or repeated name."""
+    names = (context,) if isinstance(context, str) else tuple(context)
+    for name in names:
+        if name not in CONTEXT_NODES:
+            raise ValueError(f"unknown context node {name!r}; expected some of {list(CONTEXT_NODES)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"context nodes repeated: {list(names)}")
+    return tuple(n for n in CONTEXT_NODES if n in names)
+
+
+def add_context_nodes(
+    recording: Recording, boxes: Mapping[str, np.ndarray], context: Sequence[str] = CONTEXT_NODES
+) -> Recording:
+    """The recording with the static context objects ``context`` appended to every frame as extra instances.
+
+    Each context object is one more instance (named after it, class :data:`CONTEXT_CLASS`) after the frame's own
+    instances, with box and past box ``boxes[name]`` in every frame. The relation masks of the original pairs are
+    kept as they are (read from the files for real data); those of pairs with a context object come from the
+    relation engine in ``kit`` mode, evaluated with the context object at the higher index (as it is in the frame).
+    A pair's relations depend only on its two boxes and their order, so evaluating the (instance, context) pairs on
+    their own gives what the engine gives for the whole extended frame.
+    """
+    from .perception.relations import compute_relation_bits
+
+    context = check_context(context)
+    k = len(context)
+    if k == 0:
+        return recording
+    ctx = np.empty((k, 6), dtype=np.float64)
+    for c, name in enumerate(context):
+        if name not in boxes:
+            raise ValueError(f"{recording.key}: no {name!r} box given for the context nodes")
+        box = np.asarray(boxes[name], dtype=np.float64)
+        if box.shape != (6,):
+            raise ValueError(f"{recording.key}: {name!r} box must be (x0, x1, y0, y1, z0, z1), got shape {box.shape}")
+        ctx[c] = box
+    counts = recording.counts
+    t_frames, m = recording.num_frames, len(recording.class_ids)
+    new_counts = counts + k
+    new_offsets = np.zeros(t_frames + 1, dtype=np.int64)
+    np.cumsum(new_counts, out=new_offsets[1:])
+    node_frame = np.repeat(np.arange(t_frames), counts)
+    local = np.arange(m) - recording.frame_offsets[node_frame]
+    own_rows = new_offsets[node_frame] + local  # where the original instances go
+    ctx_rows = new_offsets[:-1, None] + counts[:, None] + np.arange(k)[None, :]  # [T, k]
+
+    def spread(values: np.ndarray, fill: np.ndarray) -> np.ndarray:
+        out = np.empty((int(new_offsets[-1]), *values.shape[1:]), dtype=values.dtype)
+        out[own_rows] = values
+        out[ctx_rows.ravel()] = np.broadcast_to(fill, (t_frames, k, *values.shape[1:])).reshape(-1, *values.shape[1:])
+        return out
+
+    base = len(recording.instance_names)
+    class_ids = spread(recording.class_ids, np.array([CONTEXT_CLASS[n] for n in context], dtype=np.int8))
+    instance_ids = spread(recording.instance_ids, np.arange(base, base + k, dtype=recording.instance_ids.dtype))
+    boxes_out = spread(recording.boxes, ctx)
+    past_out = spread(recording.past_boxes, ctx)
+
+    # relations: per instance a mini-frame [instance, ctx_1 .. ctx_k] (the instance at the lower index, as in the
+    # extended frame); the context-context pairs once, from a frame of the context objects alone
+    mini = np.concatenate([recording.boxes[:, None], np.broadcast_to(ctx, (m, k, 6))], axis=1)
+    mini_past = np.concatenate([recording.past_boxes[:, None], np.broadcast_to(ctx, (m, k, 6))], axis=1)
+    bits = compute_relation_bits(mini, mini_past, mode="kit") if m else np.zeros((0, k + 1, k + 1), np.uint16)
+    ctx_bits = compute_relation_bits(ctx, ctx, mode="kit")  # [k, k]
+    new_pairs = np.zeros(int((new_counts**2).sum()), dtype=np.uint16)
+    pair_start = np.zeros(t_frames + 1, dtype=np.int64)
+    np.cumsum(new_counts**2, out=pair_start[1:])
+    old_start = recording.pair_offsets
+    pair_frame = np.repeat(np.arange(t_frames), counts**2)
+    p_local = np.arange(len(recording.relations)) - old_start[pair_frame]
+    n_old, n_new = counts[pair_frame], new_counts[pair_frame]
+    new_pairs[pair_start[pair_frame] + (p_local // n_old) * n_new + p_local % n_old] = recording.relations
+    n_row = new_counts[node_frame]
+    for c in range(k):
+        col = counts[node_frame] + c
+        new_pairs[pair_start[node_frame] + local * n_row + col] = bits[:, 0, c + 1]  # instance -> context
+        new_pairs[pair_start[node_frame] + col * n_row + local] = bits[:, c + 1, 0]  # context -> instance
+        for d in range(k):
+            if c != d:
+                rows = counts + c
+                new_pairs[pair_start[:-1] + rows * new_counts + counts + d] = ctx_bits[c, d]
+
+    return replace(
+        recording,
+        frame_offsets=new_offsets,
+        class_ids=class_ids,
+        instance_ids=instance_ids,
+        instance_names=(*recording.instance_names, *context),
+        boxes=boxes_out,
+        past_boxes=past_out,
+        certainties=spread(recording.certainties, np.ones(k)),
+        detector_class=spread(recording.detector_class, np.full(k, -1, dtype=recording.detector_class.dtype)),
+        colours=spread(recording.colours, np.zeros((k, 3), dtype=recording.colours.dtype)),
+        relations=new_pairs,
+    )
+
+
+def filter_edges(
+    senders: np.ndarray, receivers: np.ndarray, bits: np.ndarray, per_graph: np.ndarray, features: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The edges of feature mode ``features`` from all-relation edges (flat over graphs of ``per_graph`` edges each).
+
+    The rule of the ablations: each edge keeps only its mode's bits (``contact``: contact and temporal;
+    ``centroids``: temporal), and an edge exists iff some bit is left. Returns the kept edges and the new counts.
+    """
+    if features not in _KEEP_BITS:
+        raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
+    bits = np.asarray(bits) & _KEEP_BITS[features]
+    keep = bits != 0
+    edge_graph = np.repeat(np.arange(len(per_graph)), per_graph)
+    counts = np.bincount(edge_graph[keep], minlength=len(per_graph)).astype(np.int64)
+    return np.asarray(senders)[keep], np.asarray(receivers)[keep], bits[keep], counts
 
 
 def mirror_bits(bits: np.ndarray) -> np.ndarray:
@@ -104,6 +239,7 @@ class GraphBatch:
     edge_offsets: np.ndarray  # int64 [B + 1]
     mirrored: np.ndarray  # bool [B]
     feature_mode: str = "all"
+    num_classes: int = NUM_NODE_CLASSES  # width of the class one-hot: 16, or len(NODE_CLASSES) with context nodes
 
     @property
     def num_graphs(self) -> int:
@@ -134,16 +270,17 @@ class GraphBatch:
 
     @property
     def node_feature_size(self) -> int:
-        return NUM_NODE_CLASSES + (3 if self.feature_mode == "centroids" else 0)
+        return self.num_classes + (3 if self.feature_mode == "centroids" else 0)
 
     def node_features(self, dtype: np.dtype = np.float32) -> np.ndarray:
-        """Dense node features: class one-hot ``[V, 16]``, plus the centroid in metres in ``"centroids"`` mode."""
+        """Dense node features: class one-hot ``[V, num_classes]`` (16, or 18 with context nodes), plus the
+        centroid in metres in ``"centroids"`` mode."""
         v = len(self.node_class)
         out = np.zeros((v, self.node_feature_size), dtype=dtype)
         out[np.arange(v), self.node_class] = 1
         if self.feature_mode == "centroids":
             centroid = np.where(self.node_box_valid[:, None], self.node_centroid, 0.0)
-            out[:, NUM_NODE_CLASSES:] = centroid / 1000.0
+            out[:, self.num_classes :] = centroid / 1000.0
         return out
 
     def edge_features(self, dtype: np.dtype = np.float32) -> np.ndarray:
@@ -156,12 +293,27 @@ class SceneGraphs:
 
     Frames are addressed by a *global frame index* over the concatenated recordings:
     ``frame_index(r, t) = recording_starts[r] + t``.
+
+    ``context`` names context nodes to add to every frame (see the module docstring); ``context_boxes`` then gives
+    each recording's boxes (only called when ``context`` is not empty, so boxes are computed lazily).
     """
 
-    def __init__(self, recordings: Sequence[Recording]) -> None:
+    def __init__(
+        self,
+        recordings: Sequence[Recording],
+        *,
+        context: Sequence[str] = (),
+        context_boxes: ContextBoxes | None = None,
+    ) -> None:
         recordings = list(recordings)
         if not recordings:
             raise ValueError("SceneGraphs needs at least one recording")
+        self.context: tuple[str, ...] = check_context(context)
+        self.num_classes: int = len(NODE_CLASSES) if self.context else NUM_NODE_CLASSES
+        if self.context:
+            if context_boxes is None:
+                raise ValueError(f"context nodes {list(self.context)} need context_boxes (recording -> boxes by name)")
+            recordings = [add_context_nodes(r, context_boxes(r), self.context) for r in recordings]
         self.keys: tuple[str, ...] = tuple(r.key for r in recordings)
         frames_per_rec = np.array([r.num_frames for r in recordings], dtype=np.int64)
         self.recording_starts = _offsets(frames_per_rec)
@@ -287,11 +439,7 @@ class SceneGraphs:
         per_graph = np.bincount(np.repeat(slot_graph, 2), weights=lengths, minlength=b).astype(np.int64)
 
         if features != "all":
-            bits = bits & _KEEP_BITS[features]
-            keep = bits != 0
-            edge_graph = np.repeat(np.arange(b), per_graph)
-            senders, receivers, bits = senders[keep], receivers[keep], bits[keep]
-            per_graph = np.bincount(edge_graph[keep], minlength=b).astype(np.int64)
+            senders, receivers, bits, per_graph = filter_edges(senders, receivers, bits, per_graph, features)
 
         node_class = self.class_ids[node_src]
         if mirrored.any():
@@ -313,12 +461,20 @@ class SceneGraphs:
             edge_offsets=_offsets(per_graph),
             mirrored=mirrored,
             feature_mode=features,
+            num_classes=self.num_classes,
         )
 
 
 def scene_graph(
-    recording: Recording, frame: int, *, window: int = 10, mirror: bool = False, features: str = "all"
+    recording: Recording,
+    frame: int,
+    *,
+    window: int = 10,
+    mirror: bool = False,
+    features: str = "all",
+    context: Sequence[str] = (),
+    context_boxes: ContextBoxes | None = None,
 ) -> GraphBatch:
     """The windowed scene graph of one frame of one recording (a batch of one graph)."""
-    graphs = SceneGraphs([recording])
+    graphs = SceneGraphs([recording], context=context, context_boxes=context_boxes)
     return graphs.batch(graphs.frame_index(0, frame), window=window, mirror=mirror, features=features)

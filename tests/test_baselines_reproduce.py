@@ -75,19 +75,21 @@ def test_resume_skips_finished_pairs_and_redoes_interrupted_ones(tiny, tmp_path,
     out = tmp_path / "run"
     models = ("reference", "no-temporal")
     calls = []
-    real_train = reproduce_module.train
+    real_train = reproduce_module.graph_network.train
 
     def interrupted(dataset, fold, config, **kw):
         if config.model_name == "no-temporal":
             raise KeyboardInterrupt
         return real_train(dataset, fold, config, **kw)
 
-    monkeypatch.setattr(reproduce_module, "train", interrupted)
+    monkeypatch.setattr(reproduce_module.graph_network, "train", interrupted)
     with pytest.raises(KeyboardInterrupt):
         _run(tiny, out, models=models, folds="1,2")
     assert (out / "models/reference/fold_2/result.json").exists()
     assert not (out / "models/no-temporal/fold_1/result.json").exists()
-    monkeypatch.setattr(reproduce_module, "train", lambda *a, **kw: calls.append(a[1].fold) or real_train(*a, **kw))
+    monkeypatch.setattr(
+        reproduce_module.graph_network, "train", lambda *a, **kw: calls.append(a[1].fold) or real_train(*a, **kw)
+    )
     stamp = (out / "models/reference/fold_1/weights.pt").stat().st_mtime_ns
     first = _run(tiny, out, models=models, folds="1,2")
     assert first.ran == [("no-temporal", 1), ("no-temporal", 2)] and len(first.skipped) == 2
@@ -181,3 +183,18 @@ def test_cli_predict_refuses_a_checkpoint_of_another_preset_or_dataset(tiny, tmp
     (ckpt / "checkpoint.json").write_text(json.dumps(meta))
     assert main([*args, "--dataset", "bimacs-sim-mini-v1"]) == 2
     assert "dataset content hash is '000" in capsys.readouterr().err
+
+
+def test_extended_models_run_through_the_same_command(tiny, tmp_path):
+    """``long-context`` trains and predicts by its own module; its checkpoint loads as that model."""
+    from baselines.long_context import LongContextModel
+
+    seq = {"seq_hidden": 8, "seq_iterations": 2, "seq_eval_every": 2, "seq_max_frames": 32, "seq_batch": 4}
+    out = tmp_path / "run"
+    result = _run(tiny, out, models=("long-context",), overrides={**FAST, **seq})
+    assert result.ran == [("long-context", 1)]
+    preds = load_predictions(out / "predictions" / "long-context.npz")
+    assert set(preds) == set(tiny.fold(1).test)
+    model, meta = load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
+    assert isinstance(model, LongContextModel) and meta["config"]["sequence"]["seq_hidden"] == 8
+    assert parse_models("table-node,head-node") == ("table-node", "head-node")

@@ -140,7 +140,12 @@ def load_checkpoint(
     if sha256_file(weights) != meta.get("weights_sha256"):
         raise CheckpointError(f"{weights}: does not match its checkpoint.json (hash differs: damaged or replaced)")
     config = ExperimentConfig.from_dict(meta["config"])
-    model = build_model(config)
+    if config.sequence is not None:  # the long-context model: a graph network under a sequence model
+        from ..long_context import build_model as build_sequence_model
+
+        model = build_sequence_model(config)
+    else:
+        model = build_model(config)
     try:
         state = torch.load(weights, map_location=map_location, weights_only=True)
         model.load_state_dict(state, strict=True)

@@ -17,6 +17,28 @@ learning rate 0.001, up to 3000 iterations with a validation check every 100, th
 The stopping rule — "training stops when the validation loss starts rising" — is read as: stop after
 ``patience`` consecutive checks without a new minimum (3 for ``paper``: one noisy rise is not overfitting).
 
+Beyond the paper (:data:`EXTENDED`, not part of :data:`MODELS`, the default of ``reproduce``), the paper's future
+work as models:
+
+=============  ================  ======  ====================================================================
+model          features          window  what changes
+=============  ================  ======  ====================================================================
+table-node     ``all``           10      the scene graphs get the *table* context node (:mod:`bimanual_bench.graphs`)
+head-node      ``all``           10      the scene graphs get the subject's *head* context node
+long-context   ``all``           10      the reference's graph network, frozen, embeds every frame; a causal GRU
+                                         over the whole recording so far scores it (:mod:`baselines.long_context`,
+                                         sized by :class:`SequenceConfig`)
+=============  ================  ======  ====================================================================
+
+The ``paper`` preset gives the long-context model the paper's graph network and a :class:`SequenceConfig` at its
+defaults (the paper has no sequence model: those sizes are not the paper's and were not measured). In ``quick`` the
+GRU has 64 units and trains on windows of at most 256 frames (measured on fold 1 of ``bimacs-sim-v1``, 2 shared
+cores: the same segmental F1@50, 0.45, as 128 units on 600-frame windows, at a third of the cost; a one-frame
+encoder was half as costly again but its scores flicker: F1@50 0.36, 0.43 with the smoothing loss at 0.5; the
+smoothing loss at 0.3 on this encoder gave 0.47, not adopted: measured on one fold only). A long-context fold costs
+about 2.7 reference folds (stage 1 is the reference's training; then every training frame is embedded and the GRU
+trained); table-node and head-node cost about what the reference does.
+
 ``quick`` is a smaller configuration sized so that ``bimanual-bench-baselines reproduce --preset quick`` (4 models ×
 6 folds on ``bimacs-sim-v1``) runs on two CPU cores within 15 minutes; its numbers are the README's. It changes only
 sizes and budgets (latent size, steps, iterations, validation sample count), never the protocol. Measured choices
@@ -31,6 +53,7 @@ import dataclasses
 from dataclasses import asdict, dataclass, field
 
 from bimanual_bench.errors import BimanualBenchError
+from bimanual_bench.graphs import NODE_CLASSES, NUM_NODE_CLASSES
 
 
 class ConfigError(BimanualBenchError, ValueError):
@@ -46,10 +69,36 @@ class ModelConfig:
     latent_size: int = 256
     num_layers: int = 2
     num_steps: int = 10
+    table_node: bool = False  # the scene graphs' table context node (bimanual_bench.graphs)
+    head_node: bool = False  # the scene graphs' head context node
+
+    @property
+    def context(self) -> tuple[str, ...]:
+        """The context nodes of the model's scene graphs, in :data:`bimanual_bench.graphs.CONTEXT_NODES` order."""
+        return tuple(name for name, on in (("table", self.table_node), ("head", self.head_node)) if on)
 
     @property
     def node_size(self) -> int:
-        return 16 + (3 if self.features == "centroids" else 0)
+        classes = len(NODE_CLASSES) if self.context else NUM_NODE_CLASSES
+        return classes + (3 if self.features == "centroids" else 0)
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """The causal sequence model of ``long-context`` and its training recipe (stage 2, on frozen frame embeddings).
+
+    Field names carry a ``seq_`` prefix so that they can be given as overrides beside the graph network's.
+    """
+
+    seq_hidden: int = 128  # GRU hidden units
+    seq_layers: int = 1  # stacked GRU layers
+    seq_batch: int = 32  # (recording, hand) sequences per iteration
+    seq_max_frames: int = 600  # training sequences are random windows of at most this many frames (memory, speed)
+    seq_learning_rate: float = 3e-3
+    seq_smoothing: float = 0.0  # weight of the smoothing loss (MS-TCN's truncated MSE of frame-to-frame log-probs)
+    seq_iterations: int = 1000  # at most
+    seq_eval_every: int = 50
+    seq_patience: int = 4  # checks without a new validation minimum before stopping
 
 
 @dataclass(frozen=True)
@@ -75,10 +124,18 @@ class ExperimentConfig:
     preset: str
     model: ModelConfig
     train: TrainConfig
+    sequence: SequenceConfig | None = None  # only for the long-context model
 
     def to_dict(self) -> dict:
+        """JSON-able; options at their defaults that the paper's models never use are left out, so the records of
+        the paper's models are exactly what they were before the extended models existed."""
         d = asdict(self)
         d["train"]["subsampled_actions"] = list(self.train.subsampled_actions)
+        for name in ("table_node", "head_node"):
+            if not d["model"][name]:
+                del d["model"][name]
+        if d["sequence"] is None:
+            del d["sequence"]
         return d
 
     @classmethod
@@ -86,7 +143,8 @@ class ExperimentConfig:
         try:
             train = dict(d["train"])
             train["subsampled_actions"] = tuple(train["subsampled_actions"])
-            return cls(d["model_name"], d["preset"], ModelConfig(**d["model"]), TrainConfig(**train))
+            sequence = SequenceConfig(**d["sequence"]) if d.get("sequence") is not None else None
+            return cls(d["model_name"], d["preset"], ModelConfig(**d["model"]), TrainConfig(**train), sequence)
         except (KeyError, TypeError) as exc:
             raise ConfigError(f"not an experiment configuration: {exc}") from None
 
@@ -100,6 +158,20 @@ ABLATIONS: dict[str, dict] = {
 """The models of the paper's Table II, as feature mode and window of the same network."""
 
 MODELS: tuple[str, ...] = tuple(ABLATIONS)
+"""The paper's four models (the default of ``reproduce``)."""
+
+EXTENDED: dict[str, dict] = {
+    "table-node": {"features": "all", "window": 10, "table_node": True},
+    "head-node": {"features": "all", "window": 10, "head_node": True},
+    "long-context": {"features": "all", "window": 10},
+}
+"""Beyond the paper: the reference with a context node, and the causal long-context model (its frame encoder's
+graphs: the reference's, so stage 1 of a fold is the reference model of that fold for the same seed)."""
+
+EXTENDED_MODELS: tuple[str, ...] = tuple(EXTENDED)
+ALL_MODELS: tuple[str, ...] = MODELS + EXTENDED_MODELS
+SEQUENCE_MODELS: frozenset[str] = frozenset({"long-context"})
+"""Models trained by :mod:`baselines.long_context` (the others by :mod:`baselines.graph_network.training`)."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +180,7 @@ class Preset:
     description: str
     model: dict = field(default_factory=dict)
     train: TrainConfig = field(default_factory=TrainConfig)
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
 
 
 PRESETS: dict[str, Preset] = {
@@ -122,31 +195,40 @@ PRESETS: dict[str, Preset] = {
         "small and short, for 2 CPU cores: 2 x 64 MLPs, 1 step, up to 300 iterations, 2048 validation samples",
         model={"latent_size": 64, "num_layers": 2, "num_steps": 1},
         train=TrainConfig(max_iterations=300, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
+        sequence=SequenceConfig(seq_hidden=64, seq_max_frames=256, seq_iterations=300, seq_eval_every=20),
     ),
 }
 
 
 def experiment(model_name: str, preset: str = "quick", **overrides) -> ExperimentConfig:
-    """The configuration of ``model_name`` (reference or an ablation) under ``preset``.
+    """The configuration of ``model_name`` (the reference, an ablation or an extended model) under ``preset``.
 
-    ``overrides`` replace fields of the model or training configuration by name (for tests and experiments;
-    a preset's name then no longer describes the run, so the checkpoint records the overrides too).
+    ``overrides`` replace fields of the model, training or sequence configuration by name (for tests and
+    experiments; a preset's name then no longer describes the run, so the checkpoint records the overrides too).
+    Sequence fields (``seq_*``) only apply to the long-context model and are ignored by the others, so one set of
+    overrides can serve a whole ``reproduce`` run.
     """
-    if model_name not in ABLATIONS:
-        raise ConfigError(f"unknown model {model_name!r}; expected one of {list(MODELS)}")
+    if model_name not in ABLATIONS and model_name not in EXTENDED:
+        raise ConfigError(f"unknown model {model_name!r}; expected one of {list(ALL_MODELS)}")
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; expected one of {list(PRESETS)}")
     p = PRESETS[preset]
     model_fields = {f.name for f in dataclasses.fields(ModelConfig)}
     train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
-    unknown = set(overrides) - model_fields - train_fields
+    sequence_fields = {f.name for f in dataclasses.fields(SequenceConfig)}
+    unknown = set(overrides) - model_fields - train_fields - sequence_fields
     if unknown:
         raise ConfigError(f"unknown configuration fields {sorted(unknown)}")
-    model = ModelConfig(**{**p.model, **ABLATIONS[model_name]})
+    model = ModelConfig(**{**p.model, **ABLATIONS.get(model_name, EXTENDED.get(model_name))})
     model = dataclasses.replace(model, **{k: v for k, v in overrides.items() if k in model_fields})
     train = dataclasses.replace(p.train, **{k: v for k, v in overrides.items() if k in train_fields})
+    sequence = None
+    if model_name in SEQUENCE_MODELS:
+        sequence = dataclasses.replace(p.sequence, **{k: v for k, v in overrides.items() if k in sequence_fields})
+        if min(sequence.seq_hidden, sequence.seq_layers, sequence.seq_batch, sequence.seq_max_frames) < 1:
+            raise ConfigError(f"seq_hidden, seq_layers, seq_batch and seq_max_frames must be positive: {sequence}")
     if model.window < 1 or model.latent_size < 1 or model.num_layers < 1 or model.num_steps < 1:
         raise ConfigError(f"window, latent_size, num_layers and num_steps must be positive: {model}")
     if not 1 <= train.batch_size <= 512:
         raise ConfigError(f"batch_size must be in 1..512 (the paper's maximum), got {train.batch_size}")
-    return ExperimentConfig(model_name, preset, model, train)
+    return ExperimentConfig(model_name, preset, model, train, sequence)
