@@ -61,12 +61,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run", type=Path, nargs="?", help="a finished reproduce --out folder")
     p.add_argument("--readme", type=Path, default=Path("README.md"))
     p.add_argument("--prefix", default="quick", help="block name prefix (default: quick)")
+    p.add_argument("--only", default="timing,table-ii,table-i", help="run blocks to write (default: all three)")
     p.add_argument("--block", action="append", default=[], metavar="NAME=FILE", help="write FILE into block NAME")
     args = p.parse_args(argv)
     text = args.readme.read_text()
     if args.run is not None:
+        wanted = [n.strip() for n in args.only.split(",") if n.strip()]
         for name, content in blocks(args.run).items():
-            text = replace(text, f"{args.prefix}-{name}", content)
+            if name in wanted:
+                text = replace(text, f"{args.prefix}-{name}", content)
     for item in args.block:
         name, sep, path = item.partition("=")
         if not sep:
