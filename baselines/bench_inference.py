@@ -14,6 +14,9 @@ fold's test frames (batched prediction of both hands of every frame; edgeless gr
 left out). Agreement is only meaningful for a trained model: pass ``--checkpoint`` (a pair folder of ``reproduce``,
 e.g. ``runs/paper/models/reference/fold_1``); without it the model is a seeded, untrained one of ``--preset`` and the
 agreement is reported with a warning (its latencies are valid: they do not depend on the weights).
+
+On a machine whose cores are busy with other work, ``--threads 1`` is faster than two threads (measured on a shared
+2-core VM: 29 ms instead of 96 ms per frame for the fast path).
 """
 
 from __future__ import annotations
