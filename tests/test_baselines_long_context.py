@@ -14,7 +14,6 @@ from baselines.graph_network import GraphInputs, build_model, experiment
 from baselines.graph_network import predict as gn_predict
 from baselines.graph_network import train as gn_train
 from baselines.graph_network.config import ALL_MODELS, EXTENDED_MODELS, MODELS, ExperimentConfig
-from baselines.graph_network.context import graph_inputs
 from baselines.long_context import LongContextAgent, LongContextModel
 from baselines.long_context import training as lc_training
 from bimanual_bench.data import Dataset
@@ -69,7 +68,7 @@ def test_context_inputs_match_the_dense_encoding(dataset):
     batch = graphs.batch(np.arange(40), window=3, mirror=np.arange(40) % 2 == 1)
     torch.manual_seed(0)
     model = build_model(config).eval()
-    symbolic = graph_inputs(batch)
+    symbolic = GraphInputs.from_batch(batch)
 
     class Dense:  # the same graphs through from_batch's per-node (non-symbolic) route
         feature_mode = "centroids"

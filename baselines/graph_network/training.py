@@ -41,9 +41,9 @@ from tqdm.auto import tqdm
 from bimanual_bench import vocab
 
 from .config import ExperimentConfig
-from .context import graph_inputs, scene_graphs
+from .context import scene_graphs
 from .fast import resolve_precision
-from .model import NUM_ACTIONS, EncodeProcessDecode, training_loss
+from .model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs, training_loss
 
 RIGHT, LEFT = 0, 1
 
@@ -115,7 +115,7 @@ def make_batch(graphs, samples: Samples, config: ExperimentConfig, device="cpu")
     keep[keep] = keep_one_in(samples.labels[keep], sub, t.keep_one_in)
     if not keep.any():
         return None, None, samples.take(keep)
-    inputs = graph_inputs(batch, device, keep=keep)
+    inputs = GraphInputs.from_batch(batch, device, keep=keep)
     kept = samples.take(keep)
     return inputs, torch.from_numpy(kept.labels).to(device), kept
 
@@ -152,7 +152,7 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     for start in range(0, len(samples), tc.predict_batch):
         part = samples.take(slice(start, start + tc.predict_batch))
         b = graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
-        inputs = graph_inputs(b, device).prepare(mc.num_steps, training=False)
+        inputs = GraphInputs.from_batch(b, device).prepare(mc.num_steps, training=False)
         batches.append((inputs, torch.from_numpy(part.labels).to(device)))
     return batches, len(samples)
 
@@ -337,7 +337,7 @@ def predict(
         has_edges = b.n_edge > 0
         if not has_edges.any():
             return None, has_edges
-        inputs = graph_inputs(b, device, keep=has_edges)
+        inputs = GraphInputs.from_batch(b, device, keep=has_edges)
         return inputs.prepare(config.model.num_steps, training=False), has_edges
 
     starts = list(range(0, n, chunk))

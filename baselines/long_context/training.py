@@ -42,7 +42,8 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from baselines.graph_network.config import ExperimentConfig
-from baselines.graph_network.context import graph_inputs, scene_graphs
+from baselines.graph_network.context import scene_graphs
+from baselines.graph_network.model import GraphInputs
 from baselines.graph_network.training import LEFT, TrainResult, hand_samples, keep_one_in
 from baselines.graph_network.training import train as train_frames
 from bimanual_bench import vocab
@@ -82,7 +83,7 @@ def frame_embeddings(
         b = graphs.batch(
             part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
         )
-        return graph_inputs(b, device).prepare(config.model.num_steps, training=False)
+        return GraphInputs.from_batch(b, device).prepare(config.model.num_steps, training=False)
 
     bar = tqdm(total=n, desc=desc, unit="sample", disable=not progress, leave=False)
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
