@@ -61,6 +61,19 @@ METHODS: dict[str, dict] = {
         "description": "The paper's no-temporal ablation: a single frame's scene graph (quick preset).",
         "inputs": RELATIONS_ONLY,
     },
+    "table-node": {
+        "method": "Graph network + table node",
+        "description": "The reference graph network with the table as one more node in every frame (its box and "
+        "the relation engine's edges to it): the paper's future-work reference point (quick preset).",
+        "inputs": RELATIONS_ONLY,
+    },
+    "head-node": {
+        "method": "Graph network + head node",
+        "description": "The reference graph network with the subject's head as one more node in every frame (its "
+        "box and the relation engine's edges to it): the paper's future-work idea for drink (quick preset). The "
+        "simulator knows the head; on real data it comes from the body pose and depth.",
+        "inputs": {**RELATIONS_ONLY, "poses": True},
+    },
     "long-context": {
         "method": "Graph network + causal GRU (long context)",
         "description": "The reference graph network embeds every frame; a causal GRU over the whole recording so "

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from . import vocab
 from .data import Dataset, load_dataset
-from .graphs import GraphBatch, SceneGraphs
+from .graphs import NODE_CLASSES, GraphBatch, SceneGraphs, check_context
 from .splits import SPLITS, SplitError, check_fold
 
 NUM_ACTIONS = len(vocab.ACTIONS)
@@ -20,12 +20,12 @@ BOX_FEATURES = 7  # x0, x1, y0, y1, z0, z1 in metres, then 1 where the box is fi
 _EDGE_BIT = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
 
 
-def _graph_space(include_boxes: bool) -> spaces.Graph:
-    width = NUM_CLASSES + (BOX_FEATURES if include_boxes else 0)
+def _graph_space(include_boxes: bool, num_classes: int = NUM_CLASSES) -> spaces.Graph:
+    width = num_classes + (BOX_FEATURES if include_boxes else 0)
     low = np.zeros(width, np.float32)
     high = np.ones(width, np.float32)
     if include_boxes:
-        low[NUM_CLASSES : NUM_CLASSES + 6], high[NUM_CLASSES : NUM_CLASSES + 6] = -np.inf, np.inf
+        low[num_classes : num_classes + 6], high[num_classes : num_classes + 6] = -np.inf, np.inf
     return spaces.Graph(
         node_space=spaces.Box(low, high, dtype=np.float32),
         edge_space=spaces.Box(0.0, 1.0, (vocab.NUM_EDGE_FEATURES,), dtype=np.float32),
@@ -68,7 +68,7 @@ class _EpisodeGraphs:
 class _Episode:
     """What a step needs of the current recording, looked up once per reset."""
 
-    def __init__(self, rec, reveal_labels: bool) -> None:
+    def __init__(self, rec, reveal_labels: bool, context: tuple[str, ...] = ()) -> None:
         self.key = rec.key
         self.fps = rec.fps
         self.num_frames = rec.num_frames
@@ -77,10 +77,11 @@ class _Episode:
         self.names = rec.instance_names
         self.ids = rec.instance_ids.tolist()
         self.offsets = rec.frame_offsets.tolist()
+        self.context = list(context)
 
     def frame_names(self, t: int) -> list[str]:
         names = self.names
-        return [names[i] for i in self.ids[self.offsets[t] : self.offsets[t + 1]]]
+        return [names[i] for i in self.ids[self.offsets[t] : self.offsets[t + 1]]] + self.context
 
 
 class BimanualActionsEnv(gym.Env):
@@ -103,6 +104,8 @@ class BimanualActionsEnv(gym.Env):
 
     ``Graph``: one node per tracked instance of the frame (hands included) with the one-hot of its 16 classes
     (``vocab.OBJECTS``), optionally followed by its 3D box in metres and a validity flag (``include_boxes=True``);
+    with ``context`` (``("table",)``, ``("head",)`` or both; off by default) every frame also has those context
+    nodes after its instances, and the class one-hot is 18 wide (``graphs.NODE_CLASSES``: table 16, head 17);
     one edge subject → object per ordered pair with at least one relation, multi-hot over the 15 relations and the
     temporal bit (``vocab.RELATIONS``, ``vocab.TEMPORAL``); ``edge_links`` hold (subject, object) node indices. Use
     the :class:`~bimanual_bench.wrappers.TemporalWindow` wrapper for the paper's 10-frame window and
@@ -129,8 +132,9 @@ class BimanualActionsEnv(gym.Env):
     ## Arguments
 
     ``gymnasium.make("BimanualBench/BimacsSim-v1", fold=1, split="test", include_boxes=False)``; the real dataset
-    ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>``. ``dataset`` may also be a loaded
-    :class:`~bimanual_bench.data.Dataset`.
+    ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>`` (also for its context nodes). ``dataset`` may also
+    be a loaded :class:`~bimanual_bench.data.Dataset`. ``context=("table", "head")`` adds the context nodes
+    (:mod:`bimanual_bench.graphs`; the paper's future work).
 
     ## Version History
 
@@ -148,6 +152,7 @@ class BimanualActionsEnv(gym.Env):
         split: str = "test",
         root: str | None = None,
         include_boxes: bool = False,
+        context: tuple[str, ...] | list[str] = (),
     ) -> None:
         if split not in SPLITS:
             raise SplitError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
@@ -155,10 +160,16 @@ class BimanualActionsEnv(gym.Env):
         self.fold = check_fold(fold)
         self.split = split
         self.include_boxes = include_boxes
+        self.context = check_context(context)
+        self._context_boxes = None
+        if self.context:
+            from .scene_context import context_provider
+
+            self._context_boxes = context_provider(self.dataset, self.context, root=root)
         self.keys = self.dataset.fold(fold).split(split)
         if not self.keys:
             raise SplitError(f"{self.dataset.id}: fold {fold} has no {split} recordings")
-        self.observation_space = _graph_space(include_boxes)
+        self.observation_space = _graph_space(include_boxes, len(NODE_CLASSES) if self.context else NUM_CLASSES)
         self.action_space = spaces.Box(-np.inf, np.inf, (2, NUM_ACTIONS), dtype=np.float32)
         self.window = 1
         self._episode = 0
@@ -177,7 +188,7 @@ class BimanualActionsEnv(gym.Env):
         if cache_key not in self._cache:
             self._cache = {k: v for k, v in self._cache.items() if k[0] == self._key}
             rec = self.dataset[self._key]
-            graphs = SceneGraphs([rec])
+            graphs = SceneGraphs([rec], context=self.context, context_boxes=self._context_boxes)
             batch = graphs.batch(np.arange(rec.num_frames), window=window)
             boxes = graphs.boxes[batch.node_source] if self.include_boxes else None
             self._cache[cache_key] = _EpisodeGraphs(batch, boxes)
@@ -210,7 +221,9 @@ class BimanualActionsEnv(gym.Env):
             raise SplitError(f"{self.dataset.id}: recording {key!r} is not in fold {self.fold}'s {self.split} split")
         if self._ep is None or self._ep.key != key:
             rec = self.dataset[key]
-            self._ep = _Episode(rec, reveal_labels=self.split != "test" and rec.labels is not None)
+            self._ep = _Episode(
+                rec, reveal_labels=self.split != "test" and rec.labels is not None, context=self.context
+            )
         self._key, self._t = key, 0
         self._graphs = None
         return self.current_observation(), self._info()

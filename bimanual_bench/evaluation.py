@@ -3,6 +3,7 @@
 An *agent* is any object with ``act(observation, info) -> scores [2, 14]`` (row 0 = right hand, row 1 = left
 hand). Optional attributes: ``window`` (frames of temporal context the agent wants, default 1: the runner then
 wraps the environment in :class:`~bimanual_bench.wrappers.TemporalWindow`), ``include_boxes`` (default False),
+``context`` (the context nodes its graphs need, e.g. ``("table",)``; default none: the paper's graphs),
 ``reset(recording_key)`` (called at every episode start) and ``act_batch(observations, infos) -> [B, 2, 14]``
 (a whole episode at once; used with ``batched=True``, it must give the same scores as ``act``).
 
@@ -102,6 +103,7 @@ def evaluate(
         raise TypeError("batched=True needs an agent with act_batch(observations, infos) -> scores[B, 2, 14]")
     window = int(getattr(agent, "window", 1))
     include_boxes = bool(getattr(agent, "include_boxes", False))
+    context = tuple(getattr(agent, "context", ()))
     predictions: dict[str, np.ndarray] = {}
     latencies: list[float] = []
     folds = _folds(folds)
@@ -122,7 +124,9 @@ def evaluate(
     for fold in folds:
         if not episodes[fold]:
             continue
-        env = BimanualActionsEnv(dataset, fold=fold, split="test", include_boxes=include_boxes)
+        env = BimanualActionsEnv(
+            dataset, fold=fold, split="test", include_boxes=include_boxes, context=context, root=root
+        )
         if window > 1:
             env = TemporalWindow(env, frames=window)
         for key in episodes[fold]:

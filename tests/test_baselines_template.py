@@ -12,10 +12,12 @@ from baselines.graph_network.agent import GraphNetworkAgent
 from baselines.graph_network.training import build_model
 from baselines.template import FEATURES, TemplateAgent, bag_of_relations, observation_features
 from bimanual_bench import vocab
+from bimanual_bench.data import Dataset
 from bimanual_bench.env import BimanualActionsEnv
 from bimanual_bench.evaluation import evaluate
 from bimanual_bench.graphs import SceneGraphs
 from bimanual_bench.scoring import score
+from bimanual_bench.wrappers import TemporalWindow
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -29,6 +31,12 @@ def _one_thread():
 @pytest.fixture(scope="module")
 def dataset():
     return tiny_dataset()
+
+
+@pytest.fixture(scope="module")
+def sim_keyed(dataset):
+    """The tiny dataset under a simulated id: its keys are the simulator's, so their context boxes are known."""
+    return Dataset("bimacs-sim-mini-v1", dataset.recordings, dataset.content_hash)
 
 
 def test_bag_of_relations_of_each_hand():
@@ -62,17 +70,35 @@ def test_template_agent_through_the_evaluation_runner(dataset):
     assert observation_features(obs).shape == (2, FEATURES)
 
 
-def test_graph_network_agent_matches_batched_prediction(dataset):
-    """Every model of Table II runs online through the runner with the scores of the batch builder's graphs."""
-    for name in ("reference", "no-temporal", "contact", "centroids"):
+def test_graph_network_agent_matches_batched_prediction(sim_keyed):
+    """Every graph-network model (Table II and the context-node variants) runs online through the runner with the
+    scores of the batch builder's graphs."""
+    for name in ("reference", "no-temporal", "contact", "centroids", "table-node", "head-node"):
         config = experiment(name, "quick", latent_size=16, num_steps=2)
         torch.manual_seed(0)
         model = build_model(config).eval()
         agent = GraphNetworkAgent(model, config)
         assert agent.window == config.model.window
-        via_env = evaluate(agent, dataset, folds=[2], batched=True, progress=False).predictions
-        direct = predict(model, dataset, dataset.fold(2).test, config, progress=False)
+        via_env = evaluate(agent, sim_keyed, folds=[2], batched=True, progress=False).predictions
+        direct = predict(model, sim_keyed, sim_keyed.fold(2).test, config, progress=False)
         for key in direct:
             np.testing.assert_allclose(via_env[key], direct[key], rtol=1e-4, atol=1e-5)
-    with pytest.raises(ValueError, match="context nodes"):
-        GraphNetworkAgent(model, experiment("table-node", "quick"))
+        assert agent.context == tuple(config.model.context)
+
+
+def test_context_node_agent_steps_online(sim_keyed):
+    """A context-node model frame by frame (the leaderboard's latency path) gives the batched scores; an
+    environment without the nodes is refused by name."""
+    config = experiment("head-node", "quick", latent_size=16, num_steps=2)
+    torch.manual_seed(1)
+    model = build_model(config).eval()
+    agent = GraphNetworkAgent(model, config)
+    key = sim_keyed.fold(3).test[0]
+    stepped = evaluate(agent, sim_keyed, folds=[3], recordings=[key], progress=False)
+    direct = predict(model, sim_keyed, [key], config, progress=False)
+    np.testing.assert_allclose(stepped.predictions[key], direct[key], rtol=1e-4, atol=1e-5)
+    assert stepped.latency_ms_median > 0
+    env = TemporalWindow(BimanualActionsEnv(sim_keyed, fold=3, split="test"), frames=config.model.window)
+    obs, info = env.reset(options={"recording": key})
+    with pytest.raises(ValueError, match="18-class one-hot"):
+        agent.act(obs, info)

@@ -4,7 +4,8 @@ The environment's observation (with the :class:`~bimanual_bench.wrappers.Tempora
 ``window``) is the windowed scene graph of the right hand; the left hand is scored on
 :func:`bimanual_bench.env.mirror_observation` of it, as in the paper. The ablations' feature modes are applied to
 the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids`` asks the
-environment for the boxes (``include_boxes``) and puts their centroids, in metres, on the nodes.
+environment for the boxes (``include_boxes``) and puts their centroids, in metres, on the nodes. A model trained
+with context nodes (``table-node``, ``head-node``) asks the environment for the same nodes (``context``).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 import torch
 
 from bimanual_bench.env import mirror_observation
-from bimanual_bench.graphs import NUM_NODE_CLASSES, filter_edges
+from bimanual_bench.graphs import NODE_CLASSES, NUM_NODE_CLASSES, filter_edges
 
 from .config import ExperimentConfig
 from .fast import resolve_precision
@@ -25,18 +26,23 @@ _BIT = 1 << np.arange(16, dtype=np.int64)
 class _ObservationBatch:
     """Duck-types the parts of ``GraphBatch`` that :meth:`GraphInputs.from_batch` reads, for observations."""
 
-    def __init__(self, observations, features: str = "all") -> None:
+    def __init__(self, observations, features: str = "all", num_classes: int = NUM_NODE_CLASSES) -> None:
         nodes, bits, senders, receivers, n_node, n_edge = [], [], [], [], [], []
         offset = 0
-        width = NUM_NODE_CLASSES + (3 if features == "centroids" else 0)
+        width = num_classes + (3 if features == "centroids" else 0)
         for obs in observations:
             links = np.asarray(obs.edge_links, dtype=np.int64).reshape(-1, 2)
             raw = np.asarray(obs.nodes, dtype=np.float32)
             node = np.zeros((len(raw), width), np.float32)
-            node[:, :NUM_NODE_CLASSES] = raw[:, :NUM_NODE_CLASSES]
+            if raw.shape[1] < num_classes:
+                raise ValueError(
+                    f"observation nodes are {raw.shape[1]} wide, the model needs a {num_classes}-class one-hot "
+                    "(was the environment built with the model's context nodes?)"
+                )
+            node[:, :num_classes] = raw[:, :num_classes]
             if features == "centroids":  # box (x0, x1, y0, y1, z0, z1) in metres, then its validity flag
-                box, valid = raw[:, NUM_NODE_CLASSES : NUM_NODE_CLASSES + 6], raw[:, NUM_NODE_CLASSES + 6] > 0
-                node[valid, NUM_NODE_CLASSES:] = (box[valid, 0::2] + box[valid, 1::2]) / 2
+                box, valid = raw[:, num_classes : num_classes + 6], raw[:, num_classes + 6] > 0
+                node[valid, num_classes:] = (box[valid, 0::2] + box[valid, 1::2]) / 2
             nodes.append(node)
             bits.append((np.asarray(obs.edges) > 0).astype(np.int64) @ _BIT)
             senders.append(links[:, 0] + offset)
@@ -45,7 +51,8 @@ class _ObservationBatch:
             n_edge.append(len(links))
             offset += len(obs.nodes)
         self._nodes = np.concatenate(nodes)
-        self.node_class = self._nodes[:, :NUM_NODE_CLASSES].argmax(axis=1)
+        self.node_class = self._nodes[:, :num_classes].argmax(axis=1)
+        self.num_classes = num_classes
         self.feature_mode = features
         self.edge_bits = np.concatenate(bits)
         self.senders, self.receivers = np.concatenate(senders), np.concatenate(receivers)
@@ -78,11 +85,8 @@ class GraphNetworkAgent:
         precision: str = "float32",
         straightforward: bool = False,
     ) -> None:
-        if config.model.context:
-            raise ValueError(
-                f"the agent runs on the environment's plain scene graphs; {config.model_name!r} uses context nodes "
-                f"{list(config.model.context)} (use baselines.graph_network.predict instead)"
-            )
+        self.context = tuple(config.model.context)  # the runner builds the environment with these nodes
+        self.num_classes = len(NODE_CLASSES) if self.context else NUM_NODE_CLASSES
         self.model = model.to(device).eval()
         self.window = config.model.window
         self.features = config.model.features
@@ -100,7 +104,7 @@ class GraphNetworkAgent:
 
     def _scores(self, observations) -> np.ndarray:
         views = [v for obs in observations for v in (obs, mirror_observation(obs))]
-        batch = _ObservationBatch(views, self.features)
+        batch = _ObservationBatch(views, self.features, self.num_classes)
         scores = np.zeros((len(views), NUM_ACTIONS), dtype=np.float32)
         has_edges = batch.n_edge > 0
         if has_edges.any():
