@@ -126,3 +126,32 @@ def test_bad_use_is_rejected(dataset):
 def test_registered_ids():
     for env_id in ("BimanualBench/BimacsSim-v1", "BimanualBench/BimacsSimMini-v1", "BimanualBench/Bimacs-v1"):
         assert env_id in gym.registry
+
+
+def test_context_nodes_in_observations(dataset):
+    """``context=`` gives the context graphs of :func:`scene_graph` (18-class one-hot, context nodes after each
+    frame's instances, named in ``info``); the default is the paper's 16-wide graphs."""
+    from bimanual_bench.data import Dataset
+    from bimanual_bench.graphs import CONTEXT_CLASS
+    from bimanual_bench.scene_context import ContextError, context_provider
+
+    sim = Dataset("bimacs-sim-mini-v1", dataset.recordings, dataset.content_hash)  # sim keys: known boxes
+    key = sim.fold(1).test[0]
+    rec = sim[key]
+    boxes = context_provider(sim, ("table", "head"))
+    env = TemporalWindow(_env(sim, fold=1, split="test", context=["table", "head"]), frames=4)
+    assert env.observation_space.node_space.shape == (18,)
+    obs, info = env.reset(options={"recording": key})
+    for t in range(min(rec.num_frames, 6)):
+        expected = scene_graph(rec, t, window=4, context=("table", "head"), context_boxes=boxes)
+        assert np.array_equal(obs.nodes, expected.node_features())
+        assert np.array_equal(obs.edges, expected.edge_features())
+        assert np.array_equal(obs.edge_links, np.stack([expected.senders, expected.receivers], 1))
+        assert info["instance_ids"][-2:] == ["table", "head"]
+        assert obs.nodes[-2:].argmax(1).tolist() == [CONTEXT_CLASS["table"], CONTEXT_CLASS["head"]]
+        obs, _, _, _, info = env.step(np.zeros((2, 14), np.float32))
+    assert _env(sim, fold=1).observation_space.node_space.shape == (16,)
+    with pytest.raises(ValueError, match="unknown context node 'floor'"):
+        _env(sim, context=["floor"])
+    with pytest.raises(ContextError, match="no context boxes are known"):
+        _env(dataset, context=["table"])
