@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,9 +21,10 @@ from baselines.graph_network import (
     predict,
     save_checkpoint,
     train,
+    training_loss,
 )
 from baselines.graph_network import training as training_module
-from baselines.graph_network.training import Samples, build_model, validation_set
+from baselines.graph_network.training import Samples, build_model, edge_groups, make_pieces, validation_set
 from bimanual_bench import vocab
 from bimanual_bench.data import Dataset
 
@@ -204,3 +206,58 @@ def test_checkpoint_round_trip_and_refusals(dataset, tmp_path):
         load_checkpoint(tmp_path)
     with pytest.raises(CheckpointError, match="no checkpoint"):
         load_checkpoint(tmp_path / "nowhere")
+
+
+def test_edge_groups():
+    assert [g.tolist() for g in edge_groups(np.array([3, 4, 2, 6, 1]), 7)] == [[0, 1], [2], [3, 4]]
+    assert [g.tolist() for g in edge_groups(np.array([9, 1]), 5)] == [[0], [1]]  # a larger graph goes alone
+    assert [g.tolist() for g in edge_groups(np.array([3, 4]), None)] == [[0, 1]]
+    assert [g.tolist() for g in edge_groups(np.array([3, 4]), 7)] == [[0, 1]]
+
+
+def test_pieces_add_up_to_the_batch_gradient(dataset):
+    """A batch run as pieces (``max_batch_edges``) gives the whole batch's loss and gradient (float64: exact up to
+    summation order), and the same samples in the same order."""
+    config = experiment("reference", "quick", latent_size=16, num_steps=3)
+    pool = hand_samples(dataset, dataset.fold(1).train).take(slice(0, 96))
+    inputs, labels, _ = make_batch(dataset.scene_graphs, pool, config)
+    limit = len(inputs.edge_code) // 4
+    pieces = make_pieces(dataset.scene_graphs, pool, experiment("reference", "quick", max_batch_edges=limit))
+    assert len(pieces) >= 4 and torch.equal(torch.cat([lab for _, lab in pieces]), labels)
+    assert all(len(g.edge_code) <= limit for g, _ in pieces)
+    assert len(make_pieces(dataset.scene_graphs, pool, config)) == 1
+
+    def grads(parts):
+        torch.manual_seed(3)
+        model = build_model(config).double()
+        n = sum(len(lab) for _, lab in parts)
+        total = 0.0
+        for g, lab in parts:
+            g.node_types, g.edge_codes = g.node_types.double(), g.edge_codes.double()
+            loss = training_loss(model(g), lab) * (len(lab) / n)
+            loss.backward()
+            total += float(loss.detach())
+        return total, {k: p.grad for k, p in model.named_parameters()}
+
+    whole_loss, whole = grads([(inputs, labels)])
+    split_loss, split = grads(pieces)
+    assert split_loss == pytest.approx(whole_loss, rel=1e-12)
+    for k, grad in whole.items():
+        torch.testing.assert_close(split[k], grad, rtol=1e-9, atol=1e-12)
+
+
+def test_training_in_pieces_follows_the_whole_batch_curve(dataset):
+    """``train`` with ``max_batch_edges`` takes the same steps as without (float32: equal up to rounding)."""
+    config = experiment("reference", "quick", **{**TINY, "max_iterations": 6, "eval_every": 2})
+    whole = train(dataset, dataset.fold(2), config, seed=1, progress=False)
+    split = train(
+        dataset,
+        dataset.fold(2),
+        replace(config, train=replace(config.train, max_batch_edges=300)),
+        seed=1,
+        progress=False,
+    )
+    for a, b in zip(whole.history, split.history, strict=True):
+        assert b["loss"] == pytest.approx(a["loss"], rel=1e-4) and b["val_loss"] == pytest.approx(
+            a["val_loss"], rel=1e-4
+        )

@@ -16,6 +16,9 @@ no-temporal    ``all``           1       a single frame's scene graph, no tempor
 learning rate 0.001, up to 3000 iterations with a validation check every 100, the best-validation state kept.
 The stopping rule — "training stops when the validation loss starts rising" — is read as: stop after
 ``patience`` consecutive checks without a new minimum (3 for ``paper``: one noisy rise is not overfitting).
+A ``paper`` batch runs as pieces of at most 40 000 edges whose gradients add up to the batch's (``max_batch_edges``:
+a full batch of 512 ten-frame windows has ≈190 000 edges and would need ≈8.5 GB in one pass; in pieces a fold
+trains in under 4 GB).
 
 Beyond the paper (:data:`EXTENDED`, not part of :data:`MODELS`, the default of ``reproduce``), the paper's future
 work as models:
@@ -114,6 +117,9 @@ class TrainConfig:
     keep_one_in: int = 3
     val_samples: int | None = None  # None: every validation sample; else a fixed, seeded subset of this size
     predict_batch: int = 512  # samples per forward pass at prediction (memory only; no effect on the scores)
+    # A training batch with more edges runs as pieces of at most this many, their gradients added up (memory only:
+    # the same gradient up to float summation order); None: one pass per batch.
+    max_batch_edges: int | None = None
 
 
 @dataclass(frozen=True)
@@ -134,6 +140,8 @@ class ExperimentConfig:
         for name in ("table_node", "head_node"):
             if not d["model"][name]:
                 del d["model"][name]
+        if d["train"]["max_batch_edges"] is None:
+            del d["train"]["max_batch_edges"]
         if d["sequence"] is None:
             del d["sequence"]
         return d
@@ -188,7 +196,7 @@ PRESETS: dict[str, Preset] = {
         "paper",
         "the paper's hyperparameters exactly: 2 x 256 MLPs, 10 steps, Adam 1e-3, batches <= 512, early stopping",
         model={"latent_size": 256, "num_layers": 2, "num_steps": 10},
-        train=TrainConfig(),
+        train=TrainConfig(max_batch_edges=40_000),
     ),
     "quick": Preset(
         "quick",

@@ -97,27 +97,73 @@ def keep_one_in(labels: np.ndarray, actions: tuple[int, ...], every: int = 3) ->
     return keep
 
 
-def make_batch(graphs, samples: Samples, config: ExperimentConfig, device="cpu"):
-    """The paper's in-batch filtering of a chunk of samples; returns ``(GraphInputs, labels, kept Samples)``.
-
-    Drops unlabelled samples and edgeless graphs, then keeps 1 in ``keep_one_in`` of each subsampled action.
-    ``(None, None, empty)`` when nothing is left.
-    """
+def _filtered(graphs, samples: Samples, config: ExperimentConfig):
+    """The chunk's batch after the paper's filtering: ``(GraphBatch, keep mask over its graphs, labelled samples)``,
+    or ``None`` when nothing is labelled."""
     t = config.train
     samples = samples.take(samples.labels >= 0)
     if len(samples) == 0:
-        return None, None, samples
+        return None
     batch = graphs.batch(
         samples.frames, window=config.model.window, mirror=samples.hands == LEFT, features=config.model.features
     )
     keep = batch.n_edge > 0
     sub = tuple(vocab.ACTION_ID[a] for a in t.subsampled_actions)
     keep[keep] = keep_one_in(samples.labels[keep], sub, t.keep_one_in)
+    return batch, keep, samples
+
+
+def make_batch(graphs, samples: Samples, config: ExperimentConfig, device="cpu"):
+    """The paper's in-batch filtering of a chunk of samples; returns ``(GraphInputs, labels, kept Samples)``.
+
+    Drops unlabelled samples and edgeless graphs, then keeps 1 in ``keep_one_in`` of each subsampled action.
+    ``(None, None, empty)`` when nothing is left.
+    """
+    f = _filtered(graphs, samples, config)
+    if f is None:
+        return None, None, samples.take(samples.labels >= 0)
+    batch, keep, samples = f
     if not keep.any():
         return None, None, samples.take(keep)
     inputs = GraphInputs.from_batch(batch, device, keep=keep)
     kept = samples.take(keep)
     return inputs, torch.from_numpy(kept.labels).to(device), kept
+
+
+def edge_groups(n_edge: np.ndarray, max_edges: int | None) -> list[np.ndarray]:
+    """Consecutive groups of graph indices, each with at most ``max_edges`` edges in all (a larger graph alone);
+    one group of everything when ``max_edges`` is None."""
+    n_edge = np.asarray(n_edge, dtype=np.int64)
+    if max_edges is None or n_edge.sum() <= max_edges:
+        return [np.arange(len(n_edge))]
+    groups, start, total = [], 0, 0
+    for i, n in enumerate(n_edge.tolist()):
+        if total and total + n > max_edges:
+            groups.append(np.arange(start, i))
+            start, total = i, 0
+        total += n
+    groups.append(np.arange(start, len(n_edge)))
+    return groups
+
+
+def make_pieces(
+    graphs, samples: Samples, config: ExperimentConfig, device="cpu"
+) -> list[tuple[GraphInputs, torch.Tensor]]:
+    """:func:`make_batch`'s batch as pieces of at most ``config.train.max_batch_edges`` edges (one piece without
+    a limit); ``[]`` when nothing is left. The training step adds up the pieces' gradients, weighted by their
+    share of the samples: the batch's gradient, with the activation memory of one piece."""
+    f = _filtered(graphs, samples, config)
+    if f is None or not f[1].any():
+        return []
+    batch, keep, samples = f
+    kept = np.flatnonzero(keep)
+    pieces = []
+    for group in edge_groups(batch.n_edge[kept], config.train.max_batch_edges):
+        mask = np.zeros(len(keep), dtype=bool)
+        mask[kept[group]] = True
+        labels = torch.from_numpy(samples.labels[kept[group]]).to(device)
+        pieces.append((GraphInputs.from_batch(batch, device, keep=mask), labels))
+    return pieces
 
 
 def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Generator, device="cpu"):
@@ -236,10 +282,10 @@ def train(
                 state["order"], state["cursor"] = sample_rng.permutation(len(pool)), 0
             chunk = pool.take(state["order"][state["cursor"] : state["cursor"] + tc.batch_size])
             state["cursor"] += tc.batch_size
-            inputs, labels, _ = make_batch(graphs, chunk, config, device)
-            if inputs is not None:
+            pieces = make_pieces(graphs, chunk, config, device)
+            if pieces:
                 state["empty"] = 0
-                return inputs.prepare(steps, training=True), labels
+                return [(inputs.prepare(steps, training=True), labels) for inputs, labels in pieces]
             state["empty"] += 1
             if state["empty"] > len(pool) // tc.batch_size + 1:  # a whole epoch without a usable sample
                 raise ValueError(f"fold {fold.fold}: no training sample is labelled and has edges")
@@ -254,17 +300,22 @@ def train(
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
         upcoming = loader.submit(next_batch)
         while it < tc.max_iterations:
-            inputs, labels = upcoming.result()
+            pieces = upcoming.result()
             if it + 1 < tc.max_iterations:
                 upcoming = loader.submit(next_batch)  # built while this one trains
-            loss = training_loss(model(inputs), labels)
+            n = sum(len(labels) for _, labels in pieces)
             optimizer.zero_grad(set_to_none=True)
-            loss.backward()
+            loss_sum = 0.0
+            for inputs, labels in pieces:  # one piece unless the batch has more than max_batch_edges edges
+                loss = training_loss(model(inputs), labels) * (len(labels) / n)  # x 1.0 for one piece: exact
+                loss.backward()
+                loss_sum += float(loss.detach())
+                del loss
             optimizer.step()
             it += 1
-            seen += len(labels)
-            window_loss += float(loss.detach()) * len(labels)
-            window_n += len(labels)
+            seen += n
+            window_loss += loss_sum * n
+            window_n += n
             bar.update(1)
             if it % tc.eval_every == 0 or it == tc.max_iterations:
                 val = validation_loss(model, val_batches)
