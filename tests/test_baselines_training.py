@@ -174,6 +174,20 @@ def test_validation_set_is_fixed_and_capped(dataset):
     assert all((y >= 0).all() for _, y in a)
 
 
+def test_large_validation_sets_are_rebuilt_per_check_with_the_same_loss(dataset, monkeypatch):
+    config = experiment("reference", "quick", latent_size=8, predict_batch=16)
+    keys = dataset.fold(1).validation
+    kept, n = validation_set(dataset, keys, config, np.random.default_rng(7))
+    monkeypatch.setattr(training_module, "PREPARED_VALIDATION_EDGES", 0)
+    lazy, n_lazy = validation_set(dataset, keys, config, np.random.default_rng(7))
+    assert kept.prepared and not lazy.prepared and n == n_lazy and len(kept) == len(lazy) > 2
+    torch.manual_seed(0)
+    model = build_model(config)
+    loss = training_module.validation_loss(model, kept)
+    assert training_module.validation_loss(model, lazy) == loss
+    assert training_module.validation_loss(model, lazy[:2]) == training_module.validation_loss(model, kept[:2])
+
+
 def test_checkpoint_round_trip_and_refusals(dataset, tmp_path):
     config = experiment("contact", "quick", latent_size=8)
     torch.manual_seed(0)

@@ -16,7 +16,7 @@ no-temporal    ``all``           1       a single frame's scene graph, no tempor
 learning rate 0.001, up to 3000 iterations with a validation check every 100, the best-validation state kept.
 The stopping rule — "training stops when the validation loss starts rising" — is read as: stop after
 ``patience`` consecutive checks without a new minimum (3 for ``paper``: one noisy rise is not overfitting).
-A ``paper`` batch runs as pieces of at most 40 000 edges whose gradients add up to the batch's (``max_batch_edges``:
+A ``paper`` batch runs as pieces of at most 20 000 edges whose gradients add up to the batch's (``max_batch_edges``:
 a full batch of 512 ten-frame windows has ≈190 000 edges and would need ≈8.5 GB in one pass; in pieces a fold
 trains in under 4 GB).
 
@@ -196,7 +196,7 @@ PRESETS: dict[str, Preset] = {
         "paper",
         "the paper's hyperparameters exactly: 2 x 256 MLPs, 10 steps, Adam 1e-3, batches <= 512, early stopping",
         model={"latent_size": 256, "num_layers": 2, "num_steps": 10},
-        train=TrainConfig(max_batch_edges=40_000),
+        train=TrainConfig(max_batch_edges=20_000),
     ),
     "quick": Preset(
         "quick",

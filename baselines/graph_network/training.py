@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -166,8 +167,40 @@ def make_pieces(
     return pieces
 
 
+PREPARED_VALIDATION_EDGES = 2_000_000
+"""Validation sets with up to this many edges are kept as prepared batches; larger ones (the ``paper`` preset's,
+≈10 million edges, 1.2 GB prepared) are rebuilt batch by batch at each check, which at that model size costs a few
+seconds against the check's many minutes of forward passes."""
+
+
+class ValidationBatches(Sequence):
+    """The validation batches ``(GraphInputs, labels)``, prepared once or (large sets) built on each access."""
+
+    def __init__(self, graphs, parts: list[Samples], config: ExperimentConfig, device, prepared: bool) -> None:
+        self._graphs, self._parts, self._config, self._device = graphs, parts, config, device
+        self._prepared = [self._build(p) for p in parts] if prepared else None
+
+    def _build(self, part: Samples):
+        mc = self._config.model
+        b = self._graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
+        inputs = GraphInputs.from_batch(b, self._device).prepare(mc.num_steps, training=False)
+        return inputs, torch.from_numpy(part.labels).to(self._device)
+
+    @property
+    def prepared(self) -> bool:
+        return self._prepared is not None
+
+    def __len__(self) -> int:
+        return len(self._parts)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        return self._prepared[i] if self._prepared is not None else self._build(self._parts[i])
+
+
 def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Generator, device="cpu"):
-    """The fixed validation batches and their sample count.
+    """The fixed validation batches (:class:`ValidationBatches`) and their sample count.
 
     All samples of ``keys`` in a seeded random order, through the training filters (unlabelled and edgeless
     dropped, 1 in ``keep_one_in`` idle/hold kept, counted over the whole ordered set), the first ``val_samples``.
@@ -178,29 +211,27 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     samples = samples.take(rng.permutation(len(samples)))
     samples = samples.take(samples.labels >= 0)
     sub = tuple(vocab.ACTION_ID[a] for a in tc.subsampled_actions)
-    has_edges = np.zeros(len(samples), dtype=bool)
+    n_edge = np.zeros(len(samples), dtype=np.int64)
     step = 4096
     for start in range(0, len(samples), step):
         part = samples.take(slice(start, start + step))
-        # mirroring swaps bits but never clears one, so it cannot change whether a graph has edges
-        has_edges[start : start + step] = graphs.batch(part.frames, window=mc.window, features=mc.features).n_edge > 0
-        kept = has_edges[: start + step]
+        # mirroring swaps bits but never clears one, so it cannot change how many edges a graph has
+        n_edge[start : start + step] = graphs.batch(part.frames, window=mc.window, features=mc.features).n_edge
+        kept = n_edge[: start + step] > 0
         if (
             tc.val_samples is not None
             and keep_one_in(samples.labels[: start + step][kept], sub, tc.keep_one_in).sum() >= tc.val_samples
         ):
             break
-    samples = samples.take(has_edges)
-    samples = samples.take(keep_one_in(samples.labels, sub, tc.keep_one_in))
+    has_edges = n_edge > 0
+    samples, n_edge = samples.take(has_edges), n_edge[has_edges]
+    keep = keep_one_in(samples.labels, sub, tc.keep_one_in)
+    samples, n_edge = samples.take(keep), n_edge[keep]
     if tc.val_samples is not None:
-        samples = samples.take(slice(0, tc.val_samples))
-    batches = []
-    for start in range(0, len(samples), tc.predict_batch):
-        part = samples.take(slice(start, start + tc.predict_batch))
-        b = graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
-        inputs = GraphInputs.from_batch(b, device).prepare(mc.num_steps, training=False)
-        batches.append((inputs, torch.from_numpy(part.labels).to(device)))
-    return batches, len(samples)
+        samples, n_edge = samples.take(slice(0, tc.val_samples)), n_edge[: tc.val_samples]
+    parts = [samples.take(slice(start, start + tc.predict_batch)) for start in range(0, len(samples), tc.predict_batch)]
+    prepared = int(n_edge.sum()) <= PREPARED_VALIDATION_EDGES
+    return ValidationBatches(graphs, parts, config, device, prepared), len(samples)
 
 
 @torch.no_grad()
