@@ -39,11 +39,12 @@ RATE_KEYS = ("frames_per_s", "samples_per_s", "steps_per_s", "windowed_steps_per
 def run_benchmarks(paths: list[str], json_path: Path) -> tuple[str, int]:
     """Run ``paths`` with benchmarks enabled, writing pytest-benchmark's JSON to ``json_path``.
 
-    Returns the command (as the README shows it) and pytest's exit status.
+    Returns the command (as the README shows it) and pytest's exit status. pytest's own output goes to stderr, so
+    that standard output is the table alone (``> bench.md``).
     """
     cmd = [sys.executable, "-m", "pytest", *paths, "--benchmark-enable", f"--benchmark-json={json_path}", "-q"]
     env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
-    status = subprocess.run(cmd, env=env).returncode
+    status = subprocess.run(cmd, env=env, stdout=sys.stderr).returncode
     command = " ".join(["python", *cmd[1:-2], "--benchmark-json=FILE", "-q"])
     return f"OMP_WAIT_POLICY={env['OMP_WAIT_POLICY']} {command}", status
 
