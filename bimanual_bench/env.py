@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from . import vocab
 from .data import Dataset, load_dataset
-from .graphs import NODE_CLASSES, GraphBatch, SceneGraphs, check_context
+from .graphs import GraphBatch, SceneGraphs, check_context, class_count
 from .splits import SPLITS, SplitError, check_fold
 
 NUM_ACTIONS = len(vocab.ACTIONS)
@@ -169,7 +169,7 @@ class BimanualActionsEnv(gym.Env):
         self.keys = self.dataset.fold(fold).split(split)
         if not self.keys:
             raise SplitError(f"{self.dataset.id}: fold {fold} has no {split} recordings")
-        self.observation_space = _graph_space(include_boxes, len(NODE_CLASSES) if self.context else NUM_CLASSES)
+        self.observation_space = _graph_space(include_boxes, class_count(self.context))
         self.action_space = spaces.Box(-np.inf, np.inf, (2, NUM_ACTIONS), dtype=np.float32)
         self.window = 1
         self._episode = 0

@@ -77,6 +77,12 @@ def mirror_classes(class_ids: np.ndarray) -> np.ndarray:
     return np.where(hand, vocab.LEFT_HAND + vocab.RIGHT_HAND - class_ids, class_ids).astype(class_ids.dtype)
 
 
+def class_count(context: Sequence[str]) -> int:
+    """Width of the class one-hot of graphs with these context nodes: 16 (the paper's) without any, else all of
+    :data:`NODE_CLASSES` (one vocabulary for every context choice, so a class id means the same thing in each)."""
+    return len(NODE_CLASSES) if context else NUM_NODE_CLASSES
+
+
 def check_context(context: Sequence[str] | str) -> tuple[str, ...]:
     """Context node names in canonical order (:data:`CONTEXT_NODES`); ``ValueError`` on an unknown or repeated name."""
     names = (context,) if isinstance(context, str) else tuple(context)
@@ -309,7 +315,7 @@ class SceneGraphs:
         if not recordings:
             raise ValueError("SceneGraphs needs at least one recording")
         self.context: tuple[str, ...] = check_context(context)
-        self.num_classes: int = len(NODE_CLASSES) if self.context else NUM_NODE_CLASSES
+        self.num_classes: int = class_count(self.context)
         if self.context:
             if context_boxes is None:
                 raise ValueError(f"context nodes {list(self.context)} need context_boxes (recording -> boxes by name)")

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from bimanual_bench.env import mirror_observation
-from bimanual_bench.graphs import NODE_CLASSES, NUM_NODE_CLASSES, filter_edges
+from bimanual_bench.graphs import NUM_NODE_CLASSES, class_count, filter_edges
 
 from .config import ExperimentConfig
 from .fast import resolve_precision
@@ -86,7 +86,7 @@ class GraphNetworkAgent:
         straightforward: bool = False,
     ) -> None:
         self.context = tuple(config.model.context)  # the runner builds the environment with these nodes
-        self.num_classes = len(NODE_CLASSES) if self.context else NUM_NODE_CLASSES
+        self.num_classes = class_count(self.context)
         self.model = model.to(device).eval()
         self.window = config.model.window
         self.features = config.model.features

@@ -56,7 +56,7 @@ import dataclasses
 from dataclasses import asdict, dataclass, field
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.graphs import NODE_CLASSES, NUM_NODE_CLASSES
+from bimanual_bench.graphs import class_count
 
 
 class ConfigError(BimanualBenchError, ValueError):
@@ -82,8 +82,7 @@ class ModelConfig:
 
     @property
     def node_size(self) -> int:
-        classes = len(NODE_CLASSES) if self.context else NUM_NODE_CLASSES
-        return classes + (3 if self.features == "centroids" else 0)
+        return class_count(self.context) + (3 if self.features == "centroids" else 0)
 
 
 @dataclass(frozen=True)
