@@ -20,25 +20,32 @@ import torch
 
 import bimanual_bench
 from baselines.graph_network import experiment, training
+from bimanual_bench.errors import BimanualBenchError
+from bimanual_bench.splits import FOLDS
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", default="reference")
     p.add_argument("--preset", default="paper")
-    p.add_argument("--fold", type=int, default=1)
+    p.add_argument("--fold", type=int, default=1, choices=FOLDS)
     p.add_argument("--iterations", type=int, default=6)
     p.add_argument("--val-batches", type=int, default=None, help="validation batches per check (default: all)")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
+    try:
+        config = experiment(
+            args.model, args.preset, max_iterations=args.iterations, eval_every=max(1, args.iterations // 2)
+        )
+    except BimanualBenchError as exc:
+        p.error(str(exc))
+    if config.sequence is not None:
+        p.error(f"{args.model} is not trained by baselines.graph_network.train; pick a graph-network model")
     torch.set_num_threads(args.threads)
     dataset = bimanual_bench.load_dataset("bimacs-sim-v1", progress=False)
     if args.val_batches is not None:
         full = training.validation_loss
         training.validation_loss = lambda model, batches: full(model, batches[: args.val_batches])
-    config = experiment(
-        args.model, args.preset, max_iterations=args.iterations, eval_every=max(1, args.iterations // 2)
-    )
     start = time.perf_counter()
     result = training.train(dataset, dataset.fold(args.fold), config, seed=args.fold, progress=False)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
