@@ -13,6 +13,7 @@ Subcommands:
 - ``predict``: a saved checkpoint's predictions for its fold's test subject (checked against the dataset hash).
 - ``template``: train and evaluate :mod:`baselines.template` through the evaluation runner.
 - ``submit``: a reproduce run's models and the template as leaderboard entries (see :mod:`baselines.submission`).
+- ``study``: the processing-steps × latent-size study (see :mod:`baselines.study`).
 - ``presets``: list the models and presets with their full configurations.
 - ``bench-inference``: online-inference latency (fast, bfloat16, straightforward) and the bfloat16 agreement
   (see :mod:`baselines.bench_inference`).
@@ -179,6 +180,31 @@ def cmd_submit(args) -> int:
     return 0
 
 
+def cmd_study(args) -> int:
+    from .reproduce import parse_folds, parse_models
+    from .study import parse_grid, report, run_study
+
+    _threads(args.threads)
+    if not args.report_only:
+        models, grid, folds = parse_models(args.models), parse_grid(args.grid), parse_folds(args.folds)
+        dataset = _load(args.dataset, args.root)
+        run_study(
+            dataset,
+            args.out,
+            models=models,
+            grid=grid,
+            folds=folds,
+            preset=args.preset,
+            seed=args.seed,
+            max_iterations=args.max_iterations,
+            progress=not args.no_progress,
+        )
+    files = report(args.out)
+    print(files["table"].read_text())
+    print(f"written: {', '.join(str(p) for p in files.values())}")
+    return 0
+
+
 def cmd_presets(args) -> int:
     for name, preset in PRESETS.items():
         print(f"{name}: {preset.description}")
@@ -263,6 +289,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="fold-1 test recordings the online latency is measured on (default: 3)",
     )
     u.set_defaults(func=cmd_submit)
+
+    st = sub.add_parser(
+        "study",
+        help="the processing-steps x latent-size study: each cell trained to its stopping rule and scored",
+        description="Cells already in OUT/cells are kept, so a study can be resumed, extended or split over several "
+        "processes (e.g. one per fold). The table, JSON and figure of all finished cells go to OUT/study.*.",
+    )
+    common(st)
+    st.add_argument("--out", default="runs/study", help="study folder (default: runs/study)")
+    st.add_argument("--models", default="reference,no-temporal", help="comma-separated models")
+    st.add_argument("--grid", default="1x32,1x64,2x32,2x64,4x32,4x64", help="STEPSxLATENT cells, comma-separated")
+    st.add_argument("--folds", default="1,2", help="folds (default: 1,2)")
+    st.add_argument("--preset", default="quick", help="the recipe the cells share besides steps and latent size")
+    st.add_argument("--seed", type=int, default=0, help="every cell of fold k trains with seed 100*seed + k")
+    st.add_argument("--max-iterations", type=int, default=3000, help="iteration cap (default 3000, the paper's)")
+    st.add_argument("--report-only", action="store_true", help="only pool the finished cells into OUT/study.*")
+    st.set_defaults(func=cmd_study)
 
     s = sub.add_parser("presets", help="list the models and presets")
     s.set_defaults(func=cmd_presets)

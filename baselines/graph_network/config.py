@@ -16,9 +16,11 @@ no-temporal    ``all``           1       a single frame's scene graph, no tempor
 learning rate 0.001, up to 3000 iterations with a validation check every 100, the best-validation state kept.
 The stopping rule — "training stops when the validation loss starts rising" — is read as: stop after
 ``patience`` consecutive checks without a new minimum (3 for ``paper``: one noisy rise is not overfitting).
-A ``paper`` batch runs as pieces of at most 20 000 edges whose gradients add up to the batch's (``max_batch_edges``:
-a full batch of 512 ten-frame windows has ≈190 000 edges and would need ≈8.5 GB in one pass; in pieces a fold
-trains in under 4 GB).
+Every batch with more than ``max_batch_edges`` (16 000) edges runs as pieces whose gradients add up to the batch's:
+a full batch of 512 ten-frame windows has ≈130 000 edges; in one pass at paper size it needed ≈8.5 GB, and even at
+the quick preset's size its tensors were too large for the allocator to reuse, so every step faulted in fresh
+pages (measured: 4 processing steps, latent 64, 2.0x faster in pieces). Prediction and validation passes use the
+same limit.
 
 Beyond the paper (:data:`EXTENDED`, not part of :data:`MODELS`, the default of ``reproduce``), the paper's future
 work as models:
@@ -116,9 +118,12 @@ class TrainConfig:
     keep_one_in: int = 3
     val_samples: int | None = None  # None: every validation sample; else a fixed, seeded subset of this size
     predict_batch: int = 512  # samples per forward pass at prediction (memory only; no effect on the scores)
-    # A training batch with more edges runs as pieces of at most this many, their gradients added up (memory only:
-    # the same gradient up to float summation order); None: one pass per batch.
-    max_batch_edges: int | None = None
+    # A batch with more edges runs as pieces of at most this many: in training their gradients add up to the batch's
+    # (the same gradient up to float summation order), at prediction and validation each piece is one forward
+    # pass. Speed and memory only: pieces keep every per-edge tensor small enough for the allocator to reuse and
+    # the cache to hold (one whole batch of 512 ten-frame windows, 130 000 edges, made every step fault in fresh
+    # pages: 2x slower at 4 steps). None: one pass per batch.
+    max_batch_edges: int | None = 16_000
 
 
 @dataclass(frozen=True)
@@ -195,7 +200,7 @@ PRESETS: dict[str, Preset] = {
         "paper",
         "the paper's hyperparameters exactly: 2 x 256 MLPs, 10 steps, Adam 1e-3, batches <= 512, early stopping",
         model={"latent_size": 256, "num_layers": 2, "num_steps": 10},
-        train=TrainConfig(max_batch_edges=20_000),
+        train=TrainConfig(),
     ),
     "quick": Preset(
         "quick",

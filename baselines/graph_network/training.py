@@ -149,6 +149,16 @@ def edge_groups(n_edge: np.ndarray, max_edges: int | None) -> list[np.ndarray]:
     return groups
 
 
+def forward_groups(n_edge: np.ndarray, train) -> list[np.ndarray]:
+    """Consecutive groups of samples for forward passes without autograd: at most ``train.predict_batch`` samples
+    and ``train.max_batch_edges`` edges each (a larger graph alone), so every pass stays in cache-sized tensors."""
+    groups = []
+    for start in range(0, len(n_edge), train.predict_batch):
+        part = n_edge[start : start + train.predict_batch]
+        groups += [start + g for g in edge_groups(part, train.max_batch_edges)]
+    return groups
+
+
 def make_pieces(
     graphs, samples: Samples, config: ExperimentConfig, device="cpu"
 ) -> list[tuple[GraphInputs, torch.Tensor]]:
@@ -231,7 +241,7 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     samples, n_edge = samples.take(keep), n_edge[keep]
     if tc.val_samples is not None:
         samples, n_edge = samples.take(slice(0, tc.val_samples)), n_edge[: tc.val_samples]
-    parts = [samples.take(slice(start, start + tc.predict_batch)) for start in range(0, len(samples), tc.predict_batch)]
+    parts = [samples.take(group) for group in forward_groups(n_edge, tc)]
     prepared = int(n_edge.sum()) <= PREPARED_VALIDATION_EDGES
     return ValidationBatches(graphs, parts, config, device, prepared), len(samples)
 
@@ -414,26 +424,30 @@ def predict(
     t0 = time.perf_counter()
 
     def build(start: int):
+        """The chunk's graphs with edges, as forward passes of at most ``max_batch_edges`` edges:
+        ``[(inputs, rows of the chunk)]``."""
         part = samples.take(slice(start, start + chunk))
         b = graphs.batch(
             part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
         )
-        has_edges = b.n_edge > 0
-        if not has_edges.any():
-            return None, has_edges
-        inputs = GraphInputs.from_batch(b, device, keep=has_edges)
-        return inputs.prepare(config.model.num_steps, training=False), has_edges
+        rows = np.flatnonzero(b.n_edge > 0)
+        passes = []
+        for group in edge_groups(b.n_edge[rows], config.train.max_batch_edges) if len(rows) else []:
+            keep = np.zeros(len(b.n_edge), dtype=bool)
+            keep[rows[group]] = True
+            inputs = GraphInputs.from_batch(b, device, keep=keep).prepare(config.model.num_steps, training=False)
+            passes.append((inputs, rows[group]))
+        return passes
 
     starts = list(range(0, n, chunk))
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
         upcoming = loader.submit(build, starts[0]) if starts else None
         for i, start in enumerate(starts):
-            inputs, has_edges = upcoming.result()
+            passes = upcoming.result()
             if i + 1 < len(starts):
                 upcoming = loader.submit(build, starts[i + 1])
-            if inputs is not None:
-                probs = torch.softmax(inference(inputs)[-1], dim=-1).cpu().numpy()
-                scores[start + np.flatnonzero(has_edges)] = probs
+            for inputs, rows in passes:
+                scores[start + rows] = torch.softmax(inference(inputs)[-1], dim=-1).cpu().numpy()
             done = min(start + chunk, n)
             bar.update(done - start)
             bar.set_postfix(sps=f"{done / (time.perf_counter() - t0):.0f}")
