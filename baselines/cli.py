@@ -109,7 +109,7 @@ def cmd_reproduce(args) -> int:
     from bimanual_bench.scoring import table_ii
 
     print("\nTable II (macro F1; F1@k per-sequence convention)\n")
-    print(table_ii(result.reports))
+    print(table_ii(result.reports, paper=True))
     total = time.perf_counter() - t0
     print(
         f"\n{len(result.ran)} pairs trained, {len(result.skipped)} reused; {total:.0f} s "

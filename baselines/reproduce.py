@@ -6,14 +6,19 @@ fold's test subject. The pooled predictions of each model are scored by :func:`b
 
 Layout of ``--out``::
 
-    run.json                         dataset id + content hash, preset, seed, overrides (fixed for the folder)
+    run.json                         dataset id + content hash, preset, seed, overrides (fixed for the folder);
+                                     after the pairs, "training": per (model, fold) stopped by the rule or the
+                                     cap, best iteration, validation-loss curve (also in reports/<model>.json)
     models/<model>/fold_<k>/         weights.pt, checkpoint.json, predictions.npz, result.json (written last)
     predictions/<model>.npz          the model's predictions for every test recording of the folds run
     reports/<model>.json             the official scorer's full report
     table_i.md, table_i.json         Table I (per class P/R/F1, top-1 | top-3) of the reference model
     table_ii.md, table_ii.json       Table II (macro F1 top-1 / top-3, per-fold spread, segmental F1@k)
     figures/confusion_<model>_top{1,3}.png, figures/timeline.png
+    figures/val_loss_<model>.png     the validation-loss curves of every fold (dashed: stopped by the cap)
     failures.json                    only after a run with failed pairs: each pair's error (removed by a full run)
+
+A warning names every pair that hit the iteration cap instead of its stopping rule.
 
 Every file is written atomically (temporary file, then rename). A pair is finished when its ``result.json``
 exists; re-running skips finished pairs after checking that they were made with the same configuration, dataset
@@ -529,6 +534,14 @@ def reproduce(
     files: list[Path] = []
     figures = out / "figures"
     predictions: dict[str, dict[str, np.ndarray]] = {}
+    stops = stopping_record(out, [(m, f) for m, f in order if (m, f) in pair_predictions])
+    files.append(atomic_write_json(out / "run.json", {**record, "training": stops}))
+    capped = [f"{m} fold {f}" for m, per_fold in stops.items() for f, s in per_fold.items() if s["stopped_by"] == "cap"]
+    if capped:
+        log(
+            f"WARNING: {len(capped)} pair(s) hit the iteration cap before the stopping rule ended training "
+            f"(their best state may not be the validation minimum): {', '.join(capped)}"
+        )
     for model in models:
         if any((model, f) not in pair_predictions for f in folds):
             continue
@@ -537,7 +550,16 @@ def reproduce(
         files.append(_write_npz(_mkparent(out / "predictions" / f"{model}.npz"), predictions[model]))
         report = score(predictions[model], dataset, folds)
         result.reports[model] = report
-        files.append(atomic_write_json(out / "reports" / f"{model}.json", report.to_dict()))
+        report_record = {**report.to_dict(), "training": stops[model]}
+        files.append(atomic_write_json(out / "reports" / f"{model}.json", report_record))
+        files.append(
+            _atomic_figure(
+                figures / f"val_loss_{model}.png",
+                lambda p, model=model: plot_validation_curves(
+                    stops[model], p, title=f"{model}: validation loss ({dataset.id}, preset {preset})"
+                ),
+            )
+        )
         for k, matrix in ((1, report.confusion_top1), (3, report.confusion_top3)):
             files.append(
                 _atomic_figure(
@@ -569,7 +591,7 @@ def reproduce(
             out / "table_i.json", {"model": main_model, **_meta(dataset, preset, seed, folds), **_table_i(result)}
         )
     )
-    t2 = table_ii(result.reports)
+    t2 = table_ii(result.reports, paper=True)
     files.append(_atomic_text(out / "table_ii.md", f"# Table II\n\n{header}\n\n{t2}\n"))
     result.wall_seconds = time.perf_counter() - t_start
     pair_seconds = _pair_seconds(out, models, folds)
@@ -590,6 +612,55 @@ def reproduce(
     )
     result.files = files
     return result
+
+
+def stopping_record(out: Path, pairs: Iterable[tuple[str, int]]) -> dict[str, dict[str, dict]]:
+    """Why and when each finished pair stopped training, from its ``result.json``: ``{model: {fold: {"stopped_by":
+    "rule" | "cap", "best_iteration", "iterations", "best_val_loss", "val_curve": [[iteration, val_loss], ...]}}}``
+    (a long-context pair's curve holds both stages, its second stage's iterations counted after the first's)."""
+    record: dict[str, dict[str, dict]] = {}
+    for model, fold in pairs:
+        t = json.loads((_pair_dir(out, model, fold) / RESULT).read_text())["training"]
+        curve, offset, stage = [], 0, None
+        for h in t["history"]:
+            if h.get("stage") != stage and curve and h.get("stage") is not None:
+                offset = curve[-1][0]  # a new stage restarts its iteration count
+            stage = h.get("stage")
+            curve.append([h["iteration"] + offset, h["val_loss"]])
+        record.setdefault(model, {})[str(fold)] = {
+            "stopped_by": "rule" if t["stopped_early"] else "cap",
+            "best_iteration": t["best_iteration"],
+            "iterations": t["iterations"],
+            "best_val_loss": t["best_val_loss"],
+            "val_curve": curve,
+        }
+    return record
+
+
+def plot_validation_curves(per_fold: dict[str, dict], path: Path, *, title: str = "") -> Path:
+    """One model's validation-loss curve of every fold, its best check marked and a cap stop drawn dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    for fold, s in sorted(per_fold.items(), key=lambda kv: int(kv[0])):
+        it, loss = zip(*s["val_curve"]) if s["val_curve"] else ((), ())
+        style = "-" if s["stopped_by"] == "rule" else "--"
+        (line,) = ax.plot(it, loss, style, lw=1.2, label=f"fold {fold} ({s['stopped_by']}, best {s['best_iteration']})")
+        if s["val_curve"]:  # the best check: the curve's minimum (a long-context curve counts both stages)
+            best = min(s["val_curve"], key=lambda point: point[1])
+            ax.plot([best[0]], [best[1]], "o", color=line.get_color(), ms=4)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("validation cross-entropy (last step)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
 
 
 def _folds_text(folds) -> str:

@@ -56,6 +56,12 @@ METHODS: dict[str, dict] = {
         "(quick preset).",
         "inputs": {**RELATIONS_ONLY, "boxes_3d": True},
     },
+    "sizes": {
+        "method": "Graph network, box sizes (released code's centroid variant)",
+        "description": "The variant of the paper's centroid ablation in its released code, which produced the paper's "
+        "Table II centroids number: no spatial relations, the 3D boxes' side lengths on the nodes.",
+        "inputs": {**RELATIONS_ONLY, "boxes_3d": True},
+    },
     "no-temporal": {
         "method": "Graph network, no temporal",
         "description": "The paper's no-temporal ablation: a single frame's scene graph (quick preset).",

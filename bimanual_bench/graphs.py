@@ -29,6 +29,9 @@ edge exists iff it keeps at least one bit (as in the full graph, where an edge e
 - ``"centroids"``: no spatial relations at all (only temporal edges); nodes carry the instance's 3D box centroid
   (in metres, after the 16 class one-hots; an instance whose box is NaN gets a zero centroid, and
   :attr:`GraphBatch.node_box_valid` says which).
+- ``"sizes"``: the variant of the paper's released code that produced its Table II *centroids* number: only
+  temporal edges, and nodes carry the box's three side lengths ``(x1 - x0, y1 - y0, z1 - z0)`` in metres (zero
+  where the box is NaN) instead of its centroid.
 - single frame (the *no temporal* ablation) is ``window=1`` with any mode.
 
 A batch is one flat structure like Graph Nets' ``GraphsTuple`` or PyG's ``Batch``: concatenated nodes and edges,
@@ -46,7 +49,9 @@ import numpy as np
 from . import vocab
 from .recording import Recording
 
-FEATURE_MODES: tuple[str, ...] = ("all", "contact", "centroids")
+FEATURE_MODES: tuple[str, ...] = ("all", "contact", "centroids", "sizes")
+BOX_FEATURE_MODES: tuple[str, ...] = ("centroids", "sizes")
+"""The modes whose nodes carry three box coordinates after the class one-hot (:func:`box_features`)."""
 
 TEMPORAL_BIT = np.uint16(1 << vocab.TEMPORAL)
 _CONTACT_BIT = np.uint16(1 << vocab.RELATION_ID["contact"])
@@ -56,6 +61,7 @@ _KEEP_BITS = {
     "all": np.uint16(0xFFFF),
     "contact": np.uint16(_CONTACT_BIT | TEMPORAL_BIT),
     "centroids": TEMPORAL_BIT,
+    "sizes": TEMPORAL_BIT,
 }
 _EDGE_BIT = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
 NUM_NODE_CLASSES: int = len(vocab.OBJECTS)
@@ -181,13 +187,34 @@ def add_context_nodes(
     )
 
 
+def box_features(boxes: np.ndarray, features: str, *, per_metre: float = 1000.0) -> np.ndarray:
+    """The three node coordinates of a box feature mode from boxes ``(x0, x1, y0, y1, z0, z1)`` (``per_metre`` units
+    to the metre: mm by default): the centroid (``centroids``) or the side lengths (``sizes``), in metres, float32
+    ``[n, 3]``; zeros for a box with a NaN."""
+    boxes = np.asarray(boxes).reshape(-1, 6)
+    if features == "centroids":
+        out = ((boxes[:, 0::2] + boxes[:, 1::2]) / 2).astype(np.float32)
+    elif features == "sizes":
+        out = (boxes[:, 1::2] - boxes[:, 0::2]).astype(np.float32)
+    else:
+        raise ValueError(f"feature mode {features!r} has no box features; those that do: {list(BOX_FEATURE_MODES)}")
+    valid = np.isfinite(out).all(axis=1)
+    return np.where(valid[:, None], out / np.float32(per_metre), np.float32(0.0))
+
+
+def node_feature_size(features: str, num_classes: int = NUM_NODE_CLASSES) -> int:
+    """Width of a node's features: the class one-hot, plus three box coordinates in a box feature mode."""
+    return num_classes + (3 if features in BOX_FEATURE_MODES else 0)
+
+
 def filter_edges(
     senders: np.ndarray, receivers: np.ndarray, bits: np.ndarray, per_graph: np.ndarray, features: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The edges of feature mode ``features`` from all-relation edges (flat over graphs of ``per_graph`` edges each).
 
     The rule of the ablations: each edge keeps only its mode's bits (``contact``: contact and temporal;
-    ``centroids``: temporal), and an edge exists iff some bit is left. Returns the kept edges and the new counts.
+    ``centroids``, ``sizes``: temporal), and an edge exists iff some bit is left. Returns the kept edges and the new
+    counts.
     """
     if features not in _KEEP_BITS:
         raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
@@ -246,6 +273,7 @@ class GraphBatch:
     mirrored: np.ndarray  # bool [B]
     feature_mode: str = "all"
     num_classes: int = NUM_NODE_CLASSES  # width of the class one-hot: 16, or len(NODE_CLASSES) with context nodes
+    node_box: np.ndarray | None = None  # float64 [V, 6], (x0, x1, y0, y1, z0, z1) mm; set in the box feature modes
 
     @property
     def num_graphs(self) -> int:
@@ -276,17 +304,18 @@ class GraphBatch:
 
     @property
     def node_feature_size(self) -> int:
-        return self.num_classes + (3 if self.feature_mode == "centroids" else 0)
+        return node_feature_size(self.feature_mode, self.num_classes)
 
     def node_features(self, dtype: np.dtype = np.float32) -> np.ndarray:
         """Dense node features: class one-hot ``[V, num_classes]`` (16, or 18 with context nodes), plus the
-        centroid in metres in ``"centroids"`` mode."""
+        centroid (``"centroids"``) or side lengths (``"sizes"``) of the box in metres (:func:`box_features`)."""
         v = len(self.node_class)
         out = np.zeros((v, self.node_feature_size), dtype=dtype)
         out[np.arange(v), self.node_class] = 1
-        if self.feature_mode == "centroids":
-            centroid = np.where(self.node_box_valid[:, None], self.node_centroid, 0.0)
-            out[:, self.num_classes :] = centroid / 1000.0
+        if self.feature_mode in BOX_FEATURE_MODES:
+            if self.node_box is None:
+                raise ValueError(f"a {self.feature_mode!r} batch needs node_box (the nodes' boxes)")
+            out[:, self.num_classes :] = box_features(self.node_box, self.feature_mode)
         return out
 
     def edge_features(self, dtype: np.dtype = np.float32) -> np.ndarray:
@@ -468,6 +497,7 @@ class SceneGraphs:
             mirrored=mirrored,
             feature_mode=features,
             num_classes=self.num_classes,
+            node_box=self.boxes[node_src] if features in BOX_FEATURE_MODES else None,
         )
 
 

@@ -44,7 +44,7 @@ def trained(dataset):
 
 
 def test_paper_models_unchanged_and_extended_models_configured():
-    assert MODELS == ("reference", "contact", "centroids", "no-temporal")
+    assert MODELS == ("reference", "contact", "centroids", "sizes", "no-temporal")
     assert EXTENDED_MODELS == ("table-node", "head-node", "long-context") and ALL_MODELS == MODELS + EXTENDED_MODELS
     ref = experiment("reference", "quick").to_dict()
     assert ref["model"] == {"features": "all", "window": 10, "latent_size": 64, "num_layers": 2, "num_steps": 1}

@@ -198,3 +198,46 @@ def test_extended_models_run_through_the_same_command(tiny, tmp_path):
     model, meta = load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
     assert isinstance(model, LongContextModel) and meta["config"]["sequence"]["seq_hidden"] == 8
     assert parse_models("table-node,head-node") == ("table-node", "head-node")
+
+
+def test_run_records_why_training_stopped_and_warns_of_the_cap(tiny, tmp_path):
+    out, lines = tmp_path / "run", []
+    _run(tiny, out, models=("reference", "no-temporal"), log=lines.append)  # 3 iterations: the cap ends both
+    run = json.loads((out / "run.json").read_text())
+    for model in ("reference", "no-temporal"):
+        s = run["training"][model]["1"]
+        assert s["stopped_by"] == "cap" and s["iterations"] == 3 and s["best_iteration"] == 3
+        assert [it for it, _ in s["val_curve"]] == [3]
+        assert json.loads((out / "reports" / f"{model}.json").read_text())["training"]["1"] == s
+        assert (out / "figures" / f"val_loss_{model}.png").stat().st_size > 0
+    warning = [line for line in lines if line.startswith("WARNING")]
+    assert len(warning) == 1 and "reference fold 1, no-temporal fold 1" in warning[0]
+
+
+def test_stopping_record_reads_each_pair_and_offsets_a_second_stage(tmp_path):
+    def write(model, fold, training):
+        pair = tmp_path / "models" / model / f"fold_{fold}"
+        pair.mkdir(parents=True)
+        (pair / "result.json").write_text(json.dumps({"training": training}))
+
+    rule = {"stopped_early": True, "best_iteration": 50, "iterations": 125, "best_val_loss": 0.9}
+    rule["history"] = [{"iteration": i, "val_loss": v} for i, v in ((25, 1.2), (50, 0.9), (75, 1.0), (100, 1.1))]
+    two = {"stopped_early": False, "best_iteration": 20, "iterations": 140, "best_val_loss": 0.7}
+    two["history"] = [
+        {"stage": "frames", "iteration": 100, "val_loss": 1.0},
+        {"stage": "sequence", "iteration": 0, "val_loss": 0.9},
+        {"stage": "sequence", "iteration": 20, "val_loss": 0.7},
+        {"stage": "sequence", "iteration": 40, "val_loss": 0.8},
+    ]
+    write("reference", 2, rule)
+    write("long-context", 2, two)
+    record = reproduce_module.stopping_record(tmp_path, [("reference", 2), ("long-context", 2)])
+    assert record["reference"]["2"] == {
+        "stopped_by": "rule",
+        "best_iteration": 50,
+        "iterations": 125,
+        "best_val_loss": 0.9,
+        "val_curve": [[25, 1.2], [50, 0.9], [75, 1.0], [100, 1.1]],
+    }
+    assert record["long-context"]["2"]["stopped_by"] == "cap"
+    assert record["long-context"]["2"]["val_curve"] == [[100, 1.0], [100, 0.9], [120, 0.7], [140, 0.8]]

@@ -73,7 +73,7 @@ def test_template_agent_through_the_evaluation_runner(dataset):
 def test_graph_network_agent_matches_batched_prediction(sim_keyed):
     """Every graph-network model (Table II and the context-node variants) runs online through the runner with the
     scores of the batch builder's graphs."""
-    for name in ("reference", "no-temporal", "contact", "centroids", "table-node", "head-node"):
+    for name in ("reference", "no-temporal", "contact", "centroids", "sizes", "table-node", "head-node"):
         config = experiment(name, "quick", latent_size=16, num_steps=2)
         torch.manual_seed(0)
         model = build_model(config).eval()

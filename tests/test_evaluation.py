@@ -103,6 +103,13 @@ def test_score_pools_both_hands_and_all_folds(dataset):
     table = report.table_i()
     assert "macro avg" in table and "| idle" in table
     assert "reference" in table_ii({"reference": report})
+    assert "paper" not in table_ii({"reference": report})
+    lines = table_ii({"reference": report, "sizes": report, "centroids": report}, paper=True).splitlines()
+    paper = [line.split("|")[1:4] for line in lines if "paper (real data)" in line]
+    assert [[c.strip() for c in row] for row in paper] == [
+        ["paper (real data): reference", "0.63", "0.86"],
+        ["paper (real data): centroids (its code: sizes)", "0.31", "0.55"],
+    ]  # no row for centroids: the paper's number is the sizes variant's
 
 
 def test_perfect_predictions_score_one(dataset):

@@ -127,7 +127,30 @@ def test_feature_modes(three_frames):
     assert np.allclose(feats[:, 16:], [0.005, 0.005, -1.005])
     assert scene_graph(three_frames, 2).node_features().shape == (9, 16)
     with pytest.raises(ValueError, match="unknown feature mode"):
-        scene_graph(three_frames, 2, features="sizes")
+        scene_graph(three_frames, 2, features="extents")
+
+
+def test_sizes_mode_carries_box_side_lengths_and_only_temporal_edges():
+    """The released code's centroid variant: the same edges as ``centroids``, nodes carry (x1-x0, y1-y0, z1-z0) m."""
+    frames = [[HAND, BOWL], [HAND, BOWL]]
+    relations = [{(0, 1): ["contact"], (1, 0): ["contact"]}, {(0, 1): ["left of"], (1, 0): ["right of"]}]
+    boxes = np.array(
+        [
+            [0.0, 80.0, 10.0, 30.0, -1000.0, -950.0],  # frame 0 hand: 80 x 20 x 50 mm
+            [100.0, 250.0, 0.0, 150.0, -1010.0, -940.0],  # frame 0 bowl: 150 x 150 x 70 mm
+            [np.nan, 80.0, 10.0, 30.0, -1000.0, -950.0],  # frame 1 hand: box unknown
+            [100.0, 260.0, 0.0, 150.0, -1010.0, -940.0],  # frame 1 bowl: 160 x 150 x 70 mm
+        ]
+    )
+    rec = make_recording(frames, relations, boxes=boxes)
+    sizes, centroids = scene_graph(rec, 1, features="sizes"), scene_graph(rec, 1, features="centroids")
+    assert sizes.edge_bits.tolist() == centroids.edge_bits.tolist() == [T, T]
+    assert sizes.senders.tolist() == centroids.senders.tolist()
+    feats = sizes.node_features()
+    assert feats.shape == (4, 19) and sizes.node_feature_size == 19
+    assert np.allclose(feats[:, 16:], [[0.08, 0.02, 0.05], [0.15, 0.15, 0.07], [0, 0, 0], [0.16, 0.15, 0.07]])
+    assert np.array_equal(feats[:, :16], centroids.node_features()[:, :16])
+    assert np.allclose(centroids.node_features()[1, 16:], [0.175, 0.075, -0.975])
 
 
 def test_dense_features(three_frames):

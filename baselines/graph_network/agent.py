@@ -3,8 +3,9 @@
 The environment's observation (with the :class:`~bimanual_bench.wrappers.TemporalWindow` the agent asks for via
 ``window``) is the windowed scene graph of the right hand; the left hand is scored on
 :func:`bimanual_bench.env.mirror_observation` of it, as in the paper. The ablations' feature modes are applied to
-the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids`` asks the
-environment for the boxes (``include_boxes``) and puts their centroids, in metres, on the nodes. A model trained
+the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids`` and ``sizes``
+ask the environment for the boxes (``include_boxes``) and put their centroids or side lengths, in metres, on the
+nodes (:func:`bimanual_bench.graphs.box_features`). A model trained
 with context nodes (``table-node``, ``head-node``) asks the environment for the same nodes (``context``).
 """
 
@@ -14,7 +15,14 @@ import numpy as np
 import torch
 
 from bimanual_bench.env import mirror_observation
-from bimanual_bench.graphs import NUM_NODE_CLASSES, class_count, filter_edges
+from bimanual_bench.graphs import (
+    BOX_FEATURE_MODES,
+    NUM_NODE_CLASSES,
+    box_features,
+    class_count,
+    filter_edges,
+    node_feature_size,
+)
 
 from .config import ExperimentConfig
 from .fast import resolve_precision
@@ -29,7 +37,7 @@ class _ObservationBatch:
     def __init__(self, observations, features: str = "all", num_classes: int = NUM_NODE_CLASSES) -> None:
         nodes, bits, senders, receivers, n_node, n_edge = [], [], [], [], [], []
         offset = 0
-        width = num_classes + (3 if features == "centroids" else 0)
+        width = node_feature_size(features, num_classes)
         for obs in observations:
             links = np.asarray(obs.edge_links, dtype=np.int64).reshape(-1, 2)
             raw = np.asarray(obs.nodes, dtype=np.float32)
@@ -40,9 +48,9 @@ class _ObservationBatch:
                     "(was the environment built with the model's context nodes?)"
                 )
             node[:, :num_classes] = raw[:, :num_classes]
-            if features == "centroids":  # box (x0, x1, y0, y1, z0, z1) in metres, then its validity flag
+            if features in BOX_FEATURE_MODES:  # box (x0, x1, y0, y1, z0, z1) in metres, then its validity flag
                 box, valid = raw[:, num_classes : num_classes + 6], raw[:, num_classes + 6] > 0
-                node[valid, num_classes:] = (box[valid, 0::2] + box[valid, 1::2]) / 2
+                node[valid, num_classes:] = box_features(box[valid], features, per_metre=1.0)
             nodes.append(node)
             bits.append((np.asarray(obs.edges) > 0).astype(np.int64) @ _BIT)
             senders.append(links[:, 0] + offset)
@@ -90,7 +98,7 @@ class GraphNetworkAgent:
         self.model = model.to(device).eval()
         self.window = config.model.window
         self.features = config.model.features
-        self.include_boxes = self.features == "centroids"  # the runner then gives the environment's boxes
+        self.include_boxes = self.features in BOX_FEATURE_MODES  # the runner then gives the environment's boxes
         self.device = device
         self.dtype = resolve_precision(precision)
         self.straightforward = straightforward

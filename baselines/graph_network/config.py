@@ -10,6 +10,9 @@ reference      ``all``           10      nothing: every relation, 10-frame tempo
 contact        ``contact``       10      spatial relations other than *contact* are zeroed (temporal edges stay)
 centroids      ``centroids``     10      no spatial relations; nodes also carry the 3D box centroid (metres)
 no-temporal    ``all``           1       a single frame's scene graph, no temporal concatenation
+sizes          ``sizes``         10      the released code's centroid variant, which produced the paper's Table II
+                                         *centroids* number: no spatial relations; nodes carry the box's three
+                                         side lengths (metres) instead of its centroid
 =============  ================  ======  ====================================================================
 
 ``paper`` is the paper's recipe exactly: 2 × 256 MLPs, 10 processing steps, batches of at most 512, Adam with
@@ -58,7 +61,7 @@ import dataclasses
 from dataclasses import asdict, dataclass, field
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.graphs import class_count
+from bimanual_bench.graphs import class_count, node_feature_size
 
 
 class ConfigError(BimanualBenchError, ValueError):
@@ -84,7 +87,7 @@ class ModelConfig:
 
     @property
     def node_size(self) -> int:
-        return class_count(self.context) + (3 if self.features == "centroids" else 0)
+        return node_feature_size(self.features, class_count(self.context))
 
 
 @dataclass(frozen=True)
@@ -165,12 +168,14 @@ ABLATIONS: dict[str, dict] = {
     "reference": {"features": "all", "window": 10},
     "contact": {"features": "contact", "window": 10},
     "centroids": {"features": "centroids", "window": 10},
+    "sizes": {"features": "sizes", "window": 10},
     "no-temporal": {"features": "all", "window": 1},
 }
-"""The models of the paper's Table II, as feature mode and window of the same network."""
+"""The models of the paper's Table II (with both readings of its centroid row), as feature mode and window of the
+same network."""
 
 MODELS: tuple[str, ...] = tuple(ABLATIONS)
-"""The paper's four models (the default of ``reproduce``)."""
+"""The paper's models (the default of ``reproduce``)."""
 
 EXTENDED: dict[str, dict] = {
     "table-node": {"features": "all", "window": 10, "table_node": True},

@@ -38,6 +38,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from bimanual_bench.graphs import BOX_FEATURE_MODES
+
 from . import fast
 
 NUM_ACTIONS = 14
@@ -161,7 +163,7 @@ class GraphInputs:
 
         Symbolic node types are one-hots of the batch's ``num_classes`` (the paper's 16 when it has none).
         """
-        symbolic = getattr(batch, "feature_mode", "all") != "centroids"
+        symbolic = getattr(batch, "feature_mode", "all") not in BOX_FEATURE_MODES
         # symbolic nodes are their class one-hot, so the class id is the node's type
         nodes = np.asarray(batch.node_class, dtype=np.int64) if symbolic else batch.node_features()
         bits = np.asarray(batch.edge_bits, dtype=np.int64)

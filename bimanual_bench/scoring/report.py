@@ -152,10 +152,30 @@ class Report:
 
 TABLE_II_HEADERS = ["model", "macro F1", "macro F1@3", "macro F1 per fold", "F1@10", "F1@25", "F1@50"]
 
+PAPER_TABLE_II: dict[str, tuple[str, float, float]] = {
+    "reference": ("reference", 0.63, 0.86),
+    "contact": ("contact", 0.46, 0.73),
+    "sizes": ("centroids (its code: sizes)", 0.31, 0.55),
+    "no-temporal": ("no temporal", 0.60, 0.84),
+}
+"""The paper's Table II on the real data (top-1 / top-3 macro F1) by the benchmark's model name, with the paper's
+own column name. Its *centroids* number came from the released code, which put the boxes' side lengths on the nodes:
+the benchmark's ``sizes`` model; ``centroids`` (the paper's definition) has no published number."""
 
-def table_ii(reports: Mapping[str, Report], tablefmt: str = "github") -> str:
-    """The paper's Table II (macro F1, top-1 / top-3) for several models, with segmental F1 (per-sequence)."""
+
+def table_ii(reports: Mapping[str, Report], tablefmt: str = "github", *, paper: bool = False) -> str:
+    """The paper's Table II (macro F1, top-1 / top-3) for several models, with segmental F1 (per-sequence).
+
+    ``paper``: also a row ``paper (real data): <its column>`` with the paper's published numbers for each model of
+    ``reports`` that has one (:data:`PAPER_TABLE_II`), under the same columns.
+    """
     rows = [r.table_ii_row(name) for name, r in reports.items()]
+    if paper:
+        rows += [
+            [f"paper (real data): {PAPER_TABLE_II[n][0]}", *PAPER_TABLE_II[n][1:], "", "", "", ""]
+            for n in reports
+            if n in PAPER_TABLE_II
+        ]
     return tabulate(rows, headers=TABLE_II_HEADERS, tablefmt=tablefmt, floatfmt=".2f")
 
 
