@@ -11,7 +11,8 @@ Subcommands:
   (:mod:`baselines.executors`); it exits 1, naming the failed pairs, if some failed after a retry.
 
 - ``predict``: a saved checkpoint's predictions for its fold's test subject (checked against the dataset hash).
-- ``template``: train and evaluate :mod:`baselines.template` through the evaluation runner.
+- ``template``, ``logistic``: train and evaluate :mod:`baselines.template` or :mod:`baselines.logistic` (one model
+  per fold) through the evaluation runner.
 - ``submit``: a reproduce run's models and the template as leaderboard entries (see :mod:`baselines.submission`).
 - ``study``: the processing-steps × latent-size study (see :mod:`baselines.study`).
 - ``presets``: list the models and presets with their full configurations.
@@ -136,24 +137,26 @@ def cmd_predict(args) -> int:
     return 0
 
 
-def cmd_template(args) -> int:
+def cmd_frame_baseline(args) -> int:
+    """``template`` and ``logistic``: one per-frame agent per fold, through the evaluation runner, scored."""
     from bimanual_bench.evaluation import evaluate
     from bimanual_bench.scoring import score
 
     from .reproduce import parse_folds
-    from .template import TemplateAgent
+    from .submission import _frame_baseline
 
     _threads(args.threads)
+    fit = _frame_baseline(args.command)[0]
     dataset = _load(args.dataset, args.root)
     folds = parse_folds(args.folds)
     predictions = {}
     for fold in folds:
-        agent = TemplateAgent.fit(dataset, dataset.fold(fold).train, seed=args.seed * 100 + fold)
+        agent = fit(dataset, dataset.fold(fold).train, seed=args.seed * 100 + fold)
         predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
     report = score(predictions, dataset, folds)
     print(report.table_i())
     s = report.summary()
-    print(f"\nmacro F1 {s['top1_macro_f1']:.3f} (top-1) / {s['top3_macro_f1']:.3f} (top-3)")
+    print(f"\nmacro F1 {s['top1_macro_f1']:.3f} (top-1) / {s['top3_macro_f1']:.3f} (top-3), F1@50 {s['f1@50']:.3f}")
     if args.out:
         from bimanual_bench.evaluation import save_predictions
 
@@ -259,12 +262,16 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--device", default="cpu")
     q.set_defaults(func=cmd_predict)
 
-    t = sub.add_parser("template", help="train and evaluate the template baseline (baselines/template.py)")
-    common(t)
-    t.add_argument("--folds", default="1-6")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--out", default=None, help="predictions .npz to write (optional)")
-    t.set_defaults(func=cmd_template)
+    for name, what in (
+        ("template", "the template baseline (baselines/template.py)"),
+        ("logistic", "the logistic-regression baseline on the current frame's hand relations (baselines/logistic.py)"),
+    ):
+        t = sub.add_parser(name, help=f"train and evaluate {what}, one model per fold")
+        common(t)
+        t.add_argument("--folds", default="1-6")
+        t.add_argument("--seed", type=int, default=0)
+        t.add_argument("--out", default=None, help="predictions .npz to write (optional)")
+        t.set_defaults(func=cmd_frame_baseline)
 
     u = sub.add_parser(
         "submit",
@@ -276,8 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("--run", default=None, help="the reproduce --out folder (for graph-network models)")
     u.add_argument(
         "--models",
-        default="reference,contact,centroids,no-temporal,template",
-        help="comma-separated entries to submit (default: the four models and the template)",
+        default="reference,contact,centroids,sizes,no-temporal,template,logistic",
+        help="comma-separated entries to submit (default: the paper's models, the template and logistic)",
     )
     u.add_argument("--leaderboard", default="leaderboards", help="leaderboard folder (default: leaderboards)")
     u.add_argument("--overwrite", action="store_true", help="replace existing entries of these names")

@@ -86,6 +86,13 @@ METHODS: dict[str, dict] = {
         "far scores it (baselines/long_context, quick preset): the paper's long-term sequence idea.",
         "inputs": RELATIONS_ONLY,
     },
+    "logistic": {
+        "method": "Logistic regression on the current frame's hand relations",
+        "description": "scikit-learn's multinomial logistic regression on the template's bag of hand relations of "
+        "the current frame only (baselines/logistic.py; fit on every 4th training frame, both hands): the linear "
+        "reference point a temporal graph network has to beat.",
+        "inputs": RELATIONS_ONLY,
+    },
     "template": {
         "method": "Template: bag of hand relations + MLP",
         "description": "The template baseline (baselines/template.py): a per-frame MLP over the relation bits "
@@ -95,7 +102,11 @@ METHODS: dict[str, dict] = {
 }
 """The leaderboard metadata of each baseline (entry name = model name)."""
 
-CODE = {"template": "baselines/template.py", "long-context": "baselines/long_context"}
+CODE = {
+    "template": "baselines/template.py",
+    "logistic": "baselines/logistic.py",
+    "long-context": "baselines/long_context",
+}
 """In-repository code paths; every graph-network model is ``baselines/graph_network``."""
 
 
@@ -218,39 +229,66 @@ def run_submission(
     return make_submission(predictions, meta, path, dataset=dataset)
 
 
-def template_submission(
-    dataset, path: str | Path, *, seed: int = 0, latency_recordings: int = 3, log: Callable[[str], None] = print
-):
-    """Train the template on every fold (seed ``100 * seed + fold``), predict, and write a ready submission."""
-    from .template import TemplateAgent
+FRAME_BASELINES = ("template", "logistic")
+"""Baselines trained inside ``submit`` (no reproduce run): per-frame models of :mod:`.template` and :mod:`.logistic`."""
 
+
+def _frame_baseline(name: str):
+    """``(fit(dataset, keys, seed) -> agent, parameter count of an agent, the command that trains it)``."""
+    if name == "template":
+        from .template import TemplateAgent
+
+        return TemplateAgent.fit, lambda a: sum(p.numel() for p in a.net.parameters()), "template"
+    from .logistic import LogisticAgent
+
+    return LogisticAgent.fit, lambda a: a.parameters, "logistic"
+
+
+def frame_baseline_submission(
+    name: str,
+    dataset,
+    path: str | Path,
+    *,
+    seed: int = 0,
+    latency_recordings: int = 3,
+    log: Callable[[str], None] = print,
+):
+    """Train the per-frame baseline ``name`` (:data:`FRAME_BASELINES`) on every fold's training recordings (seed
+    ``100 * seed + fold``), predict, and write a ready submission."""
+    fit, parameters, command = _frame_baseline(name)
     predictions, validation, seeds, first = {}, {}, [], None
     for fold in FOLDS:
         split = dataset.fold(fold)
         s = seed * 100 + fold
-        agent = TemplateAgent.fit(dataset, split.train, seed=s)
+        agent = fit(dataset, split.train, seed=s)
         predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
         val = agent.predict(dataset, split.validation)
         validation[str(fold)] = validation_scores(dataset, split.validation, val)
         seeds.append(s)
         first = first or agent
-        log(f"template fold {fold}: validation {validation[str(fold)]}")
+        log(f"{name} fold {fold}: validation {validation[str(fold)]}")
     timing = evaluate(
         first, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
     )
-    log(f"template: online latency median {timing.latency_ms_median:.3f} ms, p95 {timing.latency_ms_p95:.3f} ms")
+    log(f"{name}: online latency median {timing.latency_ms_median:.3f} ms, p95 {timing.latency_ms_p95:.3f} ms")
     meta = {
-        **_meta_base("template"),
-        "parameters": sum(p.numel() for p in first.net.parameters()),
+        **_meta_base(name),
+        "parameters": parameters(first),
         "seeds": seeds,
         "validation": validation,
         "latency_ms_median": round(timing.latency_ms_median, 3),
         "latency_ms_p95": round(timing.latency_ms_p95, 3),
         "latency_batched": False,
-        "notes": f"bimanual-bench-baselines template --seed {seed} --submit; latency: fold 1's model online on "
-        f"{latency_recordings} test recordings of fold 1",
+        "notes": f"bimanual-bench-baselines submit --models {command} --seed {seed} (bimanual-bench-baselines "
+        f"{command} trains the same models); latency: fold 1's model online on {latency_recordings} test "
+        "recordings of fold 1",
     }
     return make_submission(predictions, meta, path, dataset=dataset)
+
+
+def template_submission(dataset, path: str | Path, **kw):
+    """:func:`frame_baseline_submission` of the template."""
+    return frame_baseline_submission("template", dataset, path, **kw)
 
 
 def submit_baselines(
@@ -264,18 +302,21 @@ def submit_baselines(
     latency_recordings: int = 3,
     log: Callable[[str], None] = print,
 ) -> list:
-    """Submit each of ``names`` (models of the run in ``run``, or ``template``) as the entry of that name."""
+    """Submit each of ``names`` (models of the run in ``run``, or a per-frame baseline of :data:`FRAME_BASELINES`,
+    trained here) as the entry of that name."""
     unknown = [n for n in names if n not in METHODS]
     if unknown:
         raise SubmissionRunError(f"no leaderboard metadata for {unknown}; expected names from {list(METHODS)}")
-    if any(n != "template" for n in names) and run is None:
+    if any(n not in FRAME_BASELINES for n in names) and run is None:
         raise SubmissionRunError("submitting graph-network models needs the reproduce run folder (--run DIR)")
     entries = []
     with tempfile.TemporaryDirectory(prefix="bimanual-submit-") as tmp:
         for name in names:
             path = Path(tmp) / f"{name}.npz"
-            if name == "template":
-                sub = template_submission(dataset, path, seed=seed, latency_recordings=latency_recordings, log=log)
+            if name in FRAME_BASELINES:
+                sub = frame_baseline_submission(
+                    name, dataset, path, seed=seed, latency_recordings=latency_recordings, log=log
+                )
             else:
                 sub = run_submission(run, name, dataset, path, latency_recordings=latency_recordings, log=log)
             entry = submit(sub.predictions, sub.meta, leaderboard=leaderboard, entry=name, overwrite=overwrite)

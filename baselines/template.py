@@ -65,12 +65,12 @@ def observation_features(obs) -> np.ndarray:
     return np.stack(rows)
 
 
-def _frames(dataset, keys) -> np.ndarray:
+def recording_frames(dataset, keys) -> np.ndarray:
     starts = dataset.scene_graphs.recording_starts
     return np.concatenate([np.arange(starts[i], starts[i + 1]) for i in map(dataset.index, keys)])
 
 
-def _hand_features(dataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def hand_features(dataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bag-of-relations features of ``frames`` for the right hand (the graph) and the left (the mirrored graph)."""
     out = []
     for hand in (0, 1):
@@ -92,9 +92,9 @@ class TemplateAgent:
     @classmethod
     def fit(cls, dataset, train_keys, *, seed: int = 0, epochs: int = 3, hidden: int = 64) -> TemplateAgent:
         """Train on both hands of every labelled frame of ``train_keys`` (never give it test recordings)."""
-        frames = _frames(dataset, train_keys)
+        frames = recording_frames(dataset, train_keys)
         graphs = dataset.scene_graphs
-        x = np.concatenate(_hand_features(dataset, frames))
+        x = np.concatenate(hand_features(dataset, frames))
         y = np.concatenate([graphs.labels[hand, frames] for hand in (0, 1)]).astype(np.int64)
         x, y = torch.from_numpy(x[y >= 0]), torch.from_numpy(y[y >= 0])
         torch.manual_seed(seed)
@@ -113,7 +113,7 @@ class TemplateAgent:
     def predict(self, dataset, keys) -> dict[str, np.ndarray]:
         """Scores ``[T, 2, 14]`` for every frame of ``keys`` straight from the dataset (e.g. its validation take)."""
         keys = list(keys)
-        right, left = _hand_features(dataset, _frames(dataset, keys))
+        right, left = hand_features(dataset, recording_frames(dataset, keys))
         scores = torch.softmax(self.net(torch.from_numpy(np.stack([right, left], axis=1))), -1).numpy()
         bounds = np.cumsum([0] + [dataset[k].num_frames for k in keys])
         return {k: scores[a:b] for k, a, b in zip(keys, bounds[:-1], bounds[1:])}
