@@ -24,7 +24,14 @@ from baselines.graph_network import (
     training_loss,
 )
 from baselines.graph_network import training as training_module
-from baselines.graph_network.training import Samples, build_model, edge_groups, make_pieces, validation_set
+from baselines.graph_network.training import (
+    Samples,
+    build_model,
+    edge_groups,
+    make_pieces,
+    piece_edges,
+    validation_set,
+)
 from bimanual_bench import vocab
 from bimanual_bench.data import Dataset
 
@@ -232,11 +239,13 @@ def test_edge_groups():
 def test_pieces_add_up_to_the_batch_gradient(dataset):
     """A batch run as pieces (``max_batch_edges``) gives the whole batch's loss and gradient (float64: exact up to
     summation order), and the same samples in the same order."""
-    config = experiment("reference", "quick", latent_size=16, num_steps=3)
+    config = experiment("reference", "quick", latent_size=16, num_steps=3, max_batch_edges=None)
     pool = hand_samples(dataset, dataset.fold(1).train).take(slice(0, 96))
     inputs, labels, _ = make_batch(dataset.scene_graphs, pool, config)
     limit = len(inputs.edge_code) // 4
-    pieces = make_pieces(dataset.scene_graphs, pool, experiment("reference", "quick", max_batch_edges=limit))
+    pieces = make_pieces(
+        dataset.scene_graphs, pool, replace(config, train=replace(config.train, max_batch_edges=limit))
+    )
     assert len(pieces) >= 4 and torch.equal(torch.cat([lab for _, lab in pieces]), labels)
     assert all(len(g.edge_code) <= limit for g, _ in pieces)
     assert len(make_pieces(dataset.scene_graphs, pool, config)) == 1
@@ -275,3 +284,49 @@ def test_training_in_pieces_follows_the_whole_batch_curve(dataset):
         assert b["loss"] == pytest.approx(a["loss"], rel=1e-4) and b["val_loss"] == pytest.approx(
             a["val_loss"], rel=1e-4
         )
+
+
+def test_one_step_symbolic_models_run_whole_batches():
+    """Pieces bound per-edge tensors; a 1-step model on symbolic nodes has none (it works per triple), so it runs
+    whole batches, and every other model the configured limit."""
+    assert piece_edges(experiment("reference", "quick", num_steps=1)) is None
+    assert piece_edges(experiment("no-temporal", "quick", num_steps=1)) is None
+    assert piece_edges(experiment("centroids", "quick", num_steps=1, max_batch_edges=900)) == 900
+    assert piece_edges(experiment("sizes", "quick", num_steps=1, max_batch_edges=900)) == 900
+    assert piece_edges(experiment("reference", "quick", num_steps=2, max_batch_edges=900)) == 900
+    assert piece_edges(experiment("reference", "paper")) == 16_000
+
+
+@pytest.mark.parametrize("steps", [1, 4])
+def test_float64_loss_curve_in_pieces_equals_the_straightforward_whole_batch(dataset, steps):
+    """The training step as the trainer runs it (split-weight pass, batch in pieces, gradients added, Adam) follows
+    the straightforward implementation (literal concatenations, one pass per batch) within 1e-9 in float64, over
+    12 Adam steps on real 10-frame windows."""
+    config = experiment("reference", "quick", latent_size=16, num_steps=steps, max_batch_edges=300)
+    whole_config = replace(config, train=replace(config.train, max_batch_edges=None))
+    pool = hand_samples(dataset, dataset.fold(1).train)
+    rng = np.random.default_rng(5)
+    chunks = [pool.take(rng.permutation(len(pool))[:48]) for _ in range(12)]
+
+    def curve(cfg, naive):
+        torch.manual_seed(4)
+        model = build_model(cfg).double()
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        losses = []
+        for chunk in chunks:
+            parts = make_pieces(dataset.scene_graphs, chunk, cfg)
+            n, total = sum(len(lab) for _, lab in parts), 0.0
+            opt.zero_grad()
+            for g, lab in parts:
+                g.node_types, g.edge_codes = g.node_types.double(), g.edge_codes.double()
+                loss = training_loss(model(g, naive=naive), lab) * (len(lab) / n)
+                loss.backward()
+                total += float(loss.detach())
+            opt.step()
+            losses.append(total)
+        return np.array(losses), len(parts)
+
+    (fast, pieces), (straight, one) = curve(config, False), curve(whole_config, True)
+    assert one == 1 and (pieces == 1 if steps == 1 else pieces >= 3)  # a 1-step symbolic model runs whole batches
+    assert np.abs(fast - straight).max() < 1e-9
+    assert fast[-3:].mean() < fast[:3].mean()  # it trains

@@ -42,6 +42,7 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from bimanual_bench import vocab
+from bimanual_bench.graphs import BOX_FEATURE_MODES
 
 from .config import ExperimentConfig
 from .context import scene_graphs
@@ -149,29 +150,37 @@ def edge_groups(n_edge: np.ndarray, max_edges: int | None) -> list[np.ndarray]:
     return groups
 
 
-def forward_groups(n_edge: np.ndarray, train) -> list[np.ndarray]:
+def piece_edges(config: ExperimentConfig) -> int | None:
+    """The most edges of one pass of ``config``'s model (``train.max_batch_edges``), or None (no limit) for a
+    1-step model on symbolic nodes: it evaluates its only edge update once per distinct (pattern, receiver type,
+    sender type) triple and holds no per-edge tensor, so pieces would only repeat that work (measured: 2x slower)."""
+    if config.model.num_steps == 1 and config.model.features not in BOX_FEATURE_MODES:
+        return None
+    return config.train.max_batch_edges
+
+
+def forward_groups(n_edge: np.ndarray, config: ExperimentConfig) -> list[np.ndarray]:
     """Consecutive groups of samples for forward passes without autograd: at most ``train.predict_batch`` samples
-    and ``train.max_batch_edges`` edges each (a larger graph alone), so every pass stays in cache-sized tensors."""
-    groups = []
-    for start in range(0, len(n_edge), train.predict_batch):
-        part = n_edge[start : start + train.predict_batch]
-        groups += [start + g for g in edge_groups(part, train.max_batch_edges)]
+    and :func:`piece_edges` edges each (a larger graph alone), so every pass stays in cache-sized tensors."""
+    groups, limit, size = [], piece_edges(config), config.train.predict_batch
+    for start in range(0, len(n_edge), size):
+        groups += [start + g for g in edge_groups(n_edge[start : start + size], limit)]
     return groups
 
 
 def make_pieces(
     graphs, samples: Samples, config: ExperimentConfig, device="cpu"
 ) -> list[tuple[GraphInputs, torch.Tensor]]:
-    """:func:`make_batch`'s batch as pieces of at most ``config.train.max_batch_edges`` edges (one piece without
-    a limit); ``[]`` when nothing is left. The training step adds up the pieces' gradients, weighted by their
-    share of the samples: the batch's gradient, with the activation memory of one piece."""
+    """:func:`make_batch`'s batch as pieces of at most :func:`piece_edges` edges (one piece without a limit);
+    ``[]`` when nothing is left. The training step adds up the pieces' gradients, weighted by their share of the
+    samples: the batch's gradient, with the activation memory of one piece."""
     f = _filtered(graphs, samples, config)
     if f is None or not f[1].any():
         return []
     batch, keep, samples = f
     kept = np.flatnonzero(keep)
     pieces = []
-    for group in edge_groups(batch.n_edge[kept], config.train.max_batch_edges):
+    for group in edge_groups(batch.n_edge[kept], piece_edges(config)):
         mask = np.zeros(len(keep), dtype=bool)
         mask[kept[group]] = True
         labels = torch.from_numpy(samples.labels[kept[group]]).to(device)
@@ -241,7 +250,7 @@ def validation_set(dataset, keys, config: ExperimentConfig, rng: np.random.Gener
     samples, n_edge = samples.take(keep), n_edge[keep]
     if tc.val_samples is not None:
         samples, n_edge = samples.take(slice(0, tc.val_samples)), n_edge[: tc.val_samples]
-    parts = [samples.take(group) for group in forward_groups(n_edge, tc)]
+    parts = [samples.take(group) for group in forward_groups(n_edge, config)]
     prepared = int(n_edge.sum()) <= PREPARED_VALIDATION_EDGES
     return ValidationBatches(graphs, parts, config, device, prepared), len(samples)
 
@@ -424,7 +433,7 @@ def predict(
     t0 = time.perf_counter()
 
     def build(start: int):
-        """The chunk's graphs with edges, as forward passes of at most ``max_batch_edges`` edges:
+        """The chunk's graphs with edges, as forward passes of at most :func:`piece_edges` edges:
         ``[(inputs, rows of the chunk)]``."""
         part = samples.take(slice(start, start + chunk))
         b = graphs.batch(
@@ -432,7 +441,7 @@ def predict(
         )
         rows = np.flatnonzero(b.n_edge > 0)
         passes = []
-        for group in edge_groups(b.n_edge[rows], config.train.max_batch_edges) if len(rows) else []:
+        for group in edge_groups(b.n_edge[rows], piece_edges(config)) if len(rows) else []:
             keep = np.zeros(len(b.n_edge), dtype=bool)
             keep[rows[group]] = True
             inputs = GraphInputs.from_batch(b, device, keep=keep).prepare(config.model.num_steps, training=False)
