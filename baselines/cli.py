@@ -179,6 +179,7 @@ def cmd_submit(args) -> int:
         overwrite=args.overwrite,
         seed=args.seed,
         latency_recordings=args.latency_recordings,
+        suffix=args.entry_suffix,
     )
     return 0
 
@@ -294,6 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=3,
         help="fold-1 test recordings the online latency is measured on (default: 3)",
+    )
+    u.add_argument(
+        "--entry-suffix",
+        default="",
+        help="appended to each entry's name, e.g. -cpu for the cpu preset's run beside the quick one (default: none)",
     )
     u.set_defaults(func=cmd_submit)
 

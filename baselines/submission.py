@@ -41,19 +41,19 @@ METHODS: dict[str, dict] = {
     "reference": {
         "method": "Graph network (Dreher et al. 2020)",
         "description": "The paper's encode-process-decode graph network on 10-frame scene graphs with every "
-        "spatial relation (baselines/graph_network, quick preset).",
+        "spatial relation (baselines/graph_network).",
         "inputs": RELATIONS_ONLY,
     },
     "contact": {
         "method": "Graph network, contact only",
         "description": "The paper's contact-only ablation: spatial relations other than contact zeroed, temporal "
-        "edges kept (quick preset).",
+        "edges kept.",
         "inputs": RELATIONS_ONLY,
     },
     "centroids": {
         "method": "Graph network, centroids",
         "description": "The paper's centroid ablation: no spatial relations, 3D box centroids on the nodes "
-        "(quick preset).",
+        "(the paper's definition).",
         "inputs": {**RELATIONS_ONLY, "boxes_3d": True},
     },
     "sizes": {
@@ -64,26 +64,26 @@ METHODS: dict[str, dict] = {
     },
     "no-temporal": {
         "method": "Graph network, no temporal",
-        "description": "The paper's no-temporal ablation: a single frame's scene graph (quick preset).",
+        "description": "The paper's no-temporal ablation: a single frame's scene graph.",
         "inputs": RELATIONS_ONLY,
     },
     "table-node": {
         "method": "Graph network + table node",
         "description": "The reference graph network with the table as one more node in every frame (its box and "
-        "the relation engine's edges to it): the paper's future-work reference point (quick preset).",
+        "the relation engine's edges to it): the paper's future-work reference point.",
         "inputs": RELATIONS_ONLY,
     },
     "head-node": {
         "method": "Graph network + head node",
         "description": "The reference graph network with the subject's head as one more node in every frame (its "
-        "box and the relation engine's edges to it): the paper's future-work idea for drink (quick preset). The "
+        "box and the relation engine's edges to it): the paper's future-work idea for drink. The "
         "simulator knows the head; on real data it comes from the body pose and depth.",
         "inputs": {**RELATIONS_ONLY, "poses": True},
     },
     "long-context": {
         "method": "Graph network + causal GRU (long context)",
         "description": "The reference graph network embeds every frame; a causal GRU over the whole recording so "
-        "far scores it (baselines/long_context, quick preset): the paper's long-term sequence idea.",
+        "far scores it (baselines/long_context): the paper's long-term sequence idea.",
         "inputs": RELATIONS_ONLY,
     },
     "logistic": {
@@ -220,6 +220,7 @@ def run_submission(
         "latency_ms_median": round(timing.latency_ms_median, 3),
         "latency_ms_p95": round(timing.latency_ms_p95, 3),
         "latency_batched": False,
+        "preset": record["preset"] + (" (with overrides)" if record["overrides"] else ""),
         "notes": (
             f"bimanual-bench-baselines reproduce --preset {record['preset']} --seed {record['seed']}"
             f"{' with overrides ' + json.dumps(record['overrides']) if record['overrides'] else ''}; latency: fold 1's "
@@ -300,10 +301,11 @@ def submit_baselines(
     overwrite: bool = False,
     seed: int = 0,
     latency_recordings: int = 3,
+    suffix: str = "",
     log: Callable[[str], None] = print,
 ) -> list:
     """Submit each of ``names`` (models of the run in ``run``, or a per-frame baseline of :data:`FRAME_BASELINES`,
-    trained here) as the entry of that name."""
+    trained here) as the entry of that name followed by ``suffix`` (e.g. ``-cpu`` for a run of another preset)."""
     unknown = [n for n in names if n not in METHODS]
     if unknown:
         raise SubmissionRunError(f"no leaderboard metadata for {unknown}; expected names from {list(METHODS)}")
@@ -319,7 +321,7 @@ def submit_baselines(
                 )
             else:
                 sub = run_submission(run, name, dataset, path, latency_recordings=latency_recordings, log=log)
-            entry = submit(sub.predictions, sub.meta, leaderboard=leaderboard, entry=name, overwrite=overwrite)
+            entry = submit(sub.predictions, sub.meta, leaderboard=leaderboard, entry=name + suffix, overwrite=overwrite)
             log(
                 f"{name}: entry {entry.path} — top-1 macro F1 {entry.scores['top1_macro_f1']:.3f}, "
                 f"top-3 {entry.scores['top3_macro_f1']:.3f}, F1@50 {entry.scores['f1@50']:.3f}"

@@ -120,6 +120,24 @@ def test_code_kept_in_the_repository_is_linked_relatively(tmp_path, submission):
     assert "[Counting agent](../../baselines/graph_network)" in table
 
 
+def test_the_preset_is_shown_and_must_be_a_string(tmp_path, submission):
+    meta = json.loads(submission.meta.read_text())
+    lb = tmp_path / "lb"
+    submit(submission.predictions, submission.meta, leaderboard=lb, entry="no-preset")
+    path = tmp_path / "preset.json"
+    path.write_text(json.dumps({**meta, "preset": "cpu"}))
+    submit(submission.predictions, path, leaderboard=lb, entry="with-preset")
+    lines = (lb / DATASET / "README.md").read_text().splitlines()
+    rows = {line.split("|")[2].strip(): line.split("|") for line in lines if "-preset/)" in line}
+    header = next(line for line in lines if "| method" in line)
+    column = [c.strip() for c in header.split("|")].index("preset")
+    assert rows["[with-preset](with-preset/)"][column].strip() == "cpu"
+    assert rows["[no-preset](no-preset/)"][column].strip() == "–"
+    path.write_text(json.dumps({**meta, "preset": 3}))
+    with pytest.raises(BimanualBenchError, match="preset"):
+        submit(submission.predictions, path, leaderboard=lb, entry="bad-preset")
+
+
 def test_full_scores_from_evaluate_submit_directly(tmp_path, result, submission):
     full = tmp_path / "full.npz"
     result.save(full)

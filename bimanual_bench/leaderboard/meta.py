@@ -18,7 +18,8 @@ Required fields (``validate_meta`` rejects a missing, mistyped or unknown field 
     validation         dict   per fold "1".."6": {metric name: number} on that fold's validation take
 
 Optional: ``paper`` (http(s) link or null), ``authors`` (str), ``notes`` (str), ``latency_batched`` (bool: latency
-from ``evaluate(..., batched=True)``).
+from ``evaluate(..., batched=True)``), ``preset`` (str: the named training recipe, e.g. the baselines' ``quick``,
+shown in the table).
 """
 
 from __future__ import annotations
@@ -58,7 +59,13 @@ REQUIRED: dict[str, str] = {
     "content_hash": "hash",
     "validation": "validation",
 }
-OPTIONAL: dict[str, str] = {"paper": "url-or-null", "authors": "str", "notes": "str", "latency_batched": "bool"}
+OPTIONAL: dict[str, str] = {
+    "paper": "url-or-null",
+    "authors": "str",
+    "notes": "str",
+    "latency_batched": "bool",
+    "preset": "str",
+}
 
 _URL = re.compile(r"^https?://\S+$")
 _HASH = re.compile(r"^[0-9a-f]{64}$")
