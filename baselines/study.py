@@ -248,6 +248,58 @@ def summarize(cells: list[dict]) -> list[dict]:
     return rows
 
 
+BUDGETS: dict[str, float] = {"quick": 20 * 60, "cpu": 2 * 3600}
+"""The wall-time budget of ``reproduce --preset NAME`` (every model of Table II on 6 folds, 2 cores), seconds."""
+
+TEMPORAL_MODELS = 4
+"""Table II's models with the 10-frame window (reference, contact, centroids, sizes); no-temporal is the fifth."""
+
+
+def run_estimate(rows: list[dict], steps: int, latent: int, *, cores: int = 2, folds: int = 6) -> float | None:
+    """Wall seconds of a whole ``reproduce`` at ``steps`` × ``latent``: every windowed model costed as the
+    reference's fold, the no-temporal model as its own, ``folds`` folds spread over ``cores`` pairs at a time (the
+    study's folds ran that way: one process per core). None without both cells."""
+    cell = {r["model"]: r for r in rows if (r["steps"], r["latent"]) == (steps, latent)}
+    if "reference" not in cell or "no-temporal" not in cell:
+        return None
+    per_fold = (
+        TEMPORAL_MODELS * cell["reference"]["wall_seconds_per_fold"] + cell["no-temporal"]["wall_seconds_per_fold"]
+    )
+    return per_fold * folds / cores
+
+
+def choose(rows: list[dict], budget_s: float) -> dict | None:
+    """The configuration a preset with this budget takes: the best **validation** top-1 macro F1 of the reference
+    among the cells whose :func:`run_estimate` fits the budget and whose every fold stopped by the rule (test
+    columns are never read)."""
+    fits = [
+        r
+        for r in rows
+        if r["model"] == "reference"
+        and r["stopped_by_rule"]
+        and (est := run_estimate(rows, r["steps"], r["latent"])) is not None
+        and est <= budget_s
+    ]
+    return max(fits, key=lambda r: r["val_top1_macro_f1"], default=None)
+
+
+def choices_text(rows: list[dict]) -> str:
+    """One line per preset budget: the configuration :func:`choose` takes, its validation score and estimate."""
+    lines = []
+    for name, budget in BUDGETS.items():
+        r = choose(rows, budget)
+        if r is None:
+            lines.append(f"- `{name}` (≤ {budget / 60:.0f} min): no measured configuration fits")
+            continue
+        est = run_estimate(rows, r["steps"], r["latent"])
+        lines.append(
+            f"- `{name}` (≤ {budget / 60:.0f} min for the whole run): **{r['steps']} steps × latent {r['latent']}** "
+            f"— the best validation top-1 macro F1 of the reference within the budget ({r['val_top1_macro_f1']:.3f}; "
+            f"estimated run {est / 60:.0f} min)"
+        )
+    return "\n".join(lines)
+
+
 def table(rows: list[dict]) -> str:
     """The study as a Markdown table (fold means; the folds each row averages are named)."""
     from tabulate import tabulate
@@ -321,6 +373,9 @@ def report(out: str | Path) -> dict[str, Path]:
         f"{'/'.join(map(str, sorted({t for r in rows for t in r['torch_threads']})))} torch thread(s)"
     )
     md = out / "study.md"
-    md.write_text(f"# Steps × latent study\n\n{header}\n\n{table(rows)}\n")
-    js = atomic_write_json(out / "study.json", {"header": header, "rows": rows})
+    choices = choices_text(rows)
+    md.write_text(
+        f"# Steps × latent study\n\n{header}\n\n{table(rows)}\n\nPreset choices (validation only):\n\n{choices}\n"
+    )
+    js = atomic_write_json(out / "study.json", {"header": header, "rows": rows, "choices": choices})
     return {"table": md, "json": js, "figure": plot(rows, out / "study.png")}
