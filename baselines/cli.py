@@ -204,6 +204,11 @@ def cmd_study(args) -> int:
             progress=not args.no_progress,
         )
     files = report(args.out)
+    if args.figure:
+        import shutil
+
+        shutil.copyfile(files["figure"], args.figure)
+        files["copy"] = args.figure
     print(files["table"].read_text())
     print(f"written: {', '.join(str(p) for p in files.values())}")
     return 0
@@ -318,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--seed", type=int, default=0, help="every cell of fold k trains with seed 100*seed + k")
     st.add_argument("--max-iterations", type=int, default=3000, help="iteration cap (default 3000, the paper's)")
     st.add_argument("--report-only", action="store_true", help="only pool the finished cells into OUT/study.*")
+    st.add_argument("--figure", default=None, help="also copy the figure (OUT/study.png) to this path")
     st.set_defaults(func=cmd_study)
 
     s = sub.add_parser("presets", help="list the models and presets")

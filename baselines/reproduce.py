@@ -432,9 +432,9 @@ def _collect(outcome, out: Path, config: ExperimentConfig, dataset, seed: int) -
     return load_predictions(pair / PREDICTIONS)
 
 
-def _failures_record(result: ReproduceResult, dataset, preset: str, seed: int, executor: Executor) -> dict:
+def _failures_record(result: ReproduceResult, dataset, preset: str, seed: int, executor: Executor, models) -> dict:
     return {
-        **_meta(dataset, preset, seed, result.folds),
+        **_meta(dataset, preset, seed, result.folds, executor, models),
         "executor": executor.describe(),
         "failed": [
             {"model": f.model, "fold": f.fold, "error": f.error, "attempts": f.attempts, "traceback": f.traceback}
@@ -570,7 +570,9 @@ def reproduce(
                 )
             )
     if result.failed:
-        files.append(atomic_write_json(out / FAILURES, _failures_record(result, dataset, preset, seed, executor)))
+        files.append(
+            atomic_write_json(out / FAILURES, _failures_record(result, dataset, preset, seed, executor, models))
+        )
         result.files = files
         result.wall_seconds = time.perf_counter() - t_start
         raise PairsFailedError(result)
@@ -588,7 +590,8 @@ def reproduce(
     files.append(_atomic_text(out / "table_i.md", f"# Table I: {main_model}\n\n{header}\n\n{t1}\n"))
     files.append(
         atomic_write_json(
-            out / "table_i.json", {"model": main_model, **_meta(dataset, preset, seed, folds), **_table_i(result)}
+            out / "table_i.json",
+            {"model": main_model, **_meta(dataset, preset, seed, folds, executor, models), **_table_i(result)},
         )
     )
     t2 = table_ii(result.reports, paper=True)
@@ -599,7 +602,7 @@ def reproduce(
         atomic_write_json(
             out / "table_ii.json",
             {
-                **_meta(dataset, preset, seed, folds),
+                **_meta(dataset, preset, seed, folds, executor, models),
                 "models": {m: r.summary() for m, r in result.reports.items()},
                 "timing": {
                     "seconds_this_invocation": round(result.wall_seconds, 1),
@@ -670,7 +673,12 @@ def _folds_text(folds) -> str:
     return ",".join(map(str, folds))
 
 
-def _meta(dataset, preset, seed, folds) -> dict:
+def _meta(dataset, preset, seed, folds, executor: Executor, models: Sequence[str] = MODELS) -> dict:
+    """The run's identity and the command that reproduces it (the executor and torch threads included: with more
+    than one thread training is not bit-for-bit repeatable)."""
+    threads = executor.threads or torch.get_num_threads()
+    where = "" if executor.name == "local" else f" --executor {executor.name}"
+    which = "" if tuple(models) == MODELS else f" --models {','.join(models)}"
     return {
         "dataset": dataset.id,
         "content_hash": dataset.content_hash,
@@ -678,8 +686,8 @@ def _meta(dataset, preset, seed, folds) -> dict:
         "seed": seed,
         "folds": list(folds),
         "command": (
-            f"bimanual-bench-baselines reproduce --dataset {dataset.id} --preset {preset} "
-            f"--folds {_folds_text(folds)} --seed {seed}"
+            f"bimanual-bench-baselines reproduce --dataset {dataset.id} --preset {preset}{which} "
+            f"--folds {_folds_text(folds)} --seed {seed}{where} --threads {threads}"
         ),
     }
 

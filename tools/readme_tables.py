@@ -6,7 +6,8 @@ Replaces each block ``<!-- BEGIN generated:<prefix>-<name> -->`` … ``<!-- END 
 README with, for ``name``: ``table-ii`` (RUN_DIR/table_ii.md without its heading), ``table-i`` (RUN_DIR/table_i.md
 without its heading) and ``timing`` (the run's wall time from RUN_DIR/table_ii.json and the command). A marker pair
 missing from the README is an error, so a renamed section cannot silently keep old numbers. ``--block NAME=FILE``
-writes a file another command produced (e.g. ``tools/benchmark_table.py``'s table) into block ``NAME``.
+writes a file another command produced (e.g. ``tools/benchmark_table.py``'s table), without its ``# heading``, into
+block ``NAME``.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         name, sep, path = item.partition("=")
         if not sep:
             raise SystemExit(f"--block expects NAME=FILE, got {item!r}")
-        text = replace(text, name, Path(path).read_text().strip())
+        text = replace(text, name, _body(Path(path).read_text()))
     args.readme.write_text(text)
     print(f"{args.readme}: written from {args.run or ''} {' '.join(args.block)}")
     return 0

@@ -47,12 +47,22 @@ smoothing loss at 0.3 on this encoder gave 0.47, not adopted: measured on one fo
 about 2.7 reference folds (stage 1 is the reference's training; then every training frame is embedded and the GRU
 trained); table-node and head-node cost about what the reference does.
 
-``quick`` is a smaller configuration sized so that ``bimanual-bench-baselines reproduce --preset quick`` (4 models ×
-6 folds on ``bimacs-sim-v1``) runs on two CPU cores within 15 minutes; its numbers are the README's. It changes only
-sizes and budgets (latent size, steps, iterations, validation sample count), never the protocol. Measured choices
-(2 shared cores): one processing step — two steps at half the latent size cost twice as much and scored lower
-(0.50 vs 0.63 top-1 macro F1, folds 1-2, 300 batches of 256); latent 64 rather than 32 (0.65 vs 0.55, six folds);
-300 iterations of at most 512 samples (about 13 minutes in all; 200 iterations gave 0.61).
+``quick`` and ``cpu`` are the configurations the steps × latent study (:mod:`baselines.study`, folds 1-2 of
+``bimacs-sim-v1``; its table is in ``baselines/README.md``) picked by the **validation** top-1 macro F1 of the
+reference within a wall-time budget for the whole ``reproduce`` run (5 models × 6 folds, 2 CPU cores): ``quick``
+within 20 minutes (its numbers are the README's), ``cpu`` within 2 hours (one working session). Both change only
+sizes (latent size, steps) and the validation sample count, never the protocol, and both raise the iteration cap
+to the paper's 3000 so that the stopping rule, not the cap, ends training (in the study every cell stopped by the
+rule, at 225-700 iterations). The study rows they come from (fold means; wall time per fold of the reference):
+
+=======  ============  ==============  ===========================================================================
+preset   steps × N     validation F1   why
+=======  ============  ==============  ===========================================================================
+quick    1 × 64        0.659           within 20 min only 1 × 32 (0.604) and 1 × 64 (≈12 min) fit; two steps
+                                       cost 3-5x and scored lower (2 × 32: 0.594, 2 × 64: see the study)
+cpu      1 × 128       0.695           the best validation score of all measured cells (≈36 min); more steps
+                                       scored lower at every latent size measured and cost 3-10x more
+=======  ============  ==============  ===========================================================================
 """
 
 from __future__ import annotations
@@ -209,9 +219,18 @@ PRESETS: dict[str, Preset] = {
     ),
     "quick": Preset(
         "quick",
-        "small and short, for 2 CPU cores: 2 x 64 MLPs, 1 step, up to 300 iterations, 2048 validation samples",
+        "the study's best within 20 min on 2 CPU cores: 2 x 64 MLPs, 1 step, stopping rule (cap 3000), 2048 "
+        "validation samples",
         model={"latent_size": 64, "num_layers": 2, "num_steps": 1},
-        train=TrainConfig(max_iterations=300, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
+        train=TrainConfig(max_iterations=3000, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
+        sequence=SequenceConfig(seq_hidden=64, seq_max_frames=256, seq_iterations=300, seq_eval_every=20),
+    ),
+    "cpu": Preset(
+        "cpu",
+        "the study's best within 2 hours on 2 CPU cores: 2 x 128 MLPs, 1 step, stopping rule (cap 3000), 2048 "
+        "validation samples",
+        model={"latent_size": 128, "num_layers": 2, "num_steps": 1},
+        train=TrainConfig(max_iterations=3000, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
         sequence=SequenceConfig(seq_hidden=64, seq_max_frames=256, seq_iterations=300, seq_eval_every=20),
     ),
 }
