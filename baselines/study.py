@@ -293,9 +293,9 @@ def choices_text(rows: list[dict]) -> str:
             continue
         est = run_estimate(rows, r["steps"], r["latent"])
         lines.append(
-            f"- `{name}` (≤ {budget / 60:.0f} min for the whole run): **{r['steps']} steps × latent {r['latent']}** "
-            f"— the best validation top-1 macro F1 of the reference within the budget ({r['val_top1_macro_f1']:.3f}; "
-            f"estimated run {est / 60:.0f} min)"
+            f"- `{name}` (≤ {budget / 60:.0f} min for the whole run): **{r['steps']} × {r['latent']}** "
+            f"(steps × latent) — the best validation top-1 macro F1 of the reference within the budget "
+            f"({r['val_top1_macro_f1']:.3f}; estimated run {est / 60:.0f} min)"
         )
     return "\n".join(lines)
 
