@@ -102,3 +102,18 @@ def test_study_on_a_tiny_grid_writes_cells_resumes_and_reports(dataset, tmp_path
             run_study(dataset, out, models=("template",), grid=[(1, 8)], folds=(2,), progress=False)
     finally:
         torch.set_num_threads(before)
+
+
+def test_presets_are_the_committed_studys_choices():
+    """``quick`` and ``cpu`` are what :func:`choose` picks from the committed cells (validation columns only)."""
+    from pathlib import Path
+
+    from baselines.graph_network import experiment
+    from baselines.study import BUDGETS, summarize
+
+    rows = summarize(load_cells(Path(__file__).parent.parent / "baselines" / "results" / "study"))
+    for name, budget in BUDGETS.items():
+        chosen = choose(rows, budget)
+        model = experiment("reference", name).model
+        assert (model.num_steps, model.latent_size) == (chosen["steps"], chosen["latent"]), name
+        assert experiment("reference", name).train.max_iterations == 3000  # the rule, not the cap, ends training
