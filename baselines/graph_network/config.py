@@ -58,11 +58,16 @@ rule, at 225-700 iterations). The study rows they come from (fold means; wall ti
 =======  ============  ==============  ===========================================================================
 preset   steps × N     validation F1   why
 =======  ============  ==============  ===========================================================================
-quick    1 × 64        0.659           within 20 min only 1 × 32 (0.604) and 1 × 64 (≈12 min) fit; two steps
-                                       cost 3-5x and scored lower (2 × 32: 0.594, 2 × 64: see the study)
-cpu      1 × 128       0.695           the best validation score of all measured cells (≈36 min); more steps
-                                       scored lower at every latent size measured and cost 3-10x more
+quick    1 × 64        0.659           within 20 min only 1 × 32 (0.604) and 1 × 64 fit (estimated 12 min; the
+                                       whole run took 17 min 34 s); 2 × 32 (0.593) and 2 × 64 (0.635) scored lower
+                                       at 3-5x the cost
+cpu      1 × 128       0.695           the best validation score of all 23 measured cells (estimated 36 min, an
+                                       undercount: centroids and sizes cost more than the reference); 4 × 64 came
+                                       closest (0.675) at ≈4x the cost, beyond 2 hours for a whole run
 =======  ============  ==============  ===========================================================================
+
+The estimate costs every windowed model as the reference; the centroids and sizes models (real-valued nodes, so no
+per-triple first step) cost several times as much, which is why the quick run took half as long again as estimated.
 """
 
 from __future__ import annotations
