@@ -77,6 +77,6 @@ def test_logistic_entry_is_verified_and_the_cli_scores_it(dataset, tmp_path, cap
     assert meta["code"] == "baselines/logistic.py" and meta["seeds"] == [1, 2, 3, 4, 5, 6]
     assert set(meta["validation"]) == {"1", "2", "3", "4", "5", "6"}
     assert verify(lb).entries == [f"{DATASET}/logistic"]
-    assert main(["logistic", "--dataset", DATASET, "--no-progress"]) == 0
+    assert main(["logistic", "--dataset", DATASET, "--folds", "1", "--no-progress"]) == 0  # the same fold-1 model
     printed = capsys.readouterr().out
-    assert f"macro F1 {entry.scores['top1_macro_f1']:.3f} (top-1)" in printed
+    assert f"macro F1 {entry.scores['per_fold']['1']['top1_macro_f1']:.3f} (top-1)" in printed
