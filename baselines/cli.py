@@ -304,7 +304,8 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument(
         "--entry-suffix",
         default="",
-        help="appended to each entry's name, e.g. -cpu for the cpu preset's run beside the quick one (default: none)",
+        help="appended to each entry's name, e.g. --entry-suffix=-cpu (with '=': it starts with a dash) for the cpu "
+        "preset's run beside the quick one (default: none)",
     )
     u.set_defaults(func=cmd_submit)
 
