@@ -61,7 +61,7 @@ preset   steps × N     validation F1   why
 quick    1 × 64        0.659           within 20 min only 1 × 32 (0.604) and 1 × 64 fit (estimated 12 min; the
                                        whole run took 17 min 34 s); 2 × 32 (0.593) and 2 × 64 (0.635) scored lower
                                        at 3-5x the cost
-cpu      1 × 128       0.695           the best validation score of all 23 measured cells (estimated 36 min, an
+cpu      1 × 128       0.695           the best validation score of the 7 reference configurations (estimated 36 min, an
                                        undercount: centroids and sizes cost more than the reference); 4 × 64 came
                                        closest (0.675) at ≈4x the cost, beyond 2 hours for a whole run
 =======  ============  ==============  ===========================================================================
