@@ -215,6 +215,10 @@ class Preset:
     sequence: SequenceConfig = field(default_factory=SequenceConfig)
 
 
+CPU_RECIPE = TrainConfig(max_iterations=3000, eval_every=25, patience=3, val_samples=2048, predict_batch=1024)
+"""The training recipe of the ``quick`` and ``cpu`` presets: the paper's, with validation checks every 25 iterations
+on 2048 fixed samples (the study's recipe); only the model sizes differ between the two."""
+
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
         "paper",
@@ -222,22 +226,17 @@ PRESETS: dict[str, Preset] = {
         model={"latent_size": 256, "num_layers": 2, "num_steps": 10},
         train=TrainConfig(),
     ),
-    "quick": Preset(
-        "quick",
-        "the study's best within 20 min on 2 CPU cores: 2 x 64 MLPs, 1 step, stopping rule (cap 3000), 2048 "
-        "validation samples",
-        model={"latent_size": 64, "num_layers": 2, "num_steps": 1},
-        train=TrainConfig(max_iterations=3000, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
-        sequence=SequenceConfig(seq_hidden=64, seq_max_frames=256, seq_iterations=300, seq_eval_every=20),
-    ),
-    "cpu": Preset(
-        "cpu",
-        "the study's best within 2 hours on 2 CPU cores: 2 x 128 MLPs, 1 step, stopping rule (cap 3000), 2048 "
-        "validation samples",
-        model={"latent_size": 128, "num_layers": 2, "num_steps": 1},
-        train=TrainConfig(max_iterations=3000, eval_every=25, patience=3, val_samples=2048, predict_batch=1024),
-        sequence=SequenceConfig(seq_hidden=64, seq_max_frames=256, seq_iterations=300, seq_eval_every=20),
-    ),
+    **{
+        name: Preset(
+            name,
+            f"the study's best within {budget} on 2 CPU cores: 2 x {latent} MLPs, 1 step, stopping rule (cap 3000), "
+            "2048 validation samples",
+            model={"latent_size": latent, "num_layers": 2, "num_steps": 1},
+            train=CPU_RECIPE,
+            sequence=SequenceConfig(seq_hidden=64, seq_max_frames=256, seq_iterations=300, seq_eval_every=20),
+        )
+        for name, budget, latent in (("quick", "20 min", 64), ("cpu", "2 hours", 128))
+    },
 }
 
 
