@@ -143,10 +143,10 @@ def cmd_frame_baseline(args) -> int:
     from bimanual_bench.scoring import score
 
     from .reproduce import parse_folds
-    from .submission import _frame_baseline
+    from .submission import frame_baseline
 
     _threads(args.threads)
-    fit = _frame_baseline(args.command)[0]
+    fit = frame_baseline(args.command)[0]
     dataset = _load(args.dataset, args.root)
     folds = parse_folds(args.folds)
     predictions = {}

@@ -234,7 +234,7 @@ FRAME_BASELINES = ("template", "logistic")
 """Baselines trained inside ``submit`` (no reproduce run): per-frame models of :mod:`.template` and :mod:`.logistic`."""
 
 
-def _frame_baseline(name: str):
+def frame_baseline(name: str):
     """``(fit(dataset, keys, seed) -> agent, parameter count of an agent, the command that trains it)``."""
     if name == "template":
         from .template import TemplateAgent
@@ -256,7 +256,7 @@ def frame_baseline_submission(
 ):
     """Train the per-frame baseline ``name`` (:data:`FRAME_BASELINES`) on every fold's training recordings (seed
     ``100 * seed + fold``), predict, and write a ready submission."""
-    fit, parameters, command = _frame_baseline(name)
+    fit, parameters, command = frame_baseline(name)
     predictions, validation, seeds, first = {}, {}, [], None
     for fold in FOLDS:
         split = dataset.fold(fold)
