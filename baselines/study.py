@@ -29,8 +29,7 @@ import numpy as np
 import torch
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.scoring.framewise import classification_report, top1
-from bimanual_bench.scoring.segmental import segmental_report
+from bimanual_bench.scoring import recording_scores
 
 from .graph_network import training as graph_network
 from .graph_network.checkpoint import atomic_write_json
@@ -38,6 +37,8 @@ from .graph_network.config import ABLATIONS, ConfigError, experiment
 from .reproduce import pair_seed
 
 CELL_FORMAT = "bimanual-bench-baselines/study-cell"
+SCORES = ("top1_macro_f1", "top3_macro_f1", "f1@50")
+"""What a cell records of :func:`bimanual_bench.scoring.recording_scores` for its validation take and test subject."""
 
 
 class StudyError(BimanualBenchError, ValueError):
@@ -81,27 +82,6 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def split_scores(dataset, keys: Sequence[str], predictions: dict[str, np.ndarray]) -> dict[str, float]:
-    """Top-1 / top-3 macro F1 over the labelled (frame, hand) pairs of ``keys`` and the per-sequence F1@50 of
-    their top-1 sequences (one per recording and hand), as the official scorer computes them."""
-    y_true = np.concatenate([dataset[k].labels.T.reshape(-1) for k in keys]).astype(np.int64)
-    y_score = np.concatenate([np.asarray(predictions[k]).reshape(-1, predictions[k].shape[-1]) for k in keys])
-    labelled = y_true >= 0
-    true_seqs, pred_seqs = [], []
-    for k in keys:
-        labels, best = dataset[k].labels, top1(np.asarray(predictions[k]).reshape(-1, y_score.shape[1]))
-        best = best.reshape(labels.shape[1], 2)
-        for hand in range(2):
-            true_seqs.append(labels[hand])
-            pred_seqs.append(best[:, hand])
-    seg = segmental_report(true_seqs, pred_seqs, overlaps=(0.5,), background=0)["per-sequence"]
-    return {
-        "top1_macro_f1": float(classification_report(y_true[labelled], y_score[labelled], top_k=1)["macro"]["f1"]),
-        "top3_macro_f1": float(classification_report(y_true[labelled], y_score[labelled], top_k=3)["macro"]["f1"]),
-        "f1@50": float(seg["f1@50"]),
-    }
-
-
 def run_cell(
     dataset, cell: Cell, *, preset: str, seed: int, max_iterations: int, device: str = "cpu", progress: bool = True
 ) -> dict:
@@ -120,7 +100,7 @@ def run_cell(
         preds = graph_network.predict(
             result.model, dataset, keys, config, device=device, progress=progress, desc=f"{name} {cell.name}"
         )
-        scores[name] = split_scores(dataset, keys, preds)
+        scores[name] = {k: v for k, v in recording_scores(preds, dataset, keys).items() if k in SCORES}
     summary = result.summary()
     return {
         "format": CELL_FORMAT,
@@ -235,8 +215,8 @@ def summarize(cells: list[dict]) -> list[dict]:
                 "steps": steps,
                 "latent": latent,
                 "folds": [c["cell"]["fold"] for c in cs],
-                **{f"val_{m}": mean("validation", m) for m in ("top1_macro_f1", "top3_macro_f1", "f1@50")},
-                **{f"test_{m}": mean("test", m) for m in ("top1_macro_f1", "top3_macro_f1", "f1@50")},
+                **{f"val_{m}": mean("validation", m) for m in SCORES},
+                **{f"test_{m}": mean("test", m) for m in SCORES},
                 "best_iterations": [c["training"]["best_iteration"] for c in cs],
                 "stopped_by_rule": all(c["training"]["stopped_early"] for c in cs),
                 "samples_per_s": float(np.mean([c["samples_per_s"] for c in cs])),

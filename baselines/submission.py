@@ -23,7 +23,7 @@ import torch
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import evaluate, load_predictions
 from bimanual_bench.leaderboard import make_submission, submit
-from bimanual_bench.scoring import classification_report
+from bimanual_bench.scoring import recording_scores
 from bimanual_bench.splits import FOLDS
 
 from .graph_network.agent import GraphNetworkAgent
@@ -126,15 +126,10 @@ def _meta_base(name: str) -> dict:
 
 
 def validation_scores(dataset, keys: Sequence[str], predictions: dict[str, np.ndarray]) -> dict[str, float]:
-    """Top-1 / top-3 macro F1 of ``predictions`` over the labelled frames of ``keys`` (both hands)."""
-    y_true = np.concatenate([dataset[k].labels.T.reshape(-1) for k in keys])
-    y_score = np.concatenate([np.asarray(predictions[k]).reshape(-1, predictions[k].shape[-1]) for k in keys])
-    keep = y_true >= 0
-    y_true, y_score = y_true[keep], y_score[keep]
-    return {
-        "top1_macro_f1": round(float(classification_report(y_true, y_score, top_k=1)["macro"]["f1"]), 6),
-        "top3_macro_f1": round(float(classification_report(y_true, y_score, top_k=3)["macro"]["f1"]), 6),
-    }
+    """Top-1 / top-3 macro F1 of ``predictions`` over the labelled frames of ``keys`` (both hands), rounded for the
+    entry's metadata (:func:`bimanual_bench.scoring.recording_scores`)."""
+    scores = recording_scores(predictions, dataset, keys)
+    return {k: round(scores[k], 6) for k in ("top1_macro_f1", "top3_macro_f1")}
 
 
 def latency_keys(dataset, fold: int, n: int) -> list[str]:
@@ -285,11 +280,6 @@ def frame_baseline_submission(
         "recordings of fold 1",
     }
     return make_submission(predictions, meta, path, dataset=dataset)
-
-
-def template_submission(dataset, path: str | Path, **kw):
-    """:func:`frame_baseline_submission` of the template."""
-    return frame_baseline_submission("template", dataset, path, **kw)
 
 
 def submit_baselines(

@@ -18,9 +18,8 @@ from baselines.study import (
     report,
     run_estimate,
     run_study,
-    split_scores,
 )
-from bimanual_bench.scoring import score
+from bimanual_bench.scoring import PredictionsError, recording_scores, score
 
 DATASET = "bimacs-sim-mini-v1"
 
@@ -41,9 +40,13 @@ def test_split_scores_are_the_official_scorers_on_the_test_subject(dataset):
     rng = np.random.default_rng(0)
     keys = dataset.fold(3).test
     preds = {k: rng.random((dataset[k].num_frames, 2, 14)).astype(np.float32) for k in keys}
-    mine, official = split_scores(dataset, keys, preds), score(preds, dataset, [3]).summary()
-    for name in ("top1_macro_f1", "top3_macro_f1", "f1@50"):
+    mine, official = recording_scores(preds, dataset, keys), score(preds, dataset, [3]).summary()
+    for name in ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@50"):
         assert mine[name] == pytest.approx(official[name], abs=1e-12), name
+    with pytest.raises(PredictionsError, match="no predictions for 1 recording"):
+        recording_scores({k: v for k, v in list(preds.items())[1:]}, dataset, keys)
+    with pytest.raises(PredictionsError, match=r"expected \(\d+, 2, 14\)"):
+        recording_scores({**preds, keys[0]: preds[keys[0]][:, :1]}, dataset, keys)
 
 
 def _row(steps, latent, model="reference", val=0.5, test=0.5, wall=60.0, rule=True):

@@ -22,8 +22,9 @@ The stopping rule — "training stops when the validation loss starts rising" �
 Every batch with more than ``max_batch_edges`` (16 000) edges runs as pieces whose gradients add up to the batch's:
 a full batch of 512 ten-frame windows has ≈130 000 edges; in one pass at paper size it needed ≈8.5 GB, and even at
 the quick preset's size its tensors were too large for the allocator to reuse, so every step faulted in fresh
-pages (measured: 4 processing steps, latent 64, 2.0x faster in pieces). Prediction and validation passes use the
-same limit.
+pages (measured side by side with the whole-batch code: 4 processing steps, latent 64, 1.69x faster in pieces).
+Prediction and validation passes use the same limit; a 1-step model on symbolic nodes, which holds no per-edge
+tensor, runs whole batches (``training.piece_edges``).
 
 Beyond the paper (:data:`EXTENDED`, not part of :data:`MODELS`, the default of ``reproduce``), the paper's future
 work as models:
@@ -61,9 +62,9 @@ preset   steps × N     validation F1   why
 quick    1 × 64        0.659           within 20 min only 1 × 32 (0.604) and 1 × 64 fit (estimated 12 min; the
                                        whole run took 17 min 34 s); 2 × 32 (0.593) and 2 × 64 (0.635) scored lower
                                        at 3-5x the cost
-cpu      1 × 128       0.695           the best validation score of the 7 reference configurations (estimated 36 min, an
-                                       undercount: centroids and sizes cost more than the reference); 4 × 64 came
-                                       closest (0.675) at ≈4x the cost, beyond 2 hours for a whole run
+cpu      1 × 128       0.695           the best validation score of the 7 reference configurations (estimated
+                                       36 min, an undercount: centroids and sizes cost more than the reference);
+                                       4 × 64 came closest (0.675) at ≈4x the cost, beyond 2 hours for a whole run
 =======  ============  ==============  ===========================================================================
 
 The estimate costs every windowed model as the reference; the centroids and sizes models (real-valued nodes, so no
@@ -140,7 +141,7 @@ class TrainConfig:
     # (the same gradient up to float summation order), at prediction and validation each piece is one forward
     # pass. Speed and memory only: pieces keep every per-edge tensor small enough for the allocator to reuse and
     # the cache to hold (one whole batch of 512 ten-frame windows, 130 000 edges, made every step fault in fresh
-    # pages: 2x slower at 4 steps). None: one pass per batch.
+    # pages: 1.69x slower at 4 steps). None: one pass per batch.
     max_batch_edges: int | None = 16_000
 
 

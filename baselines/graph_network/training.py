@@ -168,6 +168,19 @@ def forward_groups(n_edge: np.ndarray, config: ExperimentConfig) -> list[np.ndar
     return groups
 
 
+def batch_passes(
+    batch, rows: np.ndarray, config: ExperimentConfig, device="cpu"
+) -> list[tuple[GraphInputs, np.ndarray]]:
+    """The graphs ``rows`` of ``batch`` as passes of at most :func:`piece_edges` edges: ``[(inputs, their rows)]``,
+    in order (none for no rows)."""
+    passes = []
+    for group in edge_groups(batch.n_edge[rows], piece_edges(config)) if len(rows) else []:
+        keep = np.zeros(batch.num_graphs, dtype=bool)
+        keep[rows[group]] = True
+        passes.append((GraphInputs.from_batch(batch, device, keep=keep), rows[group]))
+    return passes
+
+
 def make_pieces(
     graphs, samples: Samples, config: ExperimentConfig, device="cpu"
 ) -> list[tuple[GraphInputs, torch.Tensor]]:
@@ -178,14 +191,10 @@ def make_pieces(
     if f is None or not f[1].any():
         return []
     batch, keep, samples = f
-    kept = np.flatnonzero(keep)
-    pieces = []
-    for group in edge_groups(batch.n_edge[kept], piece_edges(config)):
-        mask = np.zeros(len(keep), dtype=bool)
-        mask[kept[group]] = True
-        labels = torch.from_numpy(samples.labels[kept[group]]).to(device)
-        pieces.append((GraphInputs.from_batch(batch, device, keep=mask), labels))
-    return pieces
+    return [
+        (inputs, torch.from_numpy(samples.labels[rows]).to(device))
+        for inputs, rows in batch_passes(batch, np.flatnonzero(keep), config, device)
+    ]
 
 
 PREPARED_VALIDATION_EDGES = 2_000_000
@@ -439,14 +448,8 @@ def predict(
         b = graphs.batch(
             part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
         )
-        rows = np.flatnonzero(b.n_edge > 0)
-        passes = []
-        for group in edge_groups(b.n_edge[rows], piece_edges(config)) if len(rows) else []:
-            keep = np.zeros(len(b.n_edge), dtype=bool)
-            keep[rows[group]] = True
-            inputs = GraphInputs.from_batch(b, device, keep=keep).prepare(config.model.num_steps, training=False)
-            passes.append((inputs, rows[group]))
-        return passes
+        passes = batch_passes(b, np.flatnonzero(b.n_edge > 0), config, device)
+        return [(inputs.prepare(config.model.num_steps, training=False), rows) for inputs, rows in passes]
 
     starts = list(range(0, n, chunk))
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:

@@ -15,6 +15,7 @@ from .report import (
     check_predictions,
     plot_confusion,
     plot_timeline,
+    recording_scores,
     score,
     table_ii,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "check_predictions",
     "plot_confusion",
     "plot_timeline",
+    "recording_scores",
     "score",
     "table_ii",
     "ScoringError",

@@ -21,6 +21,7 @@ from ..splits import FOLDS, check_fold
 from .framewise import (
     NUM_ACTIONS,
     check_scores,
+    classification_report,
     confusion_from_predictions,
     report_from_predictions,
     top1,
@@ -186,6 +187,43 @@ def _pooled(predictions: Mapping[str, np.ndarray], dataset, keys: list[str]):
     return y_true.astype(np.int64), y_score
 
 
+def _hand_sequences(dataset, keys: list[str], best: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """True and top-1 label sequences, one per (recording, hand), from the pooled frame-major top-1 ``best``."""
+    true_seqs, pred_seqs = [], []
+    start = 0
+    for k in keys:
+        labels = dataset[k].labels
+        n = labels.shape[1]
+        pred = best[start : start + 2 * n].reshape(n, 2)
+        start += 2 * n
+        for hand in range(2):
+            true_seqs.append(labels[hand])
+            pred_seqs.append(pred[:, hand])
+    return true_seqs, pred_seqs
+
+
+def recording_scores(predictions: Mapping[str, np.ndarray], dataset, keys: Iterable[str]) -> dict[str, float]:
+    """The headline figures of :func:`score` over any recordings ``keys`` (e.g. a fold's validation take, which is
+    no fold's test set): top-1 / top-3 macro F1 of their labelled (frame, hand) pairs and the per-sequence F1@k."""
+    keys = list(keys)
+    missing = [k for k in keys if k not in predictions]
+    if missing:
+        raise PredictionsError(f"no predictions for {len(missing)} recording(s), e.g. {missing[0]!r}")
+    for k in keys:
+        expected = (dataset[k].num_frames, 2, NUM_ACTIONS)
+        if np.shape(predictions[k]) != expected:
+            raise PredictionsError(f"{k}: predictions of shape {np.shape(predictions[k])}, expected {expected}")
+    y_true, y_score = check_scores(*_pooled(predictions, dataset, keys))
+    best = top1(y_score)
+    labelled = y_true >= 0
+    seq = _segmental(*_hand_sequences(dataset, keys, best))["per-sequence"]
+    return {
+        "top1_macro_f1": float(classification_report(y_true[labelled], y_score[labelled], top_k=1)["macro"]["f1"]),
+        "top3_macro_f1": float(classification_report(y_true[labelled], y_score[labelled], top_k=3)["macro"]["f1"]),
+        **{k: float(seq[k]) for k in ("f1@10", "f1@25", "f1@50")},
+    }
+
+
 def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] = FOLDS) -> Report:
     """Score predictions (recording key → ``[T, 2, 14]`` scores, rows right/left hand) by the paper's protocol.
 
@@ -215,16 +253,7 @@ def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] =
             "top3_macro_f1": report_from_predictions(t[a:b], p3[a:b], top_k=3)["macro"]["f1"],
         }
 
-    true_seqs, pred_seqs = [], []
-    start = 0
-    for k in keys:
-        labels = dataset[k].labels
-        n = labels.shape[1]
-        pred = best[start : start + 2 * n].reshape(n, 2)
-        start += 2 * n
-        for hand in range(2):
-            true_seqs.append(labels[hand])
-            pred_seqs.append(pred[:, hand])
+    true_seqs, pred_seqs = _hand_sequences(dataset, keys, best)
     return Report(
         dataset_id=dataset.id,
         content_hash=dataset.content_hash,
