@@ -1,6 +1,6 @@
 """The graph network's cost: one training step and one prediction pass, at the quick preset's size.
 
-Inputs are 512 ten-frame windows of ~7 objects per frame (``conftest.synthetic_recording``: ~440 edges per
+Inputs are 512 ten-frame windows of ~7 objects per frame (``bench_inputs.synthetic_recording``: ~440 edges per
 window, denser than the simulator's ~370). Run: ``python -m pytest benchmarks/test_bench_baselines.py
 --benchmark-enable``; by default (``--benchmark-disable``) each runs once as a test.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import synthetic_recording
+from bench_inputs import synthetic_recording
 
 from baselines.graph_network import GraphInputs, experiment, training_loss
 from baselines.graph_network.training import build_model

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import synthetic_recording
+from bench_inputs import synthetic_recording
 from gymnasium import spaces
 
 from bimanual_bench import cache, kit, sim, vocab

@@ -8,7 +8,7 @@ Run: ``python -m pytest benchmarks/test_bench_graphs.py --benchmark-enable``.
 from __future__ import annotations
 
 import numpy as np
-from conftest import synthetic_recording
+from bench_inputs import synthetic_recording
 
 from bimanual_bench.graphs import TEMPORAL_BIT, SceneGraphs
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import synthetic_recording
+from bench_inputs import synthetic_recording
 
 from baselines.graph_network import GraphInputs, experiment
 from baselines.graph_network.training import build_model

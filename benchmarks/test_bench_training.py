@@ -2,7 +2,7 @@
 straightforward implementation (concatenate, then ``Linear``), from the same seed on the same batch.
 
 One round is one training step (forward of every processing step, the mean cross-entropy over the step outputs,
-backward, fused Adam) on a batch of 10-frame windows of 7 objects (``conftest.synthetic_recording``); the batch's
+backward, fused Adam) on a batch of 10-frame windows of 7 objects (``bench_inputs.synthetic_recording``); the batch's
 inputs are built beforehand, as the training loop's loader thread does. Run
 ``python -m pytest benchmarks/test_bench_training.py --benchmark-enable -s``: each benchmark records ``samples_per_s``
 and the loss of every round (``losses``: both start from the same weights, so the curves can be compared); the fast
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import synthetic_recording
+from bench_inputs import synthetic_recording
 
 from baselines.graph_network import GraphInputs, experiment, training_loss
 from baselines.graph_network.training import build_model

@@ -1,25 +1,24 @@
-"""Test-wide setup: every test session gets its own, initially empty dataset cache.
+"""Fixtures shared by the tests: the hand-made tiny dataset and the shipped mini dataset.
 
-Tests never read or write the user's cache (``~/.cache/bimanual-bench``), and a dataset a test loads is always
-generated (or read) afresh once per session, so the build path is exercised every time.
+``tests/`` is on ``sys.path`` for every test (pytest's rootdir-based imports put a conftest's folder there), so test
+modules import their helpers as ``from builders import ...``.
 """
 
 from __future__ import annotations
 
-import os
-
 import pytest
+from builders import tiny_dataset
 
-from bimanual_bench.cache import CACHE_ENV
+import bimanual_bench
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _session_cache(tmp_path_factory):
-    """Point ``$BIMANUAL_BENCH_CACHE`` at a session temp folder for the whole session."""
-    before = os.environ.get(CACHE_ENV)
-    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("bimanual-bench-cache"))
-    yield os.environ[CACHE_ENV]
-    if before is None:
-        os.environ.pop(CACHE_ENV, None)
-    else:
-        os.environ[CACHE_ENV] = before
+@pytest.fixture(scope="module")
+def tiny():
+    """A small Dataset of random recordings of all six subjects (``builders.tiny_dataset``)."""
+    return tiny_dataset()
+
+
+@pytest.fixture(scope="session")
+def sim_mini():
+    """The shipped ``bimacs-sim-mini-v1``, generated into the session's cache once."""
+    return bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)

@@ -2,8 +2,8 @@
 the straightforward one against itself on another thread count.
 
 Both implementations start from the same weights (seed 0) and take 20 Adam steps (lr 1e-3) on the same 20 batches
-of 16 ten-frame windows (the training benchmark's synthetic recording). The algebra is exact (in float64 the curves
-agree to 1e-10: ``tests/test_baselines_fast.py``); in float32 the rounding differs, and Adam's first steps, which
+of 16 ten-frame windows (the training benchmark's synthetic recording). The algebra is exact (in float64 the
+curves agree to 1e-10: ``tests/baselines/test_baselines_fast.py``); in float32 the rounding differs, and Adam's first steps, which
 move every weight by about the learning rate whatever its gradient's size, amplify it. The second comparison shows
 how far the straightforward implementation drifts from itself when only the summation order of its matrix products
 changes (one thread against two): the yardstick for the first.
@@ -22,7 +22,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from conftest import synthetic_recording  # noqa: E402
+from bench_inputs import synthetic_recording  # noqa: E402
 
 from baselines.graph_network import GraphInputs, experiment, training_loss  # noqa: E402
 from baselines.graph_network.training import build_model  # noqa: E402

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 import torch
+from builders import REPO
 
-import bimanual_bench
 from baselines.cli import main
 from baselines.study import (
     StudyError,
@@ -24,11 +24,6 @@ from bimanual_bench.scoring import PredictionsError, recording_scores, score
 DATASET = "bimacs-sim-mini-v1"
 
 
-@pytest.fixture(scope="module")
-def dataset():
-    return bimanual_bench.load_dataset(DATASET, progress=False)
-
-
 def test_parse_grid():
     assert parse_grid("1x32, 4x64,1x32") == [(1, 32), (4, 64)]
     for bad in ("1x", "x32", "0x32", "4*64", "1x32,,"):
@@ -36,17 +31,17 @@ def test_parse_grid():
             parse_grid(bad)
 
 
-def test_split_scores_are_the_official_scorers_on_the_test_subject(dataset):
+def test_split_scores_are_the_official_scorers_on_the_test_subject(sim_mini):
     rng = np.random.default_rng(0)
-    keys = dataset.fold(3).test
-    preds = {k: rng.random((dataset[k].num_frames, 2, 14)).astype(np.float32) for k in keys}
-    mine, official = recording_scores(preds, dataset, keys), score(preds, dataset, [3]).summary()
+    keys = sim_mini.fold(3).test
+    preds = {k: rng.random((sim_mini[k].num_frames, 2, 14)).astype(np.float32) for k in keys}
+    mine, official = recording_scores(preds, sim_mini, keys), score(preds, sim_mini, [3]).summary()
     for name in ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@50"):
         assert mine[name] == pytest.approx(official[name], abs=1e-12), name
     with pytest.raises(PredictionsError, match="no predictions for 1 recording"):
-        recording_scores({k: v for k, v in list(preds.items())[1:]}, dataset, keys)
+        recording_scores({k: v for k, v in list(preds.items())[1:]}, sim_mini, keys)
     with pytest.raises(PredictionsError, match=r"expected \(\d+, 2, 14\)"):
-        recording_scores({**preds, keys[0]: preds[keys[0]][:, :1]}, dataset, keys)
+        recording_scores({**preds, keys[0]: preds[keys[0]][:, :1]}, sim_mini, keys)
 
 
 def _row(steps, latent, model="reference", val=0.5, test=0.5, wall=60.0, rule=True):
@@ -80,13 +75,14 @@ def test_choice_reads_validation_only_within_the_budget():
     assert choose(rows, 10) is None
 
 
-def test_study_on_a_tiny_grid_writes_cells_resumes_and_reports(dataset, tmp_path, capsys):
+@pytest.mark.slow
+def test_study_on_a_tiny_grid_writes_cells_resumes_and_reports(sim_mini, tmp_path, capsys):
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         out, lines = tmp_path / "study", []
         kw = {"models": ("reference", "no-temporal"), "grid": [(1, 8), (2, 8)], "folds": (2,)}
-        written = run_study(dataset, out, max_iterations=4, progress=False, log=lines.append, **kw)
+        written = run_study(sim_mini, out, max_iterations=4, progress=False, log=lines.append, **kw)
         assert len(written) == 4 and len(load_cells(out)) == 4
         cell = json.loads((out / "cells" / "reference_s2_l8_f2.json").read_text())
         assert cell["seed"] == 2 and cell["config"]["model"]["num_steps"] == 2
@@ -94,7 +90,7 @@ def test_study_on_a_tiny_grid_writes_cells_resumes_and_reports(dataset, tmp_path
         assert set(cell["validation"]) == set(cell["test"]) == {"top1_macro_f1", "top3_macro_f1", "f1@50"}
         assert cell["training"]["iterations"] <= 4 and cell["val_curve"]
         assert any("HIT THE CAP" in line or "stopped by the rule" in line for line in lines)
-        assert run_study(dataset, out, max_iterations=4, progress=False, log=lines.append, **kw) == []  # resumed
+        assert run_study(sim_mini, out, max_iterations=4, progress=False, log=lines.append, **kw) == []  # resumed
         files = report(out)
         text = files["table"].read_text()
         assert "| reference   | 2       | 8" in text and "Preset choices" in text
@@ -102,19 +98,18 @@ def test_study_on_a_tiny_grid_writes_cells_resumes_and_reports(dataset, tmp_path
         assert main(["study", "--out", str(out), "--report-only", "--no-progress"]) == 0
         assert "no-temporal" in capsys.readouterr().out
         with pytest.raises(StudyError, match="unknown model"):
-            run_study(dataset, out, models=("template",), grid=[(1, 8)], folds=(2,), progress=False)
+            run_study(sim_mini, out, models=("template",), grid=[(1, 8)], folds=(2,), progress=False)
     finally:
         torch.set_num_threads(before)
 
 
 def test_presets_are_the_committed_studys_choices():
     """``quick`` and ``cpu`` are what :func:`choose` picks from the committed cells (validation columns only)."""
-    from pathlib import Path
 
     from baselines.graph_network import experiment
     from baselines.study import BUDGETS, summarize
 
-    rows = summarize(load_cells(Path(__file__).parent.parent / "baselines" / "results" / "study"))
+    rows = summarize(load_cells(REPO / "baselines" / "results" / "study"))
     for name, budget in BUDGETS.items():
         chosen = choose(rows, budget)
         model = experiment("reference", name).model

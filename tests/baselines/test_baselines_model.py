@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from builders import tiny_dataset
 from torch import nn
 
 from baselines.graph_network import (
@@ -20,22 +19,8 @@ from baselines.graph_network import (
 from baselines.graph_network.training import build_model
 
 
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small tensors: one thread is faster, and much faster when other processes share the cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-def _inputs(dataset, features="all", window=10, n=24, mirror=None, dtype=torch.float32):
-    graphs = dataset.scene_graphs
+def _inputs(tiny, features="all", window=10, n=24, mirror=None, dtype=torch.float32):
+    graphs = tiny.scene_graphs
     frames = np.linspace(0, graphs.num_frames - 1, n).astype(int)
     mirror = np.arange(n) % 2 == 1 if mirror is None else mirror
     batch = graphs.batch(frames, window=window, mirror=mirror, features=features)
@@ -76,8 +61,8 @@ def test_paper_model_parameter_count_by_hand():
     assert count_parameters(centroids) == expected + 3 * n  # three more node inputs
 
 
-def test_paper_model_output_shapes(dataset):
-    g, batch = _inputs(dataset, n=6)
+def test_paper_model_output_shapes(tiny):
+    g, batch = _inputs(tiny, n=6)
     model = build_model(experiment("reference", "paper"))
     with torch.no_grad():
         out = model(g)
@@ -104,8 +89,8 @@ def test_initialisation_truncated_normal_zero_bias():
 
 @pytest.mark.parametrize("features,window", [("all", 10), ("contact", 10), ("centroids", 10), ("all", 1)])
 @pytest.mark.parametrize("steps", [1, 3])
-def test_fast_forward_equals_literal_concatenation(dataset, features, window, steps):
-    g, batch = _inputs(dataset, features, window, dtype=torch.float64)
+def test_fast_forward_equals_literal_concatenation(tiny, features, window, steps):
+    g, batch = _inputs(tiny, features, window, dtype=torch.float64)
     torch.manual_seed(1)
     model = EncodeProcessDecode(batch.node_feature_size, latent_size=12, num_steps=steps).double()
     y = torch.arange(g.num_graphs) % 14
@@ -122,8 +107,8 @@ def test_fast_forward_equals_literal_concatenation(dataset, features, window, st
     assert (g.triples is None) == (features == "centroids")
 
 
-def test_inputs_keep_subset_matches_rebuilt_batch(dataset):
-    graphs = dataset.scene_graphs
+def test_inputs_keep_subset_matches_rebuilt_batch(tiny):
+    graphs = tiny.scene_graphs
     frames = np.arange(0, 30)
     keep = frames % 3 != 0
     full = GraphInputs.from_batch(graphs.batch(frames, window=4), keep=keep)
@@ -148,8 +133,8 @@ def test_loss_is_mean_over_steps_of_cross_entropy():
     assert all(float(logits.grad[t].abs().sum()) > 0 for t in range(4))
 
 
-def test_tiny_model_overfits_one_batch(dataset):
-    g, _ = _inputs(dataset, n=48)
+def test_tiny_model_overfits_one_batch(tiny):
+    g, _ = _inputs(tiny, n=48)
     y = torch.from_numpy(np.random.default_rng(0).integers(0, 14, g.num_graphs))
     torch.manual_seed(0)
     model = EncodeProcessDecode(16, latent_size=32, num_steps=2)

@@ -3,13 +3,9 @@ the boxes come from (simulator geometry, cam-norm, the head estimated from a ren
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-from builders import make_recording, tiny_dataset
+from builders import FIXTURES, make_recording, tiny_dataset
 
 from bimanual_bench import cache, vocab
 from bimanual_bench.data import Dataset
@@ -35,16 +31,12 @@ SIM_KEY = "subject_3/task_3_k_pouring/take_2"
 SIM_SEED = 20200
 
 
-def _frozen_graphs_module():
-    """The graphs module as it was before the context options (tests/fixtures/graphs_before_context.py)."""
-    name = "graphs_before_context"
-    if name not in sys.modules:
-        path = Path(__file__).parent / "fixtures" / f"{name}.py"
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
+def _before_context() -> dict[str, np.ndarray]:
+    """The graphs module's outputs before the context options (its frozen copy, last in commit cfab20e's
+    ``tests/fixtures/graphs_before_context.py``) on the ``recordings`` fixture: ``table/<name>`` for the tables,
+    ``<features>/<window>/<mirror>/<name>`` for the batches (mirror 0: none, 1: all, 2: the mask drawn below)."""
+    with np.load(FIXTURES / "graphs_before_context.npz") as saved:
+        return {k: saved[k] for k in saved.files}
 
 
 def _random_recording(rng, key):
@@ -108,22 +100,22 @@ def _same_bytes(a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def test_off_is_byte_identical_to_the_code_before_the_options(recordings):
-    old = _frozen_graphs_module().SceneGraphs(recordings)
+    old = _before_context()
     for new in (SceneGraphs(recordings), SceneGraphs(recordings, context=())):
         for name in _TABLES:
-            assert _same_bytes(getattr(new, name), getattr(old, name)), name
+            assert _same_bytes(getattr(new, name), old[f"table/{name}"]), name
         rng = np.random.default_rng(0)
         frames = np.arange(new.num_frames)
         for features in ("all", "contact", "centroids"):
             for window in (1, 3, 10):
-                for mirror in (False, True, rng.random(len(frames)) < 0.5):
+                for m, mirror in enumerate((False, True, rng.random(len(frames)) < 0.5)):
                     a = new.batch(frames, window=window, mirror=mirror, features=features)
-                    b = old.batch(frames, window=window, mirror=mirror, features=features)
+                    key = f"{features}/{window}/{m}"
                     for name in _BATCH_ARRAYS:
-                        assert _same_bytes(getattr(a, name), getattr(b, name)), (features, window, name)
-                    assert _same_bytes(a.node_features(), b.node_features())
-                    assert _same_bytes(a.edge_features(), b.edge_features())
-                    assert a.feature_mode == b.feature_mode and a.num_classes == 16
+                        assert _same_bytes(getattr(a, name), old[f"{key}/{name}"]), (features, window, name)
+                    assert _same_bytes(a.node_features(), old[f"{key}/node_features"])
+                    assert _same_bytes(a.edge_features(), old[f"{key}/edge_features"])
+                    assert a.feature_mode == features and a.num_classes == 16
 
 
 def _hand_checked_recording():

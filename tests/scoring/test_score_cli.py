@@ -21,29 +21,24 @@ from bimanual_bench.splits import SplitError
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
 @pytest.fixture
-def tiny(monkeypatch, dataset):
+def tiny(monkeypatch, tiny):
     """``--dataset tiny-test`` loads the tiny dataset (any other id goes to the real loader)."""
     real = score_cli.load_dataset
 
     def fake(name, *, root=None, progress=True):
-        return dataset if name == "tiny-test" else real(name, root=root, progress=progress)
+        return tiny if name == "tiny-test" else real(name, root=root, progress=progress)
 
     monkeypatch.setattr(score_cli, "load_dataset", fake)
-    return dataset
+    return tiny
 
 
-def random_predictions(dataset, keys, seed=0):
+def random_predictions(tiny, keys, seed=0):
     """Scores right about half the time (every figure strictly between 0 and 1); ``dataset``: key -> Recording."""
     rng = np.random.default_rng(seed)
     out = {}
     for k in keys:
-        labels = np.clip(dataset[k].labels.T, 0, None)  # [T, 2]
+        labels = np.clip(tiny[k].labels.T, 0, None)  # [T, 2]
         scores = rng.random((len(labels), 2, 14)).astype(np.float32)
         right = rng.random(labels.shape) < 0.5
         scores[right, labels[right]] += 1.0
@@ -51,10 +46,10 @@ def random_predictions(dataset, keys, seed=0):
     return out
 
 
-def sklearn_macro_f1(dataset, predictions, keys):
+def sklearn_macro_f1(tiny, predictions, keys):
     y_true, y_pred = [], []
     for k in keys:
-        labels = dataset[k].labels.T.reshape(-1)
+        labels = tiny[k].labels.T.reshape(-1)
         pred = predictions[k].reshape(-1, 14).argmax(axis=1)
         keep = labels >= 0
         y_true.extend(labels[keep])

@@ -7,7 +7,6 @@ import json
 import pytest
 import torch
 
-import bimanual_bench
 from baselines.cli import main
 from baselines.reproduce import reproduce
 from baselines.submission import SubmissionRunError, submit_baselines
@@ -20,23 +19,26 @@ FAST = {"latent_size": 8, "max_iterations": 2, "eval_every": 2, "val_samples": 6
 
 
 @pytest.fixture(scope="module")
-def dataset():
-    return bimanual_bench.load_dataset(DATASET, progress=False)
-
-
-@pytest.fixture(scope="module")
-def run(dataset, tmp_path_factory):
+def run(sim_mini, tmp_path_factory):
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     out = tmp_path_factory.mktemp("run") / "quick"
     reproduce(
-        dataset, models=["reference"], out=out, overrides=FAST, seed=2, progress=False, log=lambda s: None, device="cpu"
+        sim_mini,
+        models=["reference"],
+        out=out,
+        overrides=FAST,
+        seed=2,
+        progress=False,
+        log=lambda s: None,
+        device="cpu",
     )
     yield out
     torch.set_num_threads(before)
 
 
-def test_run_and_template_become_verified_entries(run, dataset, tmp_path):
+@pytest.mark.slow
+def test_run_and_template_become_verified_entries(run, sim_mini, tmp_path):
     lb = tmp_path / "leaderboards"
     args = ["submit", "--dataset", DATASET, "--run", str(run), "--models", "reference,template"]
     assert main([*args, "--leaderboard", str(lb), "--latency-recordings", "1", "--seed", "1"]) == 0
@@ -46,7 +48,7 @@ def test_run_and_template_become_verified_entries(run, dataset, tmp_path):
     # the entry re-scores the run's own predictions
     assert (
         stored["top1_macro_f1"]
-        == score(load_predictions(run / "predictions" / "reference.npz"), dataset).summary()["top1_macro_f1"]
+        == score(load_predictions(run / "predictions" / "reference.npz"), sim_mini).summary()["top1_macro_f1"]
     )
     assert meta["seeds"] == [201, 202, 203, 204, 205, 206]  # pair seeds 100 * seed + fold
     assert meta["parameters"] > 0 and meta["code"] == "baselines/graph_network"
@@ -63,22 +65,22 @@ def test_run_and_template_become_verified_entries(run, dataset, tmp_path):
     assert "[reference](reference/)" in board and "[template](template/)" in board
     assert verify(lb).entries == [f"{DATASET}/reference", f"{DATASET}/template"]
     with pytest.raises(Exception, match="exists; pass --overwrite"):
-        submit_baselines(["template"], dataset, leaderboard=lb, log=lambda s: None)
+        submit_baselines(["template"], sim_mini, leaderboard=lb, log=lambda s: None)
 
 
-def test_incomplete_or_foreign_runs_are_refused(run, dataset, tmp_path):
+def test_incomplete_or_foreign_runs_are_refused(run, sim_mini, tmp_path):
     lb = tmp_path / "lb"
     with pytest.raises(SubmissionRunError, match="contact is not finished on every fold"):
-        submit_baselines(["contact"], dataset, run=run, leaderboard=lb, log=lambda s: None)
+        submit_baselines(["contact"], sim_mini, run=run, leaderboard=lb, log=lambda s: None)
     with pytest.raises(SubmissionRunError, match="needs the reproduce run folder"):
-        submit_baselines(["reference"], dataset, leaderboard=lb, log=lambda s: None)
+        submit_baselines(["reference"], sim_mini, leaderboard=lb, log=lambda s: None)
     with pytest.raises(SubmissionRunError, match="no leaderboard metadata for \\['mine'\\]"):
-        submit_baselines(["mine"], dataset, run=run, leaderboard=lb, log=lambda s: None)
+        submit_baselines(["mine"], sim_mini, run=run, leaderboard=lb, log=lambda s: None)
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     record = json.loads((run / "run.json").read_text())
     record["dataset"]["content_hash"] = "0" * 64
     (foreign / "run.json").write_text(json.dumps(record))
     with pytest.raises(SubmissionRunError, match="content hash 0000000000000000"):
-        submit_baselines(["reference"], dataset, run=foreign, leaderboard=lb, log=lambda s: None)
+        submit_baselines(["reference"], sim_mini, run=foreign, leaderboard=lb, log=lambda s: None)
     assert not lb.exists()

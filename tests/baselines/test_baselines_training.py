@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from builders import make_recording, tiny_dataset
+from builders import make_recording
 
 from baselines.graph_network import (
     CheckpointError,
@@ -39,19 +39,6 @@ IDLE, HOLD, LIFT = vocab.ACTION_ID["idle"], vocab.ACTION_ID["hold"], vocab.ACTIO
 TINY = {"latent_size": 8, "num_steps": 2, "max_iterations": 6, "eval_every": 2, "patience": 2, "val_samples": 64}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
 def test_keep_one_in_three_of_idle_and_hold():
     labels = np.array([IDLE] * 9 + [HOLD] * 6 + [LIFT] * 4)
     labels = labels[np.random.default_rng(0).permutation(len(labels))]
@@ -69,7 +56,7 @@ def _recording(key, labels):
     return make_recording(frames, [rel, rel, {}], key=key, labels=np.asarray(labels, dtype=np.int16))
 
 
-def test_batch_drops_unlabelled_and_edgeless_and_subsamples(dataset):
+def test_batch_drops_unlabelled_and_edgeless_and_subsamples(tiny):
     config = experiment("no-temporal", "quick")
     rec = _recording("subject_1/task_1_k_cooking/take_0", [[LIFT, -1, LIFT], [IDLE, IDLE, IDLE]])
     ds = Dataset("t", (rec,), "1" * 64)
@@ -80,8 +67,8 @@ def test_batch_drops_unlabelled_and_edgeless_and_subsamples(dataset):
     assert list(kept.frames) == [0, 0] and list(kept.hands) == [0, 1]
     assert labels.tolist() == [LIFT, IDLE] and inputs.num_graphs == 2
     # the real dataset-sized rule: at most batch_size samples, idle/hold thinned
-    pool = hand_samples(dataset, dataset.fold(1).train)
-    inputs, labels, kept = make_batch(dataset.scene_graphs, pool.take(slice(0, 512)), experiment("reference", "quick"))
+    pool = hand_samples(tiny, tiny.fold(1).train)
+    inputs, labels, kept = make_batch(tiny.scene_graphs, pool.take(slice(0, 512)), experiment("reference", "quick"))
     chunk = pool.take(slice(0, 512))
     labelled = chunk.labels[chunk.labels >= 0]
     assert len(labels) <= 512 and (kept.labels >= 0).all()
@@ -109,15 +96,15 @@ def test_left_hand_sample_is_the_mirrored_graph():
     assert labels.tolist() == [LIFT, HOLD]  # the target of the mirrored graph is the left hand's action
 
 
-def test_prediction_rows_come_from_graph_and_mirrored_graph(dataset):
+def test_prediction_rows_come_from_graph_and_mirrored_graph(tiny):
     config = experiment("reference", "quick", latent_size=16)
     torch.manual_seed(0)
     model = build_model(config).eval()
-    keys = dataset.fold(2).test[:3]
-    preds = predict(model, dataset, keys, config, progress=False)
-    graphs = dataset.scene_graphs
+    keys = tiny.fold(2).test[:3]
+    preds = predict(model, tiny, keys, config, progress=False)
+    graphs = tiny.scene_graphs
     for key in keys:
-        i = dataset.index(key)
+        i = tiny.index(key)
         frames = np.arange(graphs.recording_starts[i], graphs.recording_starts[i + 1])
         assert preds[key].shape == (len(frames), 2, 14) and preds[key].dtype == np.float32
         for hand in (0, 1):
@@ -138,55 +125,55 @@ def test_edgeless_graph_scores_zero():
     np.testing.assert_allclose(preds[:2].sum(-1), 1.0, rtol=1e-5)
 
 
-def test_train_reads_no_test_recording_and_keeps_best_state(dataset, monkeypatch):
+def test_train_reads_no_test_recording_and_keeps_best_state(tiny, monkeypatch):
     read = []
     original = training_module.recording_frames
     monkeypatch.setattr(training_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
-    fold = dataset.fold(3)
+    fold = tiny.fold(3)
     config = experiment("reference", "quick", **TINY)
-    result = train(dataset, fold, config, seed=5, progress=False)
+    result = train(tiny, fold, config, seed=5, progress=False)
     assert read and not set(read) & set(fold.test)
     assert set(read) <= set(fold.train) | set(fold.validation)
     vals = [h["val_loss"] for h in result.history]
     assert result.best_val_loss == min(vals)
     assert result.best_iteration == result.history[int(np.argmin(vals))]["iteration"]
-    batches, _ = validation_set(dataset, fold.validation, config, np.random.default_rng([5, 2]))
+    batches, _ = validation_set(tiny, fold.validation, config, np.random.default_rng([5, 2]))
     assert training_module.validation_loss(result.model, batches) == pytest.approx(result.best_val_loss, rel=1e-6)
     assert set(result.history[0]) == {"iteration", "loss", "val_loss", "samples_per_s"}
 
 
-def test_training_is_deterministic_given_the_seed(dataset):
+def test_training_is_deterministic_given_the_seed(tiny):
     config = experiment("no-temporal", "quick", **TINY)
-    a = train(dataset, dataset.fold(1), config, seed=3, progress=False).model.state_dict()
-    b = train(dataset, dataset.fold(1), config, seed=3, progress=False).model.state_dict()
-    c = train(dataset, dataset.fold(1), config, seed=4, progress=False).model.state_dict()
+    a = train(tiny, tiny.fold(1), config, seed=3, progress=False).model.state_dict()
+    b = train(tiny, tiny.fold(1), config, seed=3, progress=False).model.state_dict()
+    c = train(tiny, tiny.fold(1), config, seed=4, progress=False).model.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not all(torch.equal(a[k], c[k]) for k in a)
 
 
-def test_early_stopping_patience(dataset):
+def test_early_stopping_patience(tiny):
     config = experiment("no-temporal", "quick", **{**TINY, "max_iterations": 200, "eval_every": 1, "patience": 1})
-    result = train(dataset, dataset.fold(1), config, seed=0, progress=False)
+    result = train(tiny, tiny.fold(1), config, seed=0, progress=False)
     assert result.stopped_early and result.iterations < 200
     assert result.history[-1]["val_loss"] >= result.best_val_loss
 
 
-def test_validation_set_is_fixed_and_capped(dataset):
+def test_validation_set_is_fixed_and_capped(tiny):
     config = experiment("reference", "quick", val_samples=20)
-    keys = dataset.fold(1).validation
-    a, n = validation_set(dataset, keys, config, np.random.default_rng(7))
-    b, _ = validation_set(dataset, keys, config, np.random.default_rng(7))
+    keys = tiny.fold(1).validation
+    a, n = validation_set(tiny, keys, config, np.random.default_rng(7))
+    b, _ = validation_set(tiny, keys, config, np.random.default_rng(7))
     assert n == 20 and sum(len(y) for _, y in a) == 20
     assert all(torch.equal(ya, yb) for (_, ya), (_, yb) in zip(a, b))
     assert all((y >= 0).all() for _, y in a)
 
 
-def test_large_validation_sets_are_rebuilt_per_check_with_the_same_loss(dataset, monkeypatch):
+def test_large_validation_sets_are_rebuilt_per_check_with_the_same_loss(tiny, monkeypatch):
     config = experiment("reference", "quick", latent_size=8, predict_batch=16)
-    keys = dataset.fold(1).validation
-    kept, n = validation_set(dataset, keys, config, np.random.default_rng(7))
+    keys = tiny.fold(1).validation
+    kept, n = validation_set(tiny, keys, config, np.random.default_rng(7))
     monkeypatch.setattr(training_module, "PREPARED_VALIDATION_EDGES", 0)
-    lazy, n_lazy = validation_set(dataset, keys, config, np.random.default_rng(7))
+    lazy, n_lazy = validation_set(tiny, keys, config, np.random.default_rng(7))
     assert kept.prepared and not lazy.prepared and n == n_lazy and len(kept) == len(lazy) > 2
     torch.manual_seed(0)
     model = build_model(config)
@@ -195,24 +182,24 @@ def test_large_validation_sets_are_rebuilt_per_check_with_the_same_loss(dataset,
     assert training_module.validation_loss(model, lazy[:2]) == training_module.validation_loss(model, kept[:2])
 
 
-def test_checkpoint_round_trip_and_refusals(dataset, tmp_path):
+def test_checkpoint_round_trip_and_refusals(tiny, tmp_path):
     config = experiment("contact", "quick", latent_size=8)
     torch.manual_seed(0)
     model = build_model(config)
     meta = {
         "config": config.to_dict(),
-        "dataset": {"id": dataset.id, "content_hash": dataset.content_hash},
+        "dataset": {"id": tiny.id, "content_hash": tiny.content_hash},
         "fold": 2,
         "seed": 7,
     }
     save_checkpoint(tmp_path, model, meta)
     state = torch.load(tmp_path / "weights.pt", weights_only=True)  # plain tensors, no pickled code
     assert set(state) == set(model.state_dict())
-    loaded, got = load_checkpoint(tmp_path, dataset=dataset, preset="quick", model_name="contact", fold=2)
+    loaded, got = load_checkpoint(tmp_path, dataset=tiny, preset="quick", model_name="contact", fold=2)
     assert got["seed"] == 7 and got["config"] == config.to_dict()
     assert all(torch.equal(loaded.state_dict()[k], v) for k, v in model.state_dict().items())
 
-    other = Dataset(dataset.id, dataset.recordings, "f" * 64)
+    other = Dataset(tiny.id, tiny.recordings, "f" * 64)
     with pytest.raises(CheckpointError, match="dataset content hash"):
         load_checkpoint(tmp_path, dataset=other)
     with pytest.raises(CheckpointError, match="preset is 'quick', expected 'paper'"):
@@ -236,19 +223,17 @@ def test_edge_groups():
     assert [g.tolist() for g in edge_groups(np.array([3, 4]), 7)] == [[0, 1]]
 
 
-def test_pieces_add_up_to_the_batch_gradient(dataset):
+def test_pieces_add_up_to_the_batch_gradient(tiny):
     """A batch run as pieces (``max_batch_edges``) gives the whole batch's loss and gradient (float64: exact up to
     summation order), and the same samples in the same order."""
     config = experiment("reference", "quick", latent_size=16, num_steps=3, max_batch_edges=None)
-    pool = hand_samples(dataset, dataset.fold(1).train).take(slice(0, 96))
-    inputs, labels, _ = make_batch(dataset.scene_graphs, pool, config)
+    pool = hand_samples(tiny, tiny.fold(1).train).take(slice(0, 96))
+    inputs, labels, _ = make_batch(tiny.scene_graphs, pool, config)
     limit = len(inputs.edge_code) // 4
-    pieces = make_pieces(
-        dataset.scene_graphs, pool, replace(config, train=replace(config.train, max_batch_edges=limit))
-    )
+    pieces = make_pieces(tiny.scene_graphs, pool, replace(config, train=replace(config.train, max_batch_edges=limit)))
     assert len(pieces) >= 4 and torch.equal(torch.cat([lab for _, lab in pieces]), labels)
     assert all(len(g.edge_code) <= limit for g, _ in pieces)
-    assert len(make_pieces(dataset.scene_graphs, pool, config)) == 1
+    assert len(make_pieces(tiny.scene_graphs, pool, config)) == 1
 
     def grads(parts):
         torch.manual_seed(3)
@@ -269,13 +254,13 @@ def test_pieces_add_up_to_the_batch_gradient(dataset):
         torch.testing.assert_close(split[k], grad, rtol=1e-9, atol=1e-12)
 
 
-def test_training_in_pieces_follows_the_whole_batch_curve(dataset):
+def test_training_in_pieces_follows_the_whole_batch_curve(tiny):
     """``train`` with ``max_batch_edges`` takes the same steps as without (float32: equal up to rounding)."""
     config = experiment("reference", "quick", **{**TINY, "max_iterations": 6, "eval_every": 2})
-    whole = train(dataset, dataset.fold(2), config, seed=1, progress=False)
+    whole = train(tiny, tiny.fold(2), config, seed=1, progress=False)
     split = train(
-        dataset,
-        dataset.fold(2),
+        tiny,
+        tiny.fold(2),
         replace(config, train=replace(config.train, max_batch_edges=300)),
         seed=1,
         progress=False,
@@ -298,13 +283,13 @@ def test_one_step_symbolic_models_run_whole_batches():
 
 
 @pytest.mark.parametrize("steps", [1, 4])
-def test_float64_loss_curve_in_pieces_equals_the_straightforward_whole_batch(dataset, steps):
+def test_float64_loss_curve_in_pieces_equals_the_straightforward_whole_batch(tiny, steps):
     """The training step as the trainer runs it (split-weight pass, batch in pieces, gradients added, Adam) follows
     the straightforward implementation (literal concatenations, one pass per batch) within 1e-9 in float64, over
     12 Adam steps on real 10-frame windows."""
     config = experiment("reference", "quick", latent_size=16, num_steps=steps, max_batch_edges=300)
     whole_config = replace(config, train=replace(config.train, max_batch_edges=None))
-    pool = hand_samples(dataset, dataset.fold(1).train)
+    pool = hand_samples(tiny, tiny.fold(1).train)
     rng = np.random.default_rng(5)
     chunks = [pool.take(rng.permutation(len(pool))[:48]) for _ in range(12)]
 
@@ -314,7 +299,7 @@ def test_float64_loss_curve_in_pieces_equals_the_straightforward_whole_batch(dat
         opt = torch.optim.Adam(model.parameters(), lr=1e-3)
         losses = []
         for chunk in chunks:
-            parts = make_pieces(dataset.scene_graphs, chunk, cfg)
+            parts = make_pieces(tiny.scene_graphs, chunk, cfg)
             n, total = sum(len(lab) for _, lab in parts), 0.0
             opt.zero_grad()
             for g, lab in parts:

@@ -4,16 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from builders import tiny_dataset
 from sklearn.metrics import f1_score
 
 from bimanual_bench.evaluation import evaluate, load_predictions, save_predictions
 from bimanual_bench.scoring import PredictionsError, plot_confusion, plot_timeline, score, table_ii
-
-
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
 
 
 class CountingAgent:
@@ -37,51 +31,51 @@ class CountingAgent:
         return np.stack([self.act(o, i) for o, i in zip(observations, infos)])
 
 
-def _perfect(dataset, keys):
+def _perfect(tiny, keys):
     out = {}
     for k in keys:
-        labels = np.clip(dataset[k].labels, 0, None)
+        labels = np.clip(tiny[k].labels, 0, None)
         out[k] = np.eye(14, dtype=np.float32)[labels.T]
     return out
 
 
-def test_evaluate_online_and_batched_agree(dataset):
+def test_evaluate_online_and_batched_agree(tiny):
     agent = CountingAgent()
-    online = evaluate(agent, dataset, folds=(1, 2), progress=False)
-    keys = list(dataset.fold(1).test + dataset.fold(2).test)
+    online = evaluate(agent, tiny, folds=(1, 2), progress=False)
+    keys = list(tiny.fold(1).test + tiny.fold(2).test)
     assert list(online.predictions) == keys and agent.resets == keys
-    n_frames = sum(dataset[k].num_frames for k in keys)
+    n_frames = sum(tiny[k].num_frames for k in keys)
     assert len(online.latencies_ms) == n_frames
     assert 0 < online.latency_ms_median <= online.latency_ms_p95
-    batched = evaluate(CountingAgent(), dataset, folds=(1, 2), batched=True, progress=False)
+    batched = evaluate(CountingAgent(), tiny, folds=(1, 2), batched=True, progress=False)
     for k in keys:
         assert np.array_equal(online.predictions[k], batched.predictions[k])
-        assert online.predictions[k].shape == (dataset[k].num_frames, 2, 14)
+        assert online.predictions[k].shape == (tiny[k].num_frames, 2, 14)
 
 
-def test_evaluate_a_subset_of_recordings(dataset):
+def test_evaluate_a_subset_of_recordings(tiny):
     """``recordings`` runs only those test episodes (in fold order), with the same scores as the full run."""
-    keys = list(dataset.fold(1).test + dataset.fold(2).test)
+    keys = list(tiny.fold(1).test + tiny.fold(2).test)
     pick = [keys[-1], keys[0]]
     agent = CountingAgent()
-    part = evaluate(agent, dataset, folds=(1, 2), recordings=pick, progress=False)
-    full = evaluate(CountingAgent(), dataset, folds=(1, 2), progress=False)
+    part = evaluate(agent, tiny, folds=(1, 2), recordings=pick, progress=False)
+    full = evaluate(CountingAgent(), tiny, folds=(1, 2), progress=False)
     assert list(part.predictions) == [keys[0], keys[-1]] and agent.resets == [keys[0], keys[-1]]
-    assert len(part.latencies_ms) == dataset[keys[0]].num_frames + dataset[keys[-1]].num_frames
+    assert len(part.latencies_ms) == tiny[keys[0]].num_frames + tiny[keys[-1]].num_frames
     for k in pick:
         assert np.array_equal(part.predictions[k], full.predictions[k])
     with pytest.raises(PredictionsError, match="not among them"):
-        evaluate(CountingAgent(), dataset, folds=(1,), recordings=[keys[-1]], progress=False)
+        evaluate(CountingAgent(), tiny, folds=(1,), recordings=[keys[-1]], progress=False)
     with pytest.raises(PredictionsError, match="none given"):
-        evaluate(CountingAgent(), dataset, folds=(1,), recordings=[], progress=False)
+        evaluate(CountingAgent(), tiny, folds=(1,), recordings=[], progress=False)
 
 
-def test_score_pools_both_hands_and_all_folds(dataset):
-    result = evaluate(CountingAgent(), dataset, progress=False)
-    report = score(result.predictions, dataset)
+def test_score_pools_both_hands_and_all_folds(tiny):
+    result = evaluate(CountingAgent(), tiny, progress=False)
+    report = score(result.predictions, tiny)
     y_true, y_pred = [], []
-    for k in dataset.keys:
-        labels = dataset[k].labels
+    for k in tiny.keys:
+        labels = tiny[k].labels
         pred = result.predictions[k].argmax(axis=2)
         for t in range(labels.shape[1]):
             for hand in range(2):
@@ -112,8 +106,8 @@ def test_score_pools_both_hands_and_all_folds(dataset):
     ]  # no row for centroids: the paper's number is the sizes variant's
 
 
-def test_perfect_predictions_score_one(dataset):
-    report = score(_perfect(dataset, dataset.keys), dataset)
+def test_perfect_predictions_score_one(tiny):
+    report = score(_perfect(tiny, tiny.keys), tiny)
     assert report.top1["macro"]["f1"] == 1.0
     assert report.segmental["per-sequence"]["f1@50"] == 1.0
     assert report.segmental["pooled"]["f1@50"] == 1.0
@@ -121,27 +115,27 @@ def test_perfect_predictions_score_one(dataset):
     assert np.allclose(np.diag(report.confusion_top1), 1.0)
 
 
-def test_bad_predictions_name_the_recording(dataset):
-    keys = dataset.fold(1).test
-    good = _perfect(dataset, keys)
+def test_bad_predictions_name_the_recording(tiny):
+    keys = tiny.fold(1).test
+    good = _perfect(tiny, keys)
     with pytest.raises(PredictionsError, match=f"no predictions for recording {keys[1]}"):
-        score({k: v for k, v in good.items() if k != keys[1]}, dataset, folds=(1,))
+        score({k: v for k, v in good.items() if k != keys[1]}, tiny, folds=(1,))
     with pytest.raises(PredictionsError, match="not a recording of tiny-test"):
-        score({**good, "subject_1/task_3_k_pouring/take_0": good[keys[0]]}, dataset, folds=(1,))
+        score({**good, "subject_1/task_3_k_pouring/take_0": good[keys[0]]}, tiny, folds=(1,))
     with pytest.raises(PredictionsError, match="not a test recording of folds"):
-        score({**good, dataset.fold(2).test[0]: good[keys[0]]}, dataset, folds=(1,))
+        score({**good, tiny.fold(2).test[0]: good[keys[0]]}, tiny, folds=(1,))
     bad = dict(good)
     bad[keys[0]] = good[keys[0]][:, 0]
     with pytest.raises(PredictionsError, match=f"{keys[0]}: scores have shape"):
-        score(bad, dataset, folds=(1,))
+        score(bad, tiny, folds=(1,))
     bad[keys[0]] = good[keys[0]].copy()
     bad[keys[0]][2, 1, 3] = np.nan
     with pytest.raises(PredictionsError, match=f"{keys[0]}: NaN or infinite scores at frame 2"):
-        score(bad, dataset, folds=(1,))
+        score(bad, tiny, folds=(1,))
 
 
-def test_predictions_file_round_trip_and_damage(tmp_path, dataset):
-    preds = _perfect(dataset, dataset.fold(1).test)
+def test_predictions_file_round_trip_and_damage(tmp_path, tiny):
+    preds = _perfect(tiny, tiny.fold(1).test)
     path = save_predictions(tmp_path / "p.npz", preds)
     back = load_predictions(path)
     assert set(back) == set(preds) and all(np.array_equal(back[k], preds[k]) for k in preds)
@@ -150,10 +144,10 @@ def test_predictions_file_round_trip_and_damage(tmp_path, dataset):
         load_predictions(path)
 
 
-def test_figures_are_written(tmp_path, dataset):
-    preds = _perfect(dataset, dataset.keys)
-    report = score(preds, dataset)
+def test_figures_are_written(tmp_path, tiny):
+    preds = _perfect(tiny, tiny.keys)
+    report = score(preds, tiny)
     png = plot_confusion(report.confusion_top1, tmp_path / "cm.png", title="top-1")
-    timeline = plot_timeline(dataset, preds, dataset.keys[0], tmp_path / "timeline.png")
+    timeline = plot_timeline(tiny, preds, tiny.keys[0], tmp_path / "timeline.png")
     for p in (png, timeline):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000

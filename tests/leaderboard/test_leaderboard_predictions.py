@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from builders import tiny_dataset
 
 from bimanual_bench.leaderboard import (
     FORMAT,
@@ -18,16 +17,11 @@ from bimanual_bench.scoring import score
 from bimanual_bench.scoring.framewise import top1, true_class_rank
 
 
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
-def _random_scores(dataset, seed=0, ties=True):
+def _random_scores(tiny, seed=0, ties=True):
     rng = np.random.default_rng(seed)
     out = {}
-    for k in dataset.keys:
-        n = dataset[k].num_frames
+    for k in tiny.keys:
+        n = tiny[k].num_frames
         s = rng.integers(0, 4, size=(n, 2, 14)) if ties else rng.random((n, 2, 14))
         out[k] = s.astype(np.float32)
     return out
@@ -46,48 +40,48 @@ def test_top3_reduction_keeps_the_scorers_ranking():
     assert np.array_equal(top3_from_scores(rebuilt), top3)
 
 
-def test_compact_scores_exactly_like_the_full_scores(dataset):
-    preds = _random_scores(dataset)
-    compact = compact_from_scores(preds, dataset)
-    labelled = sum(int((dataset[k].labels >= 0).any(axis=0).sum()) for k in dataset.keys)
-    assert len(compact) == labelled < sum(dataset[k].num_frames for k in dataset.keys)
+def test_compact_scores_exactly_like_the_full_scores(tiny):
+    preds = _random_scores(tiny)
+    compact = compact_from_scores(preds, tiny)
+    labelled = sum(int((tiny[k].labels >= 0).any(axis=0).sum()) for k in tiny.keys)
+    assert len(compact) == labelled < sum(tiny[k].num_frames for k in tiny.keys)
     assert compact.top3.dtype == np.uint8 and compact.frame.dtype == np.uint32 and compact.recording.dtype == np.uint16
-    assert score(compact.scores(dataset), dataset).to_dict() == score(preds, dataset).to_dict()
+    assert score(compact.scores(tiny), tiny).to_dict() == score(preds, tiny).to_dict()
 
 
-def test_rows_in_any_order_and_unlabelled_rows_are_accepted(dataset):
-    preds = _random_scores(dataset, seed=3)
-    canonical = compact_from_scores(preds, dataset)
-    keys = list(dataset.keys)[::-1]
+def test_rows_in_any_order_and_unlabelled_rows_are_accepted(tiny):
+    preds = _random_scores(tiny, seed=3)
+    canonical = compact_from_scores(preds, tiny)
+    keys = list(tiny.keys)[::-1]
     rows_r, rows_f, rows_s = [], [], []
     for i, k in enumerate(keys):
-        n = dataset[k].num_frames
+        n = tiny[k].num_frames
         rows_r.append(np.full(n, i, np.uint16))
         rows_f.append(np.arange(n, dtype=np.uint32))
         rows_s.append(preds[k].astype(np.float16))
     perm = np.random.default_rng(0).permutation(sum(len(f) for f in rows_f))
     arrays = {
         "format": np.array(FORMAT),
-        "dataset": np.array(dataset.id),
-        "content_hash": np.array(dataset.content_hash),
+        "dataset": np.array(tiny.id),
+        "content_hash": np.array(tiny.content_hash),
         "keys": np.array(keys),
         "recording": np.concatenate(rows_r)[perm],
         "frame": np.concatenate(rows_f)[perm],
         "scores": np.concatenate(rows_s)[perm],
     }
-    parsed = parse_compact(arrays, dataset)
+    parsed = parse_compact(arrays, tiny)
     assert parsed.keys == canonical.keys
     assert np.array_equal(parsed.frame, canonical.frame) and np.array_equal(parsed.recording, canonical.recording)
     assert np.array_equal(parsed.top3, canonical.top3)  # integer scores are exact in float16
 
 
-def test_partly_covered_recording_is_named(dataset):
-    arrays = {k: v for k, v in compact_from_scores(_random_scores(dataset), dataset).arrays().items()}
+def test_partly_covered_recording_is_named(tiny):
+    arrays = {k: v for k, v in compact_from_scores(_random_scores(tiny), tiny).arrays().items()}
     keep = np.ones(len(arrays["frame"]), dtype=bool)
     keep[np.flatnonzero(arrays["recording"] == 2)[1]] = False
     arrays = {k: (v[keep] if v.ndim and len(v) == len(keep) else v) for k, v in arrays.items()}
     with pytest.raises(SubmissionError, match=r"labelled frame\(s\) have no predictions"):
-        parse_compact(arrays, dataset)
+        parse_compact(arrays, tiny)
 
 
 @pytest.mark.parametrize(
@@ -102,8 +96,8 @@ def test_partly_covered_recording_is_named(dataset):
         (lambda a: a.update(dataset=np.array("bimacs-sim-v1")), "not 'tiny-test'"),
     ],
 )
-def test_malformed_arrays_are_rejected(dataset, change, message):
-    arrays = {k: v.copy() for k, v in compact_from_scores(_random_scores(dataset), dataset).arrays().items()}
+def test_malformed_arrays_are_rejected(tiny, change, message):
+    arrays = {k: v.copy() for k, v in compact_from_scores(_random_scores(tiny), tiny).arrays().items()}
     change(arrays)
     with pytest.raises(SubmissionError, match=message):
-        parse_compact(arrays, dataset)
+        parse_compact(arrays, tiny)

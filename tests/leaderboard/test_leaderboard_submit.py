@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bimanual_bench import evaluate, load_dataset
+from bimanual_bench import evaluate
 from bimanual_bench.cli import main
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.leaderboard import (
@@ -51,18 +51,13 @@ META = {
 
 
 @pytest.fixture(scope="module")
-def dataset():
-    return load_dataset(DATASET, progress=False)
+def result(sim_mini):
+    return evaluate(CountingAgent(), sim_mini, progress=False)
 
 
 @pytest.fixture(scope="module")
-def result(dataset):
-    return evaluate(CountingAgent(), dataset, progress=False)
-
-
-@pytest.fixture(scope="module")
-def submission(result, dataset, tmp_path_factory):
-    return make_submission(result, META, tmp_path_factory.mktemp("sub") / "counting.npz", dataset=dataset)
+def submission(result, sim_mini, tmp_path_factory):
+    return make_submission(result, META, tmp_path_factory.mktemp("sub") / "counting.npz", dataset=sim_mini)
 
 
 def snapshot(root: Path) -> dict[str, str]:
@@ -83,17 +78,17 @@ def board(tmp_path, submission):
     return lb
 
 
-def test_round_trip_submit_render_verify(tmp_path, submission, result, dataset):
+def test_round_trip_submit_render_verify(tmp_path, submission, result, sim_mini):
     meta = json.loads(submission.meta.read_text())
     assert meta["latency_ms_median"] == result.latency_ms_median and meta["latency_ms_p95"] == result.latency_ms_p95
-    assert meta["dataset"] == DATASET and meta["content_hash"] == dataset.content_hash
+    assert meta["dataset"] == DATASET and meta["content_hash"] == sim_mini.content_hash
     lb = tmp_path / "lb"
     rc = main(["submit", str(submission.predictions), "--meta", str(submission.meta), "--leaderboard", str(lb)])
     assert rc == 0
     entry = lb / DATASET / "counting-agent"
     assert sorted(p.name for p in entry.iterdir()) == ["meta.json", "predictions.npz", "scores.json"]
     stored = json.loads((entry / "scores.json").read_text())
-    official = score(result.predictions, dataset).to_dict()
+    official = score(result.predictions, sim_mini).to_dict()
     for key, value in official.items():  # top-3 storage re-scores exactly like the full float32 scores
         assert stored[key] == value, key
     for key in ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@25", "f1@50", "latency_ms_median"):
@@ -308,14 +303,14 @@ def test_oversized_entry_is_rejected(board, submission, monkeypatch):
     assert snapshot(board) == before
 
 
-def test_entry_size_fits_the_limit_for_the_full_dataset(dataset, submission, tmp_path):
+def test_entry_size_fits_the_limit_for_the_full_dataset(sim_mini, submission, tmp_path):
     """Random top-3 ids compress worst; scaled from the mini dataset to bimacs-sim-v1's 220,590 frames."""
     rng = np.random.default_rng(0)
-    preds = {k: rng.random((dataset[k].num_frames, 2, 14), dtype=np.float32) for k in dataset.keys}
+    preds = {k: rng.random((sim_mini[k].num_frames, 2, 14), dtype=np.float32) for k in sim_mini.keys}
     meta = dict(json.loads(submission.meta.read_text()))
-    sub = make_submission(preds, meta, tmp_path / "random.npz", dataset=dataset)
+    sub = make_submission(preds, meta, tmp_path / "random.npz", dataset=sim_mini)
     entry = submit(sub.predictions, sub.meta, leaderboard=tmp_path / "lb", entry="random")
-    rows = int(dataset.num_frames.sum())
+    rows = int(sim_mini.num_frames.sum())
     npz = (entry.path / "predictions.npz").stat().st_size
     others = sum((entry.path / f).stat().st_size for f in ("meta.json", "scores.json"))
     projected = npz / rows * FULL_FRAMES + others
@@ -323,7 +318,7 @@ def test_entry_size_fits_the_limit_for_the_full_dataset(dataset, submission, tmp
     assert load_entries(tmp_path / "lb")[DATASET][0].name == "random"
 
 
-def test_readme_two_commands_work(tmp_path, monkeypatch, dataset):
+def test_readme_two_commands_work(tmp_path, monkeypatch, sim_mini):
     """The index README's recipe, with a small agent on the mini dataset, gives a verified entry."""
     from bimanual_bench.leaderboard.render import HOW_TO_SUBMIT
 

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 from builders import tiny_dataset
 
 import bimanual_bench
@@ -22,24 +21,12 @@ FAST = {"latent_size": 8, "max_iterations": 3, "eval_every": 3, "val_samples": 6
 FAST_ARGS = [a for k, v in FAST.items() for a in ("--set", f"{k}={v}")]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    return tiny_dataset()
-
-
 def _run(dataset, out, **kw):
     kw = {"folds": "1", "overrides": FAST, "progress": False, "log": lambda s: None, "device": "cpu", **kw}
     return reproduce(dataset, out=out, **kw)
 
 
+@pytest.mark.slow
 def test_reproduce_on_mini_writes_every_promised_file(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["reproduce", "--dataset", "bimacs-sim-mini-v1", "--folds", "2", "--out", str(out), "--no-progress"]
@@ -71,6 +58,7 @@ def test_reproduce_on_mini_writes_every_promised_file(tmp_path, capsys):
     assert meta["seed"] == 302 and meta["config"]["model"]["latent_size"] == 8
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_pairs_and_redoes_interrupted_ones(tiny, tmp_path, monkeypatch):
     out = tmp_path / "run"
     models = ("reference", "no-temporal")

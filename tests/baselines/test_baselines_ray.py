@@ -14,7 +14,6 @@ import types
 
 import numpy as np
 import pytest
-import torch
 
 import bimanual_bench
 from baselines import reproduce as reproduce_module
@@ -30,14 +29,6 @@ MODELS, FOLDS = ("reference", "no-temporal"), "1,2"
 PAIRS = [(m, f) for m in MODELS for f in (1, 2)]
 CLI = ["reproduce", "--dataset", "bimacs-sim-mini-v1", "--models", ",".join(MODELS), "--folds", FOLDS]
 CLI += ["--device", "cpu", "--threads", "1", "--no-progress", *FAST_ARGS]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(autouse=True)
@@ -84,6 +75,7 @@ def _same_predictions(a, b) -> None:
             assert np.array_equal(pa[key], pb[key]), (m, key)
 
 
+@pytest.mark.slow
 def test_ray_executor_gives_the_local_executors_predictions(ray_instance, mini, local_run, tmp_path):
     out = tmp_path / "ray"
     result = _run(mini, out, executor=RayExecutor(cpus_per_task=1))

@@ -12,22 +12,13 @@ import json
 import numpy as np
 import pytest
 import torch
-from builders import tiny_dataset
+from builders import REPO
 
 from baselines import bench_inference
 from baselines.graph_network import EncodeProcessDecode, GraphInputs, experiment, training_loss
 from baselines.graph_network.agent import GraphNetworkAgent
 from baselines.graph_network.fast import resolve_precision
 from baselines.graph_network.training import build_model
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small tensors: one thread is faster, and much faster when other processes share the cores."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 class _Batch:
@@ -200,16 +191,11 @@ def test_resolve_precision():
         resolve_precision("float16")
 
 
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
-def test_agent_paths_agree_on_environment_frames(dataset):
+def test_agent_paths_agree_on_environment_frames(tiny):
     config = experiment("reference", "quick", latent_size=32, num_steps=3, window=3)
     torch.manual_seed(0)
     model = build_model(config)
-    observations = bench_inference.online_observations(dataset, 1, 12, config.model.window, stride=1)
+    observations = bench_inference.online_observations(tiny, 1, 12, config.model.window, stride=1)
     assert len(observations) == 12
     agents = {
         "fast": GraphNetworkAgent(model, config),
@@ -226,10 +212,10 @@ def test_agent_paths_agree_on_environment_frames(dataset):
     np.testing.assert_allclose(agents["fast"].act_batch(observations, [{}] * 12), scores["fast"], rtol=0, atol=1e-6)
 
 
-def test_bench_inference_json(dataset, monkeypatch, capsys):
+def test_bench_inference_json(tiny, monkeypatch, capsys):
     import bimanual_bench
 
-    monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: dataset)
+    monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: tiny)
     args = argparse.Namespace(
         threads=None,
         dataset="tiny",
@@ -263,9 +249,8 @@ def test_bench_inference_is_a_cli_subcommand():
 
 def _benchmark_table():
     import importlib.util
-    from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "tools" / "benchmark_table.py"
+    path = REPO / "tools" / "benchmark_table.py"
     spec = importlib.util.spec_from_file_location("benchmark_table", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import tiny_dataset
 from gymnasium.utils.env_checker import check_env
 
 import bimanual_bench  # noqa: F401  (registers the ids)
@@ -16,21 +15,16 @@ from bimanual_bench.splits import SplitError
 from bimanual_bench.wrappers import Mirror, TemporalWindow
 
 
-@pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
-def _env(dataset, **kw):
-    return BimanualActionsEnv(dataset, **kw)
+def _env(tiny, **kw):
+    return BimanualActionsEnv(tiny, **kw)
 
 
 @pytest.mark.parametrize("split", ["train", "validation", "test"])
 @pytest.mark.parametrize("wrap", ["none", "window", "mirror", "both", "boxes"])
 @pytest.mark.filterwarnings("ignore:.*Box action space (minimum|maximum) value is:UserWarning")
 @pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
-def test_check_env(dataset, split, wrap):
-    env = _env(dataset, fold=2, split=split, include_boxes=wrap == "boxes")
+def test_check_env(tiny, split, wrap):
+    env = _env(tiny, fold=2, split=split, include_boxes=wrap == "boxes")
     if wrap in ("window", "both"):
         env = TemporalWindow(env, frames=10)
     if wrap in ("mirror", "both"):
@@ -38,10 +32,10 @@ def test_check_env(dataset, split, wrap):
     check_env(env, skip_render_check=True)
 
 
-def test_episode_walks_every_frame_and_observations_match_scene_graphs(dataset):
-    env = TemporalWindow(_env(dataset, fold=1, split="train"), frames=3)
+def test_episode_walks_every_frame_and_observations_match_scene_graphs(tiny):
+    env = TemporalWindow(_env(tiny, fold=1, split="train"), frames=3)
     obs, info = env.reset(options={"recording": "subject_2/task_8_w_hammering/take_0"})
-    rec = dataset["subject_2/task_8_w_hammering/take_0"]
+    rec = tiny["subject_2/task_8_w_hammering/take_0"]
     frames, rewards = [info["frame"]], []
     terminated = False
     while not terminated:
@@ -65,8 +59,8 @@ def test_episode_walks_every_frame_and_observations_match_scene_graphs(dataset):
         env.step(np.zeros((2, 14), np.float32))
 
 
-def test_test_split_never_reveals_labels(dataset):
-    env = _env(dataset, fold=3, split="test")
+def test_test_split_never_reveals_labels(tiny):
+    env = _env(tiny, fold=3, split="test")
     _, info = env.reset()
     assert info["recording"].startswith("subject_3/")
     assert "labels" not in info
@@ -76,20 +70,20 @@ def test_test_split_never_reveals_labels(dataset):
         assert reward == 0.0 and "labels" not in info
 
 
-def test_recordings_in_fixed_order_and_info(dataset):
-    env = _env(dataset, fold=1, split="validation")
+def test_recordings_in_fixed_order_and_info(tiny):
+    env = _env(tiny, fold=1, split="validation")
     seen = [env.reset()[1]["recording"] for _ in range(len(env.keys) + 1)]
     assert seen[:-1] == list(env.keys) and seen[-1] == env.keys[0]
     assert all(k.endswith("take_7") and not k.startswith("subject_1/") for k in env.keys)
     _, info = env.reset(options={"recording": env.keys[1]})
-    rec = dataset[env.keys[1]]
+    rec = tiny[env.keys[1]]
     assert info["fps"] == rec.fps and info["frame"] == 0
     assert info["instance_ids"] == [rec.instance_names[i] for i in rec.instance_ids[rec.frame_slice(0)]]
 
 
-def test_mirror_wrapper_swaps_hands_and_sides(dataset):
-    plain = _env(dataset, fold=1, split="train")
-    mirrored = Mirror(_env(dataset, fold=1, split="train"))
+def test_mirror_wrapper_swaps_hands_and_sides(tiny):
+    plain = _env(tiny, fold=1, split="train")
+    mirrored = Mirror(_env(tiny, fold=1, split="train"))
     key = plain.keys[0]
     a, _ = plain.reset(options={"recording": key})
     b, _ = mirrored.reset(options={"recording": key})
@@ -99,17 +93,17 @@ def test_mirror_wrapper_swaps_hands_and_sides(dataset):
     assert np.array_equal(a.edges[:, 0], b.edges[:, 0]) and np.array_equal(a.edge_links, b.edge_links)
 
 
-def test_boxes_in_node_features(dataset):
-    env = _env(dataset, fold=1, split="train", include_boxes=True)
+def test_boxes_in_node_features(tiny):
+    env = _env(tiny, fold=1, split="train", include_boxes=True)
     obs, _ = env.reset()
-    rec = dataset[env.keys[0]]
+    rec = tiny[env.keys[0]]
     assert obs.nodes.shape[1] == 16 + 7
     assert np.allclose(obs.nodes[:, 16:22], rec.boxes[rec.frame_slice(0)] / 1000.0)
     assert (obs.nodes[:, 22] == 1).all()
 
 
-def test_bad_use_is_rejected(dataset):
-    env = _env(dataset, fold=1, split="test")
+def test_bad_use_is_rejected(tiny):
+    env = _env(tiny, fold=1, split="test")
     env.reset()
     with pytest.raises(ValueError, match=r"frame 0: the action must be finite scores of shape \(2, 14\)"):
         env.step(np.zeros(14))
@@ -118,9 +112,9 @@ def test_bad_use_is_rejected(dataset):
     with pytest.raises(SplitError, match="not in fold 1's test split"):
         env.reset(options={"recording": "subject_2/task_1_k_cooking/take_0"})
     with pytest.raises(SplitError, match="unknown split"):
-        _env(dataset, split="dev")
+        _env(tiny, split="dev")
     with pytest.raises(ValueError, match="already has a temporal window"):
-        TemporalWindow(TemporalWindow(_env(dataset), frames=10), frames=5)
+        TemporalWindow(TemporalWindow(_env(tiny), frames=10), frames=5)
 
 
 def test_registered_ids():
@@ -128,14 +122,14 @@ def test_registered_ids():
         assert env_id in gym.registry
 
 
-def test_context_nodes_in_observations(dataset):
+def test_context_nodes_in_observations(tiny):
     """``context=`` gives the context graphs of :func:`scene_graph` (18-class one-hot, context nodes after each
     frame's instances, named in ``info``); the default is the paper's 16-wide graphs."""
     from bimanual_bench.data import Dataset
     from bimanual_bench.graphs import CONTEXT_CLASS
     from bimanual_bench.scene_context import ContextError, context_provider
 
-    sim = Dataset("bimacs-sim-mini-v1", dataset.recordings, dataset.content_hash)  # sim keys: known boxes
+    sim = Dataset("bimacs-sim-mini-v1", tiny.recordings, tiny.content_hash)  # sim keys: known boxes
     key = sim.fold(1).test[0]
     rec = sim[key]
     boxes = context_provider(sim, ("table", "head"))
@@ -154,4 +148,4 @@ def test_context_nodes_in_observations(dataset):
     with pytest.raises(ValueError, match="unknown context node 'floor'"):
         _env(sim, context=["floor"])
     with pytest.raises(ContextError, match="no context boxes are known"):
-        _env(dataset, context=["table"])
+        _env(tiny, context=["table"])

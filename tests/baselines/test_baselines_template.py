@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from builders import make_recording, tiny_dataset
+from builders import make_recording
 
 from baselines.graph_network import experiment, predict
 from baselines.graph_network.agent import GraphNetworkAgent
@@ -20,23 +20,10 @@ from bimanual_bench.scoring import score
 from bimanual_bench.wrappers import TemporalWindow
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
-def dataset():
-    return tiny_dataset()
-
-
-@pytest.fixture(scope="module")
-def sim_keyed(dataset):
+def sim_keyed(tiny):
     """The tiny dataset under a simulated id: its keys are the simulator's, so their context boxes are known."""
-    return Dataset("bimacs-sim-mini-v1", dataset.recordings, dataset.content_hash)
+    return Dataset("bimacs-sim-mini-v1", tiny.recordings, tiny.content_hash)
 
 
 def test_bag_of_relations_of_each_hand():
@@ -55,17 +42,17 @@ def test_bag_of_relations_of_each_hand():
     assert {divmod(int(i), 16) for i in np.flatnonzero(y)} == {(bowl, vocab.RELATION_ID["above"])}
 
 
-def test_template_agent_through_the_evaluation_runner(dataset):
-    fold = dataset.fold(1)
-    agent = TemplateAgent.fit(dataset, fold.train, seed=1, epochs=2)
-    batched = evaluate(agent, dataset, folds=[1], batched=True, progress=False)
-    stepped = evaluate(agent, dataset, folds=[1], batched=False, progress=False)
+def test_template_agent_through_the_evaluation_runner(tiny):
+    fold = tiny.fold(1)
+    agent = TemplateAgent.fit(tiny, fold.train, seed=1, epochs=2)
+    batched = evaluate(agent, tiny, folds=[1], batched=True, progress=False)
+    stepped = evaluate(agent, tiny, folds=[1], batched=False, progress=False)
     assert set(batched.predictions) == set(fold.test)
     for key in fold.test:
         np.testing.assert_allclose(batched.predictions[key], stepped.predictions[key], rtol=1e-5, atol=1e-6)
-    report = score(batched.predictions, dataset, [1])
+    report = score(batched.predictions, tiny, [1])
     assert 0.0 <= report.summary()["top1_macro_f1"] <= 1.0
-    env = BimanualActionsEnv(dataset, fold=1, split="test")
+    env = BimanualActionsEnv(tiny, fold=1, split="test")
     obs, _ = env.reset()
     assert observation_features(obs).shape == (2, FEATURES)
 

@@ -8,13 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from builders import REPO
 from test_leaderboard_submit import DATASET, META, CountingAgent
 
 from bimanual_bench import evaluate, load_dataset
 from bimanual_bench.cli import main
 from bimanual_bench.leaderboard import RULES, make_submission, render_leaderboard, submit, verify
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +111,7 @@ def test_absent_and_empty_leaderboards_verify_cleanly(tmp_path, capsys):
     assert rc == 0
 
 
+@pytest.mark.slow
 def test_committed_leaderboards_verify():
     """The repository's leaderboards/: rules in the rendered index, every entry re-scores (none yet is fine)."""
     index = REPO / "leaderboards" / "README.md"

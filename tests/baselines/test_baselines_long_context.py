@@ -23,14 +23,6 @@ TINY = {"latent_size": 8, "max_iterations": 4, "eval_every": 2, "patience": 2, "
 TINY_SEQ = {"seq_hidden": 8, "seq_iterations": 6, "seq_eval_every": 2, "seq_batch": 4, "seq_max_frames": 8}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 @pytest.fixture(scope="module")
 def dataset():
     tiny = tiny_dataset()

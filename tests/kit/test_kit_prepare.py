@@ -7,10 +7,10 @@ import dataclasses
 import json
 import os
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from builders import FIXTURES as FIXTURE_DIR
 from builders import make_recording
 
 from bimanual_bench import cache, kit
@@ -20,7 +20,7 @@ from bimanual_bench.errors import KitFormatError
 from bimanual_bench.kit.labels import KNOWN_LABEL_FIXES, decode_labels
 from bimanual_bench.kit.prepare import PrepareReport, infer_fps, prepare, tree_fingerprint
 
-FIXTURES = Path(__file__).parent / "fixtures" / "kit_tree"
+FIXTURES = FIXTURE_DIR / "kit_tree"
 
 CLEAN = "subject_2/task_5_k_cereals/take_0"
 FPS15 = "subject_1/task_9_w_sawing/take_0"
