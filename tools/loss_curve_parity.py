@@ -4,9 +4,9 @@ the straightforward one against itself on another thread count.
 Both implementations start from the same weights (seed 0) and take 20 Adam steps (lr 1e-3) on the same 20 batches
 of 16 ten-frame windows (the training benchmark's synthetic recording). The algebra is exact (in float64 the
 curves agree to 1e-10: ``tests/baselines/test_baselines_fast.py``); in float32 the rounding differs, and Adam's first
-steps, which move every weight by about the learning rate whatever its gradient's size, amplify it. The second comparison shows
-how far the straightforward implementation drifts from itself when only the summation order of its matrix products
-changes (one thread against two): the yardstick for the first.
+steps, which move every weight by about the learning rate whatever its gradient's size, amplify it. The second
+comparison shows how far the straightforward implementation drifts from itself when only the summation order of its
+matrix products changes (one thread against two): the yardstick for the first.
 
 ``python tools/loss_curve_parity.py [--steps 20] [--batch 16]`` prints both per-step differences (≈6 min on 2 cores).
 """
