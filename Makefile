@@ -1,0 +1,59 @@
+# The project's commands on a fresh machine with Python >= 3.10 (docs/setup.md):
+#
+#   make reproduce    set up (once), then the main job: the paper's Tables I and II on bimacs-sim-v1
+#   make test         set up (once), then what CI runs: ruff, the tests and benchmarks, leaderboard verify
+#   make first-run    set up (once), then a one-minute run on bimacs-sim-mini-v1
+#
+# Setting up makes the virtual environment .venv (or VENV=DIR) and installs the project into it; it runs again only
+# when pyproject.toml is newer than the environment's stamp file (.venv/.installed).
+
+PYTHON ?= python3
+VENV ?= .venv
+# Where no GPU is present (no nvidia-smi), torch is installed from TORCH_SPEC before the project, so that pip does not
+# fetch a multi-GB CUDA build for pyproject.toml's range. On the project's machines torch==2.13.0 is a local CPU wheel;
+# elsewhere: make test TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cpu"
+TORCH_SPEC ?= torch==2.13.0
+PYTEST_ARGS ?=
+OUT ?= runs/quick
+
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# The recipes' commands (and the Ray workers they start) find the environment's programs first, as if activated.
+export PATH := $(abspath $(BIN)):$(PATH)
+export VIRTUAL_ENV := $(abspath $(VENV))
+
+.PHONY: help setup test reproduce first-run
+
+help:
+	@sed -n '1,8s/^# \{0,1\}//p' Makefile
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	if command -v nvidia-smi >/dev/null 2>&1; then \
+	    echo "nvidia-smi found: torch as pyproject.toml resolves it (a CUDA build)"; \
+	else \
+	    $(BIN)/python -m pip install --quiet $(TORCH_SPEC); \
+	fi
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
+	$(BIN)/python -c "import torch, ray; print('torch', torch.__version__, '| ray', ray.__version__)"
+	touch $@
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	@# pytest exits 5 when it collects nothing: that is a failure here too.
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS); status=$$?; \
+	if [ $$status -eq 5 ]; then echo "make test: no tests were collected" >&2; exit 1; fi; exit $$status
+	@# Every leaderboard entry is re-scored from its predictions; a stored score that differs fails.
+	$(BIN)/bimanual-bench leaderboard verify
+
+reproduce: $(STAMP)
+	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-v1 --preset quick --out $(OUT) --threads 1 \
+	    --executor ray
+
+first-run: $(STAMP)
+	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-mini-v1 --preset quick --folds 1 \
+	    --models reference,no-temporal --out runs/first --threads 1
