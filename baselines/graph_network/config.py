@@ -20,11 +20,9 @@ learning rate 0.001, up to 3000 iterations with a validation check every 100, th
 The stopping rule — "training stops when the validation loss starts rising" — is read as: stop after
 ``patience`` consecutive checks without a new minimum (3 for ``paper``: one noisy rise is not overfitting).
 Every batch with more than ``max_batch_edges`` (16 000) edges runs as pieces whose gradients add up to the batch's:
-a full batch of 512 ten-frame windows has ≈130 000 edges; in one pass at paper size it needed ≈8.5 GB, and even at
-the quick preset's size its tensors were too large for the allocator to reuse, so every step faulted in fresh
-pages (measured side by side with the whole-batch code: 4 processing steps, latent 64, 1.69x faster in pieces).
-Prediction and validation passes use the same limit; a 1-step model on symbolic nodes, which holds no per-edge
-tensor, runs whole batches (``training.piece_edges``).
+a full batch of 512 ten-frame windows has ≈130 000 edges, too many for memory at paper size and slower at any size
+(the measurements are in ``docs/performance.md``). Prediction and validation passes use the same limit; a 1-step
+model on symbolic nodes, which holds no per-edge tensor, runs whole batches (``training.piece_edges``).
 
 Beyond the paper (:data:`EXTENDED`, not part of :data:`MODELS`, the default of ``reproduce``), the paper's future
 work as models:
@@ -41,34 +39,16 @@ long-context   ``all``           10      the reference's graph network, frozen, 
 
 The ``paper`` preset gives the long-context model the paper's graph network and a :class:`SequenceConfig` at its
 defaults (the paper has no sequence model: those sizes are not the paper's and were not measured). In ``quick`` the
-GRU has 64 units and trains on windows of at most 256 frames (measured on fold 1 of ``bimacs-sim-v1``, 2 shared
-cores: the same segmental F1@50, 0.45, as 128 units on 600-frame windows, at a third of the cost; a one-frame
-encoder was half as costly again but its scores flicker: F1@50 0.36, 0.43 with the smoothing loss at 0.5; the
-smoothing loss at 0.3 on this encoder gave 0.47, not adopted: measured on one fold only). A long-context fold costs
-about 2.7 reference folds (stage 1 is the reference's training; then every training frame is embedded and the GRU
-trained); table-node and head-node cost about what the reference does.
+GRU has 64 units and trains on windows of at most 256 frames, the cheapest sizes that kept the segmental score (how
+they were chosen, and what each extended model costs: ``docs/reproducing.md``).
 
 ``quick`` and ``cpu`` are the configurations the steps × latent study (:mod:`baselines.study`, folds 1-2 of
 ``bimacs-sim-v1``; its table is in ``baselines/README.md``) picked by the **validation** top-1 macro F1 of the
 reference within a wall-time budget for the whole ``reproduce`` run (5 models × 6 folds, 2 CPU cores): ``quick``
-within 20 minutes (its numbers are the README's), ``cpu`` within 2 hours (one working session). Both change only
-sizes (latent size, steps) and the validation sample count, never the protocol, and both raise the iteration cap
-to the paper's 3000 so that the stopping rule, not the cap, ends training (in the study every cell stopped by the
-rule, at 225-700 iterations). The study rows they come from (fold means; wall time per fold of the reference):
-
-=======  ============  ==============  ===========================================================================
-preset   steps × N     validation F1   why
-=======  ============  ==============  ===========================================================================
-quick    1 × 64        0.659           within 20 min only 1 × 32 (0.604) and 1 × 64 fit (estimated 12 min; the
-                                       whole run took 17 min 34 s); 2 × 32 (0.593) and 2 × 64 (0.635) scored lower
-                                       at 3-5x the cost
-cpu      1 × 128       0.695           the best validation score of the 7 reference configurations (estimated
-                                       36 min, an undercount: centroids and sizes cost more than the reference);
-                                       4 × 64 came closest (0.675) at ≈4x the cost, beyond 2 hours for a whole run
-=======  ============  ==============  ===========================================================================
-
-The estimate costs every windowed model as the reference; the centroids and sizes models (real-valued nodes, so no
-per-triple first step) cost several times as much, which is why the quick run took half as long again as estimated.
+within 20 minutes (its numbers are in ``docs/reproducing.md``), ``cpu`` within 2 hours (one working session). Both
+change only sizes (latent size, steps) and the validation sample count, never the protocol, and both raise the
+iteration cap to the paper's 3000 so that the stopping rule, not the cap, ends training. The study rows each preset
+comes from, and why: ``docs/reproducing.md``.
 """
 
 from __future__ import annotations

@@ -21,10 +21,8 @@ Graphs: the dataset's scene graphs, with the table or head context node where th
 
 Batches are built (and their sparse matrices sorted) in one loader thread while the model trains on the previous
 one; every random draw happens in that thread in order, so a seed gives the same batches. Results are bit-for-bit
-repeatable for the same seed and torch version on **one** torch thread (``--threads 1``). With more threads they
-are not: two runs of the same seed on 2 threads were measured to differ from the first iterations on (in the
-last bits at first, then, after a few dozen Adam steps, visibly: the quick reference's fold 1 stopped at 275
-iterations in one run and ran all 300 in another), as any change of thread count does.
+repeatable for the same seed and torch version on **one** torch thread (``--threads 1``); with more threads they
+are not (two runs of one seed measured apart: ``docs/performance.md``).
 """
 
 from __future__ import annotations
