@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Run the benchmark suite (or read a pytest-benchmark JSON) and print its results as a Markdown table.
 
-The README's benchmark table is this tool's output::
+The benchmark table of docs/performance.md is this tool's output::
 
     python tools/benchmark_table.py                          # runs: python -m pytest benchmarks --benchmark-enable
                                                              #       --benchmark-json=FILE -q, then prints the table
@@ -39,8 +39,8 @@ RATE_KEYS = ("frames_per_s", "samples_per_s", "steps_per_s", "windowed_steps_per
 def run_benchmarks(paths: list[str], json_path: Path) -> tuple[str, int]:
     """Run ``paths`` with benchmarks enabled, writing pytest-benchmark's JSON to ``json_path``.
 
-    Returns the command (as the README shows it) and pytest's exit status. pytest's own output goes to stderr, so
-    that standard output is the table alone (``> bench.md``).
+    Returns the command (as docs/performance.md shows it) and pytest's exit status. pytest's own output goes to
+    stderr, so that standard output is the table alone (``> bench.md``).
     """
     cmd = [sys.executable, "-m", "pytest", *paths, "--benchmark-enable", f"--benchmark-json={json_path}", "-q"]
     env = {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
