@@ -27,7 +27,7 @@ FULL_ENV = "BIMANUAL_BENCH_PREPARE_FULL"
 
 _CHILD = r"""
 import json, sys, time
-from bimanual_bench.kit.prepare import prepare
+from bimanual_bench.data import prepare
 
 
 def peak_rss_mb():
@@ -67,7 +67,7 @@ def small_tree(tmp_path_factory):
 
 
 def test_prepare_small_tree(small_tree, tmp_path, benchmark, monkeypatch):
-    from bimanual_bench.kit.prepare import prepare
+    from bimanual_bench.data import prepare
 
     monkeypatch.setenv("BIMANUAL_BENCH_CACHE", str(tmp_path / "cache"))
     report, dataset = benchmark.pedantic(

@@ -12,13 +12,7 @@ __version__ = "0.1.0"
 
 from .data import DATASETS, Dataset, load_dataset  # noqa: E402
 from .evaluation import evaluate  # noqa: E402
-
-ENV_IDS: dict[str, str] = {
-    "BimanualBench/BimacsSim-v1": "bimacs-sim-v1",
-    "BimanualBench/BimacsSimMini-v1": "bimacs-sim-mini-v1",
-    "BimanualBench/Bimacs-v1": "bimacs-v1",
-}
-"""Registered Gymnasium ids and the dataset each one serves."""
+from .registry import ENV_IDS  # noqa: E402  (the Gymnasium ids of the datasets' specs)
 
 for _env_id, _dataset in ENV_IDS.items():
     if _env_id not in _gym.registry:

@@ -17,6 +17,7 @@ from .errors import BimanualBenchError
 COMMANDS: tuple[str, ...] = (
     "bimanual_bench.kit.cli",
     "bimanual_bench.kit.download_cli",
+    "bimanual_bench.prepare_cli",
     "bimanual_bench.sim.cli",
     "bimanual_bench.scoring.cli",
     "bimanual_bench.perception.cli",

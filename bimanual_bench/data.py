@@ -1,12 +1,18 @@
-"""Datasets by versioned id: the simulated ones (the default, generated on first use) and the real KIT one.
+"""Datasets by versioned id (:mod:`bimanual_bench.registry`): the simulated ones (the default, generated on first use)
+and the real KIT one.
 
 ``load_dataset(name)`` returns a :class:`Dataset`: its recordings as arrays, their fps, frame counts and labels,
-its fixed folds, and a content hash that identifies exactly what a score was computed on. Arrays are cached (see
-:mod:`bimanual_bench.cache`); a stale, corrupted or foreign cache file is rebuilt, never used.
+its fixed folds, and a content hash that identifies exactly what a score was computed on; it carries its
+:class:`~bimanual_bench.registry.DatasetSpec` and, for the KIT ids, the ``root`` it was read from, so nothing
+downstream needs the root again. Arrays are cached (see :mod:`bimanual_bench.cache`); a stale, corrupted or
+foreign cache file is rebuilt, never used. :func:`prepare` is ``bimanual-bench prepare``: a KIT root into the
+cache, with its anomaly report.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
@@ -15,25 +21,26 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cache
-from .errors import BimanualBenchError
-from .graphs import SceneGraphs
+from . import cache, kit
+from .graphs import SceneGraphs, check_context
+from .kit.prepare import PREPARE_VERSION, PrepareReport, tree_fingerprint
 from .recording import Recording
+from .registry import (
+    DATASETS,
+    DEFAULT_DATASET,
+    FIXED_LABELS_DATASET,
+    KIT,
+    REAL_DATASET,
+    REAL_DATASETS,
+    SIM_DATASETS,
+    SPECS,
+    DatasetError,
+    DatasetSpec,
+    get_spec,
+    real_dataset_id,
+)
+from .scene_context import context_provider
 from .splits import Fold, make_fold
-
-REAL_DATASET = "bimacs-v1"
-"""The real dataset, labels as published: ``null`` frames are unlabelled (−1) and skipped, as in the paper."""
-FIXED_LABELS_DATASET = "bimacs-v1-fixed-labels"
-"""The real dataset with :data:`bimanual_bench.kit.KNOWN_LABEL_FIXES` (version ``LABEL_FIXES_VERSION``) applied: a
-separate id, so that results on it are never mixed with the paper's protocol."""
-REAL_DATASETS: tuple[str, ...] = (REAL_DATASET, FIXED_LABELS_DATASET)
-SIM_DATASETS = ("bimacs-sim-v1", "bimacs-sim-mini-v1")
-DATASETS: tuple[str, ...] = (*SIM_DATASETS, *REAL_DATASETS)
-DEFAULT_DATASET = "bimacs-sim-v1"
-
-
-class DatasetError(BimanualBenchError, ValueError):
-    """An unknown dataset id, a missing root, or a recording that is not in the dataset."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,9 +51,19 @@ class Dataset:
     recordings: tuple[Recording, ...]
     content_hash: str
     source: str = ""
+    spec: DatasetSpec | None = None
+    """The registered spec of ``id`` (filled from the registry when not given; None for an unregistered id)."""
+    root: Path | None = None
+    """The KIT folder the recordings were read from (the KIT ids), else None."""
     _index: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
+        if self.spec is None:
+            object.__setattr__(self, "spec", SPECS.get(self.id))
+        elif self.spec.id != self.id:
+            raise DatasetError(f"dataset {self.id!r} given the spec of {self.spec.id!r}")
+        if self.root is not None:
+            object.__setattr__(self, "root", Path(self.root))
         self._index.update({r.key: i for i, r in enumerate(self.recordings)})
 
     def __len__(self) -> int:
@@ -100,15 +117,14 @@ class Dataset:
         """:attr:`scene_graphs` with the context nodes ``context`` (``"table"``, ``"head"``) added to every frame.
 
         The boxes are computed on first use (:func:`bimanual_bench.scene_context.context_provider`; the real ids
-        need their KIT folder ``root``) and the tables are kept per ``(context, root)``; the recordings, the cache
-        and :attr:`content_hash` are untouched. No context gives :attr:`scene_graphs` itself.
+        read their KIT folder, :attr:`root`, which ``root=`` overrides for a dataset built by hand) and the tables
+        are kept per ``(context, root)``; the recordings, the cache and :attr:`content_hash` are untouched. No
+        context gives :attr:`scene_graphs` itself.
         """
-        from .graphs import check_context
-        from .scene_context import context_provider
-
         names = check_context(context)
         if not names:
             return self.scene_graphs
+        root = self.root if root is None else root
         memo = self.__dict__.setdefault("_context_graphs", {})
         key = (names, None if root is None else str(Path(root).resolve()))
         if root is None:  # graphs built earlier with a root serve later calls without one (trainers pass none)
@@ -123,35 +139,29 @@ class Dataset:
 def _cache_path(name: str, root: Path | None) -> Path:
     if root is None:
         return cache.cache_dir() / f"{name}.npz"
-    import hashlib
-
     tag = hashlib.sha256(str(Path(root).resolve()).encode()).hexdigest()[:12]
     return cache.cache_dir() / f"{name}-{tag}.npz"
 
 
-def _real_expected(name: str, root: Path) -> dict:
-    from .kit import LABEL_FIXES_VERSION
-    from .kit.prepare import PREPARE_VERSION, tree_fingerprint
-
+def _real_expected(spec: DatasetSpec, root: Path) -> dict:
     return {
-        "dataset": name,
+        "dataset": spec.id,
         "root": str(Path(root).resolve()),
         "reader": PREPARE_VERSION,
-        "label_fixes": LABEL_FIXES_VERSION if name == FIXED_LABELS_DATASET else None,
+        "label_fixes": kit.LABEL_FIXES_VERSION if spec.label_fixes else None,
         "fingerprint": tree_fingerprint(root),
     }
 
 
-def _build_real(name: str, root: Path, progress: bool, expect: dict):
-    from . import kit
-    from .kit.prepare import PrepareReport
-
-    report = PrepareReport(dataset=name)
-    recordings = kit.read_dataset(
-        root, progress=progress, partial=True, fixed_labels=name == FIXED_LABELS_DATASET, report=report
-    )
-    report.dataset = name
+def _build_real(spec: DatasetSpec, root: Path, progress: bool, expect: dict):
+    report = PrepareReport(dataset=spec.id)
+    recordings = kit.read_dataset(root, strict=False, progress=progress, fixed_labels=spec.label_fixes, report=report)
+    report.dataset = spec.id
     return recordings, {**expect, "report": report.to_dict()}, report
+
+
+# The simulator is imported where it is used: it loads scipy (about 1.5 s), which ``import bimanual_bench`` and the
+# KIT ids do not need.
 
 
 def _build(name: str, progress: bool) -> tuple[list[Recording], dict]:
@@ -167,20 +177,22 @@ def _expected(name: str) -> dict:
     return {"dataset": name, "generator": sim.GENERATOR_VERSION}
 
 
-def _check_root(name: str, root: str | Path | None) -> Path | None:
-    if name in REAL_DATASETS:
+def _check_root(spec: DatasetSpec, root: str | os.PathLike | None) -> Path | None:
+    if spec.needs_root:
         if root is None:
-            raise DatasetError(f"{name} is read from a KIT folder: pass root=<folder> (see 'bimanual-bench download')")
+            raise DatasetError(
+                f"{spec.id} is read from a KIT folder: pass root=<folder> (see 'bimanual-bench download')"
+            )
         root = Path(root)
         if not root.is_dir():
-            raise DatasetError(f"{name}: root {root} is not a folder")
+            raise DatasetError(f"{spec.id}: root {root} is not a folder")
         return root
     if root is not None:
-        raise DatasetError(f"{name} is simulated and takes no root (got {root})")
+        raise DatasetError(f"{spec.id} is simulated and takes no root (got {root})")
     return None
 
 
-def prepare_dataset(name: str, root: str | Path, *, progress: bool = True, force: bool = False):
+def prepare_dataset(name: str, root: str | os.PathLike, *, progress: bool = True, force: bool = False):
     """A real dataset id from a KIT root: ``(dataset, report)``, from the cache when it is up to date.
 
     The cache of a root is keyed by the id and the root's path, and holds the tree's fingerprint
@@ -188,39 +200,52 @@ def prepare_dataset(name: str, root: str | Path, *, progress: bool = True, force
     :class:`~bimanual_bench.kit.prepare.PrepareReport` is stored in the cache, so a cache hit returns it too.
     ``force`` rebuilds in any case.
     """
-    from .kit.prepare import PrepareReport
-
-    if name not in REAL_DATASETS:
+    spec = SPECS.get(name)
+    if spec is None or spec.kind != KIT:
         raise DatasetError(f"{name!r} is not a real dataset id; expected one of {list(REAL_DATASETS)}")
-    root = _check_root(name, root)
+    root = _check_root(spec, root)
     path = _cache_path(name, root)
-    expect = _real_expected(name, root)
+    expect = _real_expected(spec, root)
     if path.exists() and not force:
         try:
             recordings, digest, extra = cache.read(path, expect=expect)
             report = PrepareReport.from_dict(extra.get("report", {}))
-            return Dataset(name, tuple(recordings), digest, source=str(path)), report
+            return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec, root=root), report
         except cache.CacheError as exc:
             why = f"the KIT tree under {root} changed since it was prepared" if "fingerprint=" in str(exc) else exc
             warnings.warn(f"rebuilding the cache: {why}", stacklevel=3)
-    recordings, extra, report = _build_real(name, root, progress, expect)
+    recordings, extra, report = _build_real(spec, root, progress, expect)
     digest = cache.write(path, recordings, extra=extra)
-    return Dataset(name, tuple(recordings), digest, source=str(path)), report
+    return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec, root=root), report
+
+
+def prepare(
+    root: str | os.PathLike, *, fixed_labels: bool = False, progress: bool = True, force: bool = False
+) -> tuple[PrepareReport, Dataset]:
+    """``bimanual-bench prepare``: build (or find up to date) the cache of a KIT root; returns (report, dataset).
+
+    The dataset id is the real one as published or, with ``fixed_labels``, the one with the known label fixes
+    (:func:`bimanual_bench.registry.real_dataset_id`); the cache is the one :func:`load_dataset` reads. An
+    up-to-date cache (same tree fingerprint) is not rebuilt unless ``force``; its stored report is returned.
+    """
+    dataset, report = prepare_dataset(real_dataset_id(fixed_labels=fixed_labels), root, progress=progress, force=force)
+    return report, dataset
 
 
 def load_dataset(name: str = DEFAULT_DATASET, *, root: str | Path | None = None, progress: bool = True) -> Dataset:
     """Load a dataset by id, from the cache when it holds a valid copy, else built and cached.
 
-    ``bimacs-sim-v1`` and ``bimacs-sim-mini-v1`` are generated by the simulator on first use; ``bimacs-v1`` (labels
-    as published, null frames skipped: the paper's protocol) and ``bimacs-v1-fixed-labels`` (the known null labels
-    filled) are the real dataset, read from the KIT folder ``root`` (with a progress bar while its JSON is parsed;
-    ``bimanual-bench prepare --root DIR`` does that ahead and prints the anomaly report). A partial tree loads: its
-    complete recordings are used and a warning says what was left out, or which frame rates were inferred.
+    The ids and what each is are :data:`bimanual_bench.registry.SPECS`. The simulated ones (``kind="sim"``:
+    ``bimacs-sim-v1``, its mini subset, its noise-free twin) are generated by the simulator on first use; the KIT
+    ones (``bimacs-v1``, labels as published, null frames skipped: the paper's protocol; ``bimacs-v1-fixed-labels``,
+    the known null labels filled) are read from the KIT folder ``root`` (with a progress bar while its JSON is
+    parsed; ``bimanual-bench prepare --root DIR`` does that ahead and prints the anomaly report). A partial tree
+    loads: its complete recordings are used and a warning says what was left out, or which frame rates were
+    inferred.
     """
-    if name not in DATASETS:
-        raise DatasetError(f"unknown dataset {name!r}; expected one of {list(DATASETS)}")
-    root = _check_root(name, root)
-    if name in REAL_DATASETS:
+    spec = get_spec(name)
+    root = _check_root(spec, root)
+    if spec.kind == KIT:
         dataset, report = prepare_dataset(name, root, progress=progress)
         for line in report.warnings():
             warnings.warn(line, stacklevel=2)
@@ -230,9 +255,24 @@ def load_dataset(name: str = DEFAULT_DATASET, *, root: str | Path | None = None,
     if path.exists():
         try:
             recordings, digest, _ = cache.read(path, expect=expect)
-            return Dataset(name, tuple(recordings), digest, source=str(path))
+            return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec)
         except cache.CacheError as exc:
             warnings.warn(f"rebuilding the cache: {exc}", stacklevel=2)
     recordings, extra = _build(name, progress)
     digest = cache.write(path, recordings, extra=extra)
-    return Dataset(name, tuple(recordings), digest, source=str(path))
+    return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec)
+
+
+__all__ = [
+    "DATASETS",
+    "DEFAULT_DATASET",
+    "FIXED_LABELS_DATASET",
+    "REAL_DATASET",
+    "REAL_DATASETS",
+    "SIM_DATASETS",
+    "Dataset",
+    "DatasetError",
+    "load_dataset",
+    "prepare",
+    "prepare_dataset",
+]

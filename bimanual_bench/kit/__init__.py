@@ -8,10 +8,16 @@ The reader and writer follow the dataset's *Data Formats Manual* to the letter (
 - :mod:`.detections` — ``2d_objects``, ``body_pose`` and ``hand_pose`` frames.
 - :mod:`.metadata` — ``metadata.csv`` and ``bimacs_rgbd_data_cam_norm.json``.
 - :mod:`.recording_io` — a whole recording ⇄ :class:`bimanual_bench.recording.Recording`.
-- :mod:`.dataset_io` — every recording of a KIT root (the real dataset, ``bimacs-v1``).
-- :mod:`.download` / :mod:`.prepare` — fetching the archives (resumable, hash-checked) and parsing a whole tree
-  into the cache with an anomaly report.
-- :mod:`.cli` / :mod:`.download_cli` — ``bimanual-bench kit inspect``, ``download`` and ``prepare``.
+- :mod:`.dataset_io` — every recording of a KIT root (the real dataset, ``bimacs-v1``): the one tree reader,
+  strict or (``strict=False``) leaving out what is incomplete.
+- :mod:`.download` / :mod:`.prepare` — fetching the archives (resumable, hash-checked) and reading a whole
+  (possibly partial) tree with an anomaly report.
+- :mod:`.cli` / :mod:`.download_cli` — ``bimanual-bench kit inspect`` and ``download``.
+
+``kit/`` is a format library: it imports nothing of the package but itself and the low-level modules
+:mod:`bimanual_bench.vocab`, :mod:`bimanual_bench.errors`, :mod:`bimanual_bench.recording` and
+:mod:`bimanual_bench.perception.relations` (``tests/test_imports.py`` checks it). Filling the dataset cache
+(``bimanual-bench prepare``) is the dataset layer's: :func:`bimanual_bench.data.prepare`.
 
 Every bad input raises :class:`bimanual_bench.errors.KitFormatError` naming the file, the frame and the field.
 """

@@ -1,23 +1,18 @@
-"""``bimanual-bench download`` and ``bimanual-bench prepare``: getting the real dataset ready.
+"""``bimanual-bench download``: getting the real dataset's files.
 
 ::
 
     bimanual-bench download --root DIR [--modalities 3d_objects,spatial_relations,ground_truth] [--base-url URL]
                             [--sha256 ARCHIVE=HEX ...] [--keep-archives]
-    bimanual-bench prepare --root DIR [--fixed-labels] [--force] [--json FILE]
 
-``download`` fetches, verifies and unpacks the archives (:mod:`bimanual_bench.kit.download`); ``prepare`` parses the
-tree into the cache that ``load_dataset("bimacs-v1", root=DIR)`` reads and prints the anomaly report
-(:mod:`bimanual_bench.kit.prepare`). Then::
-
-    bimanual-bench-baselines reproduce --dataset bimacs-v1 --root DIR --preset paper
+fetches, verifies and unpacks the archives (:mod:`bimanual_bench.kit.download`). Then ``bimanual-bench prepare
+--root DIR`` (:mod:`bimanual_bench.prepare_cli`, above ``kit/``: it fills the dataset cache) parses the tree into
+the cache that ``load_dataset("bimacs-v1", root=DIR)`` reads and prints the anomaly report.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 
 from .download import DEFAULT_BASE_URL, DEFAULT_PARTS, PARTS, DownloadError, download
@@ -50,28 +45,8 @@ def _download_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def _prepare_command(args: argparse.Namespace) -> int:
-    from .prepare import prepare
-
-    report, dataset = prepare(args.root, fixed_labels=args.fixed_labels, progress=not args.quiet, force=args.force)
-    print(report.text())
-    print(
-        f"\ncache: {dataset.source}\n{dataset.id}: {len(dataset)} recordings, content hash {dataset.content_hash[:12]}"
-    )
-    print(
-        f"next: bimanual-bench-baselines reproduce --dataset {dataset.id} --root {args.root} --preset paper",
-    )
-    if args.json:
-        text = json.dumps(report.to_dict(), indent=2)
-        if str(args.json) == "-":
-            sys.stdout.write(text + "\n")
-        else:
-            Path(args.json).write_text(text + "\n", encoding="utf-8")
-    return 0
-
-
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add ``download`` and ``prepare`` to the main command line."""
+    """Add ``download`` to the main command line."""
     d = subparsers.add_parser(
         "download",
         help="download, verify and unpack the KIT Bimanual Actions archives",
@@ -97,22 +72,4 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     d.add_argument("--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=_download_command)
 
-    p = subparsers.add_parser(
-        "prepare",
-        help="parse a KIT tree into the cache and report its anomalies",
-        description="Parse the whole tree (recording by recording) into the cache load_dataset reads, and print "
-        "what is missing and every anomaly (missing or duplicate hands, NaN boxes, frame-count mismatches, null "
-        "labels, 15 fps recordings).",
-    )
-    p.add_argument("--root", required=True, type=Path, help="dataset root (holds bimacs_derived_data/)")
-    p.add_argument(
-        "--fixed-labels",
-        action="store_true",
-        help="apply the known label fixes: the dataset id bimacs-v1-fixed-labels (default: bimacs-v1, the paper's "
-        "protocol, null frames skipped)",
-    )
-    p.add_argument("--force", action="store_true", help="rebuild the cache even when it is up to date")
-    p.add_argument("--json", default=None, metavar="FILE", help="also write the report as JSON ('-' for stdout)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_prepare_command)
-    return p
+    return d

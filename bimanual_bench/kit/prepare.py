@@ -1,7 +1,8 @@
 """Preparing a KIT dataset root: a streaming parse into the benchmark's cache, and an anomaly report.
 
-:func:`read_tree` reads every usable recording of a (possibly partial) tree, one recording at a time (only the
-recordings' arrays stay in memory, never the JSON), and fills a :class:`PrepareReport`:
+:func:`read_usable` (the lenient mode of :func:`bimanual_bench.kit.read_dataset`, ``strict=False``) reads every
+usable recording of a (possibly partial) tree, one recording at a time (only the recordings' arrays stay in memory,
+never the JSON), and fills a :class:`PrepareReport`:
 
 - **what is missing** — stores that are absent, recordings of the 540 that are absent, and per recording the parts
   it lacks (``3d_objects``, ``spatial_relations``, ground truth, ``metadata.csv``). A recording enters the dataset
@@ -18,8 +19,9 @@ recordings' arrays stay in memory, never the JSON), and fills a :class:`PrepareR
   The report always says which.
 
 :func:`tree_fingerprint` is a cheap digest (names, sizes and mtimes of the files the reader uses; no file is
-opened) that the cache of a root stores, so a changed tree is read again. :func:`prepare` is
-``bimanual-bench prepare``: the cache of :func:`bimanual_bench.data.load_dataset` plus the report.
+opened) that the cache of a root stores, so a changed tree is read again. ``bimanual-bench prepare``
+(:func:`bimanual_bench.data.prepare`) puts a root into the cache of :func:`bimanual_bench.data.load_dataset` and
+prints the report.
 """
 
 from __future__ import annotations
@@ -48,7 +50,6 @@ from .paths import (
     RGBD_DIR,
     ground_truth_path,
     list_frames,
-    list_recordings,
     metadata_path,
 )
 from .recording_io import read_recording
@@ -516,31 +517,23 @@ def _frame_anomalies(rec: Recording, rep: RecordingReport) -> None:
                 rep.null_labels[hand] = nulls
 
 
-def read_tree(
-    root: str | os.PathLike,
+def read_usable(
+    root: Path,
+    keys: list[str],
     *,
     fixed_labels: bool = False,
     progress: bool = True,
     report: PrepareReport | None = None,
 ) -> list[Recording]:
-    """Every usable recording under ``root`` (sorted), read one at a time; ``report`` is filled with the findings.
+    """Every usable recording of ``keys`` under ``root`` (sorted), read one at a time; ``report`` is filled.
 
-    Raises :class:`KitFormatError` when the root holds no recordings at all, or none is usable (naming why).
+    The tree reader's lenient mode: call it as :func:`bimanual_bench.kit.read_dataset` ``(root, strict=False)``,
+    which checks the root and lists ``keys`` first. Raises :class:`KitFormatError` when none is usable (naming why).
     """
-    root = Path(root)
-    if not root.is_dir():
-        raise KitFormatError("dataset root is not a folder", file=str(root))
     report = report if report is not None else PrepareReport()
     report.root = str(root)
     report.fixed_labels = fixed_labels
     report.stores = {s: (root / s).is_dir() for s in (DERIVED_DIR, GROUND_TRUTH_DIR, RGBD_DIR)}
-    keys = list_recordings(root)
-    if not keys:
-        raise KitFormatError(
-            f"no recordings under this dataset root; expected <root>/{DERIVED_DIR}/subject_<s>/<task>/take_<k>/"
-            f"3d_objects/ (with {GROUND_TRUTH_DIR}/ beside it); see 'bimanual-bench download'",
-            file=str(root),
-        )
     scans = [_scan(root, key) for key in keys]
     infer_fps(scans)
     report.recordings = [s.report for s in scans]
@@ -577,29 +570,12 @@ def read_tree(
     return recordings
 
 
-def prepare(
-    root: str | os.PathLike, *, fixed_labels: bool = False, progress: bool = True, force: bool = False
-) -> tuple[PrepareReport, object]:
-    """``bimanual-bench prepare``: build (or find up to date) the cache of a root; returns (report, dataset).
-
-    The dataset id is ``bimacs-v1`` or, with ``fixed_labels``, ``bimacs-v1-fixed-labels``; the cache is the one
-    :func:`bimanual_bench.data.load_dataset` reads. An up-to-date cache (same tree fingerprint) is not rebuilt
-    unless ``force``; its stored report is returned.
-    """
-    from ..data import FIXED_LABELS_DATASET, REAL_DATASET, prepare_dataset
-
-    name = FIXED_LABELS_DATASET if fixed_labels else REAL_DATASET
-    dataset, report = prepare_dataset(name, root, progress=progress, force=force)
-    return report, dataset
-
-
 __all__ = [
     "PREPARE_VERSION",
     "PrepareReport",
     "RecordingReport",
     "fix_labels",
     "infer_fps",
-    "prepare",
-    "read_tree",
+    "read_usable",
     "tree_fingerprint",
 ]

@@ -31,8 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..data import DATASETS, SIM_DATASETS, load_dataset
+from ..data import Dataset, load_dataset
 from ..errors import BimanualBenchError
+from ..registry import DEFAULT_DATASET, LEADERBOARD_DATASETS, SPECS
 from ..scoring import score
 from ..splits import FOLDS
 from .meta import MetadataError, read_meta, validate_meta
@@ -123,9 +124,10 @@ def _npz_bytes(compact: CompactPredictions) -> bytes:
 
 
 def _load(dataset_id: str, root, progress: bool):
-    if dataset_id not in DATASETS:
-        raise MetadataError(f"unknown dataset {dataset_id!r}; leaderboards exist for {list(DATASETS)}")
-    if dataset_id not in SIM_DATASETS and root is None:
+    if dataset_id not in LEADERBOARD_DATASETS:
+        what = f"{dataset_id!r} has no leaderboard" if dataset_id in SPECS else f"unknown dataset {dataset_id!r}"
+        raise MetadataError(f"{what}; leaderboards exist for {list(LEADERBOARD_DATASETS)}")
+    if SPECS[dataset_id].needs_root and root is None:
         raise SubmissionError(f"{dataset_id} is read from a KIT folder: pass --root <folder>")
     return load_dataset(dataset_id, root=root, progress=progress)
 
@@ -361,8 +363,11 @@ def verify(
         if not e_dirs:
             continue
         any_entries = True
-        if ds_dir.name not in DATASETS:
-            out.problems.append(f"{ds_dir}: {ds_dir.name!r} is not a dataset id; expected one of {list(DATASETS)}")
+        if ds_dir.name not in LEADERBOARD_DATASETS:
+            out.problems.append(
+                f"{ds_dir}: {ds_dir.name!r} is not the id of a dataset with a leaderboard; expected one of "
+                f"{list(LEADERBOARD_DATASETS)}"
+            )
             continue
         dataset = None
         for e_dir in e_dirs:
@@ -410,7 +415,7 @@ def make_submission(
     meta: Mapping,
     path: str | Path,
     *,
-    dataset="bimacs-sim-v1",
+    dataset=DEFAULT_DATASET,
     root: str | Path | None = None,
 ) -> Submission:
     """Write ``path`` (compact predictions) and ``<stem>.meta.json`` from an ``evaluate`` result and metadata.
@@ -420,8 +425,6 @@ def make_submission(
     version and the dataset id and content hash are filled in; ``hardware`` defaults to this machine's CPU. The
     metadata and predictions are validated as ``submit`` will; the files are ready for ``bimanual-bench submit``.
     """
-    from ..data import Dataset
-
     if not isinstance(dataset, Dataset):
         dataset = _load(dataset, root, progress=False)
     predictions = getattr(result, "predictions", result)

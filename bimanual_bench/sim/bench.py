@@ -18,6 +18,7 @@ import sys
 import time
 
 from ..recording import Recording
+from ..registry import DEFAULT_DATASET
 
 
 def recording_bytes(rec: Recording) -> int:
@@ -43,7 +44,7 @@ def _peak_rss_mb() -> float:
     return max(own, kids) / 1024.0  # KiB on Linux
 
 
-def measure(dataset_id: str = "bimacs-sim-v1", *, processes: int = 1, seed: int | None = None) -> dict:
+def measure(dataset_id: str = DEFAULT_DATASET, *, processes: int = 1, seed: int | None = None) -> dict:
     """Generate a dataset in memory and return the figures (seconds, frames, peak RSS, array bytes)."""
     from .generate import generate_dataset
 
@@ -67,7 +68,7 @@ def measure(dataset_id: str = "bimacs-sim-v1", *, processes: int = 1, seed: int 
     }
 
 
-def measure_write(out: str, dataset_id: str = "bimacs-sim-v1", *, processes: int | None = None) -> dict:
+def measure_write(out: str, dataset_id: str = DEFAULT_DATASET, *, processes: int | None = None) -> dict:
     """Write a dataset's KIT tree at ``out`` and return the seconds it took and the files written."""
     import os
 
@@ -86,7 +87,7 @@ def measure_write(out: str, dataset_id: str = "bimacs-sim-v1", *, processes: int
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--dataset", default="bimacs-sim-v1")
+    ap.add_argument("--dataset", default=DEFAULT_DATASET)
     ap.add_argument("--processes", type=int, default=1)
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--write", metavar="DIR", default=None, help="also write the KIT tree there and time it")

@@ -18,6 +18,7 @@ import sys
 import time
 
 from ..errors import BimanualBenchError
+from ..registry import DEFAULT_DATASET
 from .datasets import SIM_DATASETS, get_dataset
 
 
@@ -138,7 +139,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
     gen = sub.add_parser("generate", help="write a simulated dataset as a KIT folder")
     gen.add_argument("--out", required=True, help="output folder (created; must not exist or be empty)")
-    gen.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: %(default)s)")
+    gen.add_argument("--dataset", default=DEFAULT_DATASET, help="dataset id (default: %(default)s)")
     gen.add_argument("--seed", type=int, default=None, help="seed (default: the dataset's own)")
     gen.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     gen.add_argument("--processes", type=int, default=None, help="worker processes (default: one per CPU core)")
@@ -149,7 +150,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     gen.set_defaults(func=_generate)
 
     st = sub.add_parser("stats", help="label statistics beside the real figures")
-    st.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: %(default)s)")
+    st.add_argument("--dataset", default=DEFAULT_DATASET, help="dataset id (default: %(default)s)")
     st.add_argument("--seed", type=int, default=None, help="seed (default: the dataset's own)")
     st.add_argument("--json", action="store_true", help="print the report as JSON")
     st.set_defaults(func=_stats)

@@ -1,5 +1,8 @@
 """The simulated datasets, by versioned id, and the recordings each one holds.
 
+The ids and their parameters (seed, noise preset, recording subset) are the ``kind="sim"`` specs of
+:mod:`bimanual_bench.registry`; this module spells out their recording keys and frame rates.
+
 A dataset id names one frozen generator output: the same id and seed give bit-identical recordings on any machine
 with the same numpy. **Changing what the generator produces for an id (the calibration table, the world, the noise
 parameters, the way random numbers are drawn) requires a new id version** (``bimacs-sim-v2``, ...); old ids must
@@ -16,6 +19,7 @@ from dataclasses import dataclass
 from .. import vocab
 from ..errors import BimanualBenchError
 from ..recording import parse_key
+from ..registry import DEFAULT_SEED, MINI_TAKES, MINI_TASKS, SIM, SPECS
 from .calibration import SUBJECT_1_30_FPS
 
 
@@ -68,44 +72,18 @@ def recording_fps(key: str) -> int:
     return 30
 
 
-MINI_TASKS: tuple[int, ...] = (1, 3, 6, 9)
-"""Tasks of the mini dataset: stirring and pouring, drinking, screwing, sawing (a thin object)."""
-MINI_TAKES: tuple[int, ...] = (0, 1, 7)
-"""Takes of the mini dataset: two for training and take 7, the paper's validation take."""
-
-DEFAULT_SEED = 20200
-"""Seed of every v1 dataset unless one is given."""
-
 SIM_DATASETS: dict[str, SimDataset] = {
-    d.id: d
-    for d in (
-        SimDataset(
-            id="bimacs-sim-v1",
-            keys=all_keys(),
-            seed=DEFAULT_SEED,
-            noise="default",
-            description="The simulated KIT Bimanual Actions dataset: 6 subjects x 9 tasks x 10 takes (540 recordings).",
-        ),
-        SimDataset(
-            id="bimacs-sim-mini-v1",
-            keys=tuple(recording_key(s, t, k) for s in range(1, 7) for t in MINI_TASKS for k in MINI_TAKES),
-            seed=DEFAULT_SEED,
-            noise="default",
-            description=(
-                "A 72-recording subset of bimacs-sim-v1 (all 6 subjects, tasks 1, 3, 6, 9, takes 0, 1, 7; "
-                "bit-identical to the same keys there) for tests and quick looks."
-            ),
-        ),
-        SimDataset(
-            id="bimacs-sim-clean-v1",
-            keys=all_keys(),
-            seed=DEFAULT_SEED,
-            noise="noise_free",
-            description="bimacs-sim-v1 without perception or annotation noise (the same scripts): for debugging.",
-        ),
+    spec.id: SimDataset(
+        id=spec.id,
+        keys=tuple(recording_key(s, t, k) for s in spec.sim.subjects for t in spec.sim.tasks for k in spec.sim.takes),
+        seed=spec.sim.seed,
+        noise=spec.sim.noise,
+        description=spec.description,
     )
+    for spec in SPECS.values()
+    if spec.kind == SIM
 }
-"""The simulated datasets by id."""
+"""The simulated datasets by id (from the registry's specs)."""
 
 
 def get_dataset(dataset_id: str) -> SimDataset:
@@ -127,3 +105,19 @@ def check_keys(dataset_id: str, keys) -> None:
             raise UnknownRecordingError(
                 f"{key!r} is not a recording of {dataset_id} ({len(ds)} recordings, keys like {ds.keys[0]!r})"
             )
+
+
+__all__ = [
+    "DEFAULT_SEED",
+    "MINI_TAKES",
+    "MINI_TASKS",
+    "SIM_DATASETS",
+    "SimDataset",
+    "UnknownDatasetError",
+    "UnknownRecordingError",
+    "all_keys",
+    "check_keys",
+    "get_dataset",
+    "recording_fps",
+    "recording_key",
+]

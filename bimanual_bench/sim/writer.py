@@ -27,6 +27,7 @@ from ..kit.metadata import write_cam_norm
 from ..kit.paths import cam_norm_path
 from ..kit.recording_io import write_recording
 from ..recording import Recording
+from ..registry import DEFAULT_DATASET
 from .datasets import check_keys, get_dataset
 from .generate import cam_norm, iter_dataset, simulate
 
@@ -110,7 +111,7 @@ def default_processes() -> int:
 
 def generate_kit_tree(
     out: str | os.PathLike,
-    dataset_id: str = "bimacs-sim-v1",
+    dataset_id: str = DEFAULT_DATASET,
     *,
     seed: int | None = None,
     force: bool = False,

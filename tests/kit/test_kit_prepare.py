@@ -15,10 +15,10 @@ from builders import make_recording
 
 from bimanual_bench import cache, kit
 from bimanual_bench.cli import main
-from bimanual_bench.data import FIXED_LABELS_DATASET, DatasetError, load_dataset, prepare_dataset
+from bimanual_bench.data import FIXED_LABELS_DATASET, DatasetError, load_dataset, prepare, prepare_dataset
 from bimanual_bench.errors import KitFormatError
 from bimanual_bench.kit.labels import KNOWN_LABEL_FIXES, decode_labels
-from bimanual_bench.kit.prepare import PrepareReport, infer_fps, prepare, tree_fingerprint
+from bimanual_bench.kit.prepare import PrepareReport, infer_fps, tree_fingerprint
 
 FIXTURES = FIXTURE_DIR / "kit_tree"
 
