@@ -30,6 +30,8 @@ import warnings
 
 import numpy as np
 
+from bimanual_bench.registry import DEFAULT_DATASET
+
 DEFAULT_FRAMES = 40
 DEFAULT_AGREEMENT_FRAMES = 600
 AGENTS = ("fast", "reduced", "straightforward")
@@ -257,7 +259,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--preset", default=None, help="model size without --checkpoint (default: paper); with it, a check")
     p.add_argument("--checkpoint", default=None, help="a reproduce pair folder (weights.pt + checkpoint.json)")
-    p.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: bimacs-sim-v1)")
+    p.add_argument("--dataset", default=DEFAULT_DATASET, help="dataset id (default: %(default)s)")
     p.add_argument("--root", default=None, help="KIT folder (only for the real dataset)")
     p.add_argument("--fold", type=int, default=None, help="test subject's fold (default: the checkpoint's, or 1)")
     p.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help=f"frames timed (default {DEFAULT_FRAMES})")

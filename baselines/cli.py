@@ -99,7 +99,6 @@ def cmd_reproduce(args) -> int:
             overrides=_overrides(args.set),
             progress=not args.no_progress,
             executor=executor,
-            root=args.root,
         )
     except PairsFailedError as exc:  # everything that did not need the failed pairs is written
         print(f"\nbimanual-bench-baselines: {exc}", file=sys.stderr)

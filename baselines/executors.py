@@ -24,6 +24,8 @@ from typing import Any
 
 from bimanual_bench.errors import BimanualBenchError
 
+from .devices import pick_device
+
 EXECUTORS = ("local", "ray")
 RAY_INSTALL_HINT = 'pip install -e ".[ray]"'
 
@@ -81,8 +83,6 @@ class LocalExecutor(Executor):
     name = "local"
 
     def resolve_device(self, device: str | None) -> str:
-        from .reproduce import pick_device
-
         return pick_device(device)
 
     def run(self, tasks: Sequence[Task], log: Callable[[str], None] = print) -> Iterator[Outcome]:

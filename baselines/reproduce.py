@@ -48,12 +48,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bimanual_bench.data import DATASETS, REAL_DATASETS
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import load_predictions, save_predictions
+from bimanual_bench.registry import DATASETS, SPECS
 from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score, table_ii
 from bimanual_bench.splits import FOLDS
 
+from .devices import pick_device
 from .executors import Executor, Task, make_executor
 from .graph_network import training as graph_network
 from .graph_network.checkpoint import (
@@ -165,16 +166,6 @@ def parse_models(text: str | Sequence[str]) -> tuple[str, ...]:
     if not out:
         raise ReproduceError("no models given")
     return tuple(out)
-
-
-def pick_device(device: str | None) -> str:
-    if device is None:
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if device not in ("cpu", "cuda"):
-        raise ReproduceError(f"unknown device {device!r}; expected cpu or cuda")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ReproduceError("--device cuda, but torch sees no CUDA device")
-    return device
 
 
 def pair_seed(seed: int, fold: int) -> int:
@@ -407,14 +398,20 @@ def _injected_failures() -> set[tuple[str, int]]:
     return out
 
 
+def _dataset_root(dataset, root) -> str | None:
+    """The KIT folder a remote worker loads ``dataset`` from: ``root`` if given, else the dataset's own."""
+    root = root if root is not None else getattr(dataset, "root", None)
+    return None if root is None else str(root)
+
+
 def _check_loadable(dataset, root) -> None:
-    """A remote worker loads the dataset by id: it has to be a registered one, with its root if it is real."""
-    if dataset.id not in DATASETS:
+    """A remote worker loads the dataset by id: it has to be a registered one, with its root if it needs one."""
+    if dataset.id not in SPECS:
         raise ReproduceError(
             f"dataset {dataset.id!r} is not a registered dataset ({list(DATASETS)}): remote workers load the dataset "
             "by id, so use the local executor for an in-memory dataset"
         )
-    if dataset.id in REAL_DATASETS and root is None:
+    if SPECS[dataset.id].needs_root and _dataset_root(dataset, root) is None:
         raise ReproduceError(f"{dataset.id}: pass root=<KIT folder> (--root), a path every node can read")
 
 
@@ -499,7 +496,7 @@ def reproduce(
             continue
         kwargs = {
             "dataset_id": dataset.id,
-            "root": None if root is None else str(root),
+            "root": _dataset_root(dataset, root),
             "fold": fold,
             "config": configs[model].to_dict(),
             "seed": s,
