@@ -4,6 +4,10 @@ Every per-frame file of ``bimacs_derived_data`` is written as ``json.dumps(obj, 
 (alphabetically sorted keys, four-space indent, no trailing newline). Reading takes the fast path: the file's bytes
 go straight to :func:`json.loads` (which also accepts the ``NaN`` that Python's writer uses for missing boxes).
 
+Only regular files are read (after following symbolic links), and at most :data:`MAX_JSON_BYTES`: a frame path that
+is a FIFO, a device (``/dev/zero``), a socket or a symbolic-link loop, or a file larger than any real frame file,
+is an error naming it instead of a hang, a memory blow-up or a traceback.
+
 Errors are :class:`~bimanual_bench.errors.KitFormatError` naming the file, the frame and the field. Each one also
 carries a short ``kind`` (one of the ``KIND_*`` strings below), which the skip mode of the recording reader uses to
 summarise what went wrong ("skipped 3 frames: 2 malformed JSON, 1 unknown class_name").
@@ -11,8 +15,10 @@ summarise what went wrong ("skipped 3 frames: 2 malformed JSON, 1 unknown class_
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +33,19 @@ KIND_UNKNOWN_CLASS = "unknown class_name"
 KIND_UNKNOWN_RELATION = "unknown relation_name"
 KIND_RELATION_INDEX = "relation index out of range"
 KIND_BAD_RELATIONS = "malformed relations"
+KIND_NOT_REGULAR = "not a regular file"
+KIND_TOO_LARGE = "file too large"
+
+MAX_JSON_BYTES = 64 * 1024 * 1024
+"""The largest JSON file :func:`load_json` reads (64 MB; the largest real per-frame file is a few hundred kB)."""
+
+_OPEN_FLAGS = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+_SPECIAL_FILES = (
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 def kit_error(
@@ -59,15 +78,68 @@ def error_kind(exc: KitFormatError) -> str:
     return KIND_BAD_RELATIONS if "relation" in reason else KIND_BAD_VALUE
 
 
-def load_json(path: str | os.PathLike, *, frame: int | None = None, what: str = "file") -> Any:
-    """Parse one JSON file; a missing file or malformed JSON raises :class:`KitFormatError` naming it."""
+def _file_kind(mode: int) -> str:
+    for test, name in _SPECIAL_FILES:
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def _name(path: str | os.PathLike) -> str:
+    return os.path.basename(os.fspath(path))
+
+
+def _unreadable(path: str | os.PathLike, frame: int | None, what: str, exc: OSError) -> KitFormatError:
+    if exc.errno == errno.ELOOP:
+        message = f"{what} {_name(path)} is a symbolic link loop, not a regular file"
+        return kit_error(KIND_NOT_REGULAR, message, file=path, frame=frame)
+    return kit_error(KIND_MISSING_FILE, f"cannot read {what} {_name(path)} ({exc.strerror})", file=path, frame=frame)
+
+
+def _too_large(path: str | os.PathLike, frame: int | None, what: str) -> KitFormatError:
+    message = f"{what} {_name(path)} is over the {MAX_JSON_BYTES} byte bound of a KIT JSON file"
+    return kit_error(KIND_TOO_LARGE, message, file=path, frame=frame)
+
+
+def _read_regular(path: str | os.PathLike, frame: int | None, what: str) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most :data:`MAX_JSON_BYTES`, else a :class:`KitFormatError`.
+
+    ``os.stat`` (which follows symbolic links) decides before anything is opened, so a FIFO is never opened (that
+    would block) and a device is never read; the file is then opened non-blocking and read with the same bound, so
+    a file swapped in between the two steps cannot hang or exhaust memory either.
+    """
     try:
-        with open(path, "rb") as f:
-            raw = f.read()
+        st = os.stat(path)
     except FileNotFoundError:
         raise kit_error(KIND_MISSING_FILE, f"missing {what}", file=path, frame=frame) from None
-    except IsADirectoryError:
-        raise kit_error(KIND_MISSING_FILE, f"expected a {what}, found a folder", file=path, frame=frame) from None
+    except OSError as exc:
+        raise _unreadable(path, frame, what, exc) from None
+    if not stat.S_ISREG(st.st_mode):
+        if stat.S_ISDIR(st.st_mode):
+            raise kit_error(KIND_MISSING_FILE, f"expected a {what}, found a folder", file=path, frame=frame)
+        message = f"{what} {_name(path)} is {_file_kind(st.st_mode)}, not a regular file"
+        raise kit_error(KIND_NOT_REGULAR, message, file=path, frame=frame)
+    if st.st_size > MAX_JSON_BYTES:
+        raise _too_large(path, frame, what)
+    try:
+        fd = os.open(path, _OPEN_FLAGS)
+    except OSError as exc:
+        raise _unreadable(path, frame, what, exc) from None
+    with open(fd, "rb") as f:
+        raw = f.read(st.st_size + 1)
+        if len(raw) > st.st_size:  # it grew (or was swapped) since the stat: read on, up to the bound
+            raw += f.read(MAX_JSON_BYTES + 1 - len(raw))
+    if len(raw) > MAX_JSON_BYTES:
+        raise _too_large(path, frame, what)
+    return raw
+
+
+def load_json(path: str | os.PathLike, *, frame: int | None = None, what: str = "file") -> Any:
+    """Parse one JSON file; a missing, non-regular or oversized file or malformed JSON raises :class:`KitFormatError`.
+
+    The error names the file (see :func:`_read_regular` for what is refused, and :data:`MAX_JSON_BYTES`).
+    """
+    raw = _read_regular(path, frame, what)
     try:
         return json.loads(raw)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

@@ -85,8 +85,11 @@ def _hash_files(h, path: str, *, only: frozenset[str] | None = None) -> int:
     for e in _entries(path):
         if only is not None and e.name not in only:
             continue
-        if e.is_file():
-            st = e.stat()
+        try:
+            st = e.stat() if e.is_file() else None
+        except OSError:  # a symbolic-link loop: hashed by name, and the reader reports it
+            st = None
+        if st is not None:
             h.update(f"{e.name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
             n += 1
         else:

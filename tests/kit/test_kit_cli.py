@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -105,3 +107,20 @@ def test_inspect_empty_root(tmp_path, capsys):
 def test_kit_without_subcommand_prints_help(capsys):
     assert main(["kit"]) == 2
     assert "inspect" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/zero"), reason="needs POSIX special files")
+@pytest.mark.parametrize("kind", ["fifo", "dev_zero", "loop"])
+def test_inspect_refuses_a_frame_that_is_not_a_regular_file(tree, capsys, kind):
+    bad = derived_frame_path(tree, KEY_A, "spatial_relations", 1)
+    bad.unlink()
+    if kind == "fifo":
+        os.mkfifo(bad)
+    else:
+        os.symlink("/dev/zero" if kind == "dev_zero" else bad, bad)
+    assert main(["kit", "inspect", "--root", str(tree)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("bimanual-bench: error: ") and "Traceback" not in err
+    assert str(bad) in err and "not a regular file" in err
+    assert main(["kit", "inspect", "--root", str(tree), "--skip-bad-frames"]) == 0
+    assert f"{KEY_A}: skipped 1 frame: 1 not a regular file" in capsys.readouterr().out

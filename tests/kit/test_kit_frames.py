@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from bimanual_bench.errors import KitFormatError
 from bimanual_bench.kit import (
     derived_frame_path,
     dump_frame_json,
+    jsonfiles,
     objects_frame_to_json,
     parse_objects_frame,
     read_objects_frame,
@@ -21,7 +23,7 @@ from bimanual_bench.kit import (
     write_objects_frame,
     write_relations_frame,
 )
-from bimanual_bench.kit.jsonfiles import error_kind
+from bimanual_bench.kit.jsonfiles import MAX_JSON_BYTES, error_kind
 
 KEY = "subject_2/task_5_k_cereals/take_3"
 
@@ -267,3 +269,53 @@ def test_relations_malformed_json(tmp_path):
     with pytest.raises(KitFormatError, match="malformed JSON") as info:
         read_relations_frame(tmp_path, KEY, 0, 2)
     assert info.value.frame == 0
+
+
+# --- what a frame path may be --------------------------------------------------------------------------------------
+
+
+def plant_special(path, kind):
+    """Replace the file at ``path`` by a FIFO, a link to /dev/zero, a symbolic-link loop or an oversized file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.unlink(missing_ok=True)
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "dev_zero":
+        os.symlink("/dev/zero", path)
+    elif kind == "loop":
+        os.symlink(path, path)
+    else:  # sparse: one byte over the bound costs no disk space
+        with open(path, "wb") as f:
+            f.truncate(MAX_JSON_BYTES + 1)
+    return path
+
+
+SPECIAL_FILES = {
+    "fifo": ("not a regular file", "is a FIFO (named pipe), not a regular file"),
+    "dev_zero": ("not a regular file", "is a character device, not a regular file"),
+    "loop": ("not a regular file", "is a symbolic link loop, not a regular file"),
+    "too_large": ("file too large", f"over the {MAX_JSON_BYTES} byte bound"),
+}
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/zero"), reason="needs POSIX special files")
+@pytest.mark.parametrize("kind", sorted(SPECIAL_FILES))
+def test_only_regular_files_of_bounded_size_are_read(tmp_path, kind):
+    expected_kind, message = SPECIAL_FILES[kind]
+    path = plant_special(derived_frame_path(tmp_path, KEY, "3d_objects", 4), kind)
+    with pytest.raises(KitFormatError) as info:
+        read_objects_frame(tmp_path, KEY, 4)
+    exc = info.value
+    assert exc.file == str(path) and exc.frame == 4
+    assert message in exc.reason and "3d_objects frame file frame_4.json" in exc.reason
+    assert error_kind(exc) == expected_kind
+
+
+def test_the_size_bound_is_a_module_constant(tmp_path, monkeypatch):
+    path = write_raw(tmp_path, "spatial_relations", 0, "[]")
+    assert read_relations_frame(tmp_path, KEY, 0, 0).shape == (0, 0)
+    monkeypatch.setattr(jsonfiles, "MAX_JSON_BYTES", 1)
+    with pytest.raises(KitFormatError, match="over the 1 byte bound") as info:
+        read_relations_frame(tmp_path, KEY, 0, 0)
+    assert info.value.file == str(path)
+    assert MAX_JSON_BYTES == 64 * 1024 * 1024

@@ -235,3 +235,24 @@ def test_prepare_command_line(tree, capsys):
     assert PrepareReport.from_dict(data).anomalies() == EXPECTED_ANOMALIES
     assert main(["prepare", "--root", str(tree), "--quiet", "--fixed-labels"]) == 0
     assert "bimacs-v1-fixed-labels: 8 recordings" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/zero"), reason="needs POSIX special files")
+def test_prepare_reports_frames_that_are_not_regular_files(tree, capsys):
+    frames = {
+        "fifo": kit.derived_frame_path(tree, CLEAN, "3d_objects", 1),
+        "loop": kit.derived_frame_path(tree, CLEAN, "spatial_relations", 2),
+        "dev_zero": kit.derived_frame_path(tree, FPS15, "3d_objects", 0),
+    }
+    for kind, path in frames.items():
+        path.unlink()
+        if kind == "fifo":
+            os.mkfifo(path)
+        else:
+            os.symlink("/dev/zero" if kind == "dev_zero" else path, path)
+    assert main(["prepare", "--root", str(tree), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "other bad frame files (frame read as empty): 2 recording(s)" in out
+    assert f"{CLEAN}: 2 frame(s): 1 (not a regular file: 3d_objects frame file frame_1.json is a FIFO" in out
+    assert "2 (not a regular file: spatial_relations frame file frame_2.json is a symbolic link loop" in out
+    assert f"{FPS15}: 1 frame(s): 0 (not a regular file: 3d_objects frame file frame_0.json is a character" in out
