@@ -101,7 +101,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "prepare",
         help="parse a KIT tree into the cache and report its anomalies",
         description="Parse the whole tree (recording by recording) into the cache load_dataset reads, and print "
-        "what is missing and every anomaly (missing or duplicate hands, NaN boxes, frame-count mismatches, null "
+        "what is missing and every anomaly (missing or duplicate hands, non-finite boxes, frame-count mismatches, null "
         "labels, 15 fps recordings).",
     )
     p.add_argument("--root", required=True, type=Path, help="dataset root (holds bimacs_derived_data/)")

@@ -8,8 +8,8 @@ recordings' arrays stay in memory, never the JSON), and fills a :class:`PrepareR
   only with ``3d_objects``, ``spatial_relations`` and ground truth;
 - **frame-count mismatches** between the modalities, ``frameCount`` of ``metadata.csv`` and the labels (the last key
   frame + 1): reported, and the recording is left out (a data error, never hidden);
-- per frame: a **missing hand** or **duplicate hands**, **NaN boxes**, **unknown class names** (such a frame is read
-  as an empty frame) and other bad frame files;
+- per frame: a **missing hand** or **duplicate hands**, **non-finite boxes** (NaN or ±inf), **unknown class names**
+  (such a frame is read as an empty frame) and other bad frame files;
 - **null labels** per hand (the paper's protocol skips these frames; the fixed-labels dataset id applies
   :data:`~bimanual_bench.kit.labels.KNOWN_LABEL_FIXES` and says which hands it fixed);
 - **15 fps recordings**, with where the rate came from: ``metadata.csv``, or — when the RGB-D store (which holds the
@@ -53,7 +53,7 @@ from .paths import (
 )
 from .recording_io import read_recording
 
-PREPARE_VERSION = 1
+PREPARE_VERSION = 2
 """Version of the reader and report behind a prepared cache (bump when either changes what is cached)."""
 
 READ_MODALITIES = ("3d_objects", "spatial_relations")
@@ -153,8 +153,8 @@ class RecordingReport:
     count_mismatch: dict[str, int] = field(default_factory=dict)  # source -> frame count, when they disagree
     missing_hand: list[list] = field(default_factory=list)  # [frame, hand]
     duplicate_hands: list[list] = field(default_factory=list)  # [frame, hand, count]
-    nan_boxes: list[int] = field(default_factory=list)  # frames with a NaN bounding_box
-    nan_past_boxes: list[int] = field(default_factory=list)  # frames with a NaN past_bounding_box
+    nan_boxes: list[int] = field(default_factory=list)  # frames with a non-finite (NaN, ±inf) bounding_box
+    nan_past_boxes: list[int] = field(default_factory=list)  # frames with a non-finite past_bounding_box
     unknown_class: list[list] = field(default_factory=list)  # [frame, class_name] (the frame is read as empty)
     bad_frames: list[list] = field(default_factory=list)  # [frame, reason] of other unreadable frames
     null_labels: dict[str, int] = field(default_factory=dict)  # hand -> null frames (after any fix)
@@ -314,8 +314,8 @@ class PrepareReport:
         )
         section("frames missing a hand", "missing_hand", pairs_fmt)
         section("frames with duplicate hands", "duplicate_hands", pairs_fmt)
-        section("frames with NaN boxes", "nan_boxes", frames_fmt)
-        section("frames with NaN past boxes", "nan_past_boxes", frames_fmt)
+        section("frames with non-finite boxes (NaN or ±inf)", "nan_boxes", frames_fmt)
+        section("frames with non-finite past boxes (NaN or ±inf)", "nan_past_boxes", frames_fmt)
         section("unknown class names (frame read as empty)", "unknown_class", pairs_fmt)
         section("other bad frame files (frame read as empty)", "bad_frames", pairs_fmt)
         section(
@@ -510,8 +510,8 @@ def _frame_anomalies(rec: Recording, rep: RecordingReport) -> None:
     rep.missing_hand.sort()
     rep.duplicate_hands.sort()
     if len(rec.boxes):
-        rep.nan_boxes = np.unique(frame_of[np.isnan(rec.boxes).any(axis=1)]).tolist()
-        rep.nan_past_boxes = np.unique(frame_of[np.isnan(rec.past_boxes).any(axis=1)]).tolist()
+        rep.nan_boxes = np.unique(frame_of[~np.isfinite(rec.boxes).all(axis=1)]).tolist()
+        rep.nan_past_boxes = np.unique(frame_of[~np.isfinite(rec.past_boxes).all(axis=1)]).tolist()
     if rec.labels is not None:
         for h, hand in enumerate(vocab.HANDS):
             nulls = int((rec.labels[h] == UNLABELLED).sum())

@@ -256,3 +256,21 @@ def test_prepare_reports_frames_that_are_not_regular_files(tree, capsys):
     assert f"{CLEAN}: 2 frame(s): 1 (not a regular file: 3d_objects frame file frame_1.json is a FIFO" in out
     assert "2 (not a regular file: spatial_relations frame file frame_2.json is a symbolic link loop" in out
     assert f"{FPS15}: 1 frame(s): 0 (not a regular file: 3d_objects frame file frame_0.json is a character" in out
+
+
+def test_prepare_reports_infinite_boxes_like_nan(tree, capsys):
+    """±inf is as unusable a box coordinate as NaN (the fixtures' NaN is in NAN; here frames of CLEAN get ±inf)."""
+    for n, field, value in ((1, "bounding_box", float("inf")), (2, "past_bounding_box", -float("inf"))):
+        path = kit.derived_frame_path(tree, CLEAN, "3d_objects", n)
+        objects = json.loads(path.read_text())
+        objects[1][field]["x1"] = value
+        kit.write_frame_json(path, objects)
+        assert ("Infinity" if value > 0 else "-Infinity") in path.read_text()
+    report, _ = prepare(tree, progress=False)
+    anomalies = report.anomalies()
+    assert anomalies["nan_boxes"] == {NAN: [0], CLEAN: [1]}
+    assert anomalies["nan_past_boxes"] == {CLEAN: [2]}
+    text = report.text()
+    assert "frames with non-finite boxes (NaN or ±inf): 2 recording(s)" in text
+    assert f"    {CLEAN}: 1 frame(s): 1\n    {NAN}: 1 frame(s): 0\n" in text
+    assert f"frames with non-finite past boxes (NaN or ±inf): 1 recording(s)\n    {CLEAN}: 1 frame(s): 2" in text
