@@ -15,7 +15,9 @@ For each archive it:
 3. verifies its SHA-256 against a pinned value when one is configured (``sha256=``, ``--sha256`` on the command line;
    the site lists one per archive), else against the hash recorded by an earlier download, else records the hash it
    saw; a mismatch is refused and the file deleted. Every zip member's CRC is checked too (``zipfile.testzip``);
-   nothing is unpacked from an archive that fails either check;
+   before that, from the zip's directory, every member path must be safe and, without a pinned hash, the members
+   may add up to at most :data:`MAX_UNPACK_RATIO` times the archive's size (and to no more than the free disk);
+   nothing is unpacked from an archive that fails any check;
 4. unpacks it into a temporary folder and moves its files into the root, merging the stores (an archive's top-level
    folder ``bimacs_derived_data_3d_objects/`` is merged into ``bimacs_derived_data/``), then deletes the zip
    (``keep_archives`` keeps it).
@@ -65,6 +67,11 @@ DOWNLOAD_DIR = ".download"
 
 STATE_VERSION = 1
 CHUNK = 1 << 16
+
+MAX_UNPACK_RATIO = 100
+"""Without a pinned SHA-256, an archive's members may unpack to at most this many times its size (checked from the
+zip's directory before extracting): far above what archives of JSON frame files reach (per-member deflate of a few
+kB files), far below the ~1000x of a zip bomb (a 51 kB archive of zeros unpacks to 50 MB)."""
 _STORES = (DERIVED_DIR, GROUND_TRUTH_DIR, RGBD_DIR)
 
 
@@ -73,7 +80,8 @@ class DownloadError(BimanualBenchError):
 
 
 class ChecksumError(DownloadError):
-    """An archive whose SHA-256 or zip CRCs do not match: refused, nothing unpacked."""
+    """An archive whose SHA-256 or zip CRCs do not match, or whose members are unsafe or too large: refused, nothing
+    unpacked."""
 
 
 def archive_name(part: str) -> str:
@@ -325,12 +333,35 @@ def _fetch(
 # --- unpacking ---------------------------------------------------------------------------------------------------
 
 
-def _check_archive(path: Path, name: str) -> list[zipfile.ZipInfo]:
-    """Every member's CRC checked and every member path safe; raises :class:`ChecksumError` otherwise."""
+def _member_problem(info: zipfile.ZipInfo, store: str) -> str | None:
+    """Why one member may not be unpacked (an unsafe path, or a name that would break the root), else None."""
+    p = PurePosixPath(info.filename)
+    if p.is_absolute() or ".." in p.parts or "\\" in info.filename:
+        return f"unsafe member path {info.filename!r}"
+    top = p.parts[0] if p.parts else ""
+    if top in (STATE_FILE, DOWNLOAD_DIR):
+        return f"member {info.filename!r} would replace the downloader's own {top}"
+    if len(p.parts) == 1 and not info.is_dir() and _target_store(top, store).split("/")[0] in _STORES:
+        return f"member {info.filename!r} is a file where the store folder {_target_store(top, store)}/ goes"
+    return None
+
+
+def _check_archive(path: Path, name: str, store: str, *, pinned: bool) -> list[zipfile.ZipInfo]:
+    """Every member's path safe, its total size bounded, every CRC checked; raises :class:`ChecksumError` otherwise.
+
+    Sizes come from the zip's central directory (what :mod:`zipfile` extracts is cut at each member's declared
+    size), so they are checked before anything is decompressed: without a pinned SHA-256 the members may add up
+    to at most :data:`MAX_UNPACK_RATIO` times the archive's size, and never to more than the free disk space.
+    """
     try:
         with zipfile.ZipFile(path) as z:
-            bad = z.testzip()
             infos = z.infolist()
+            for info in infos:
+                problem = _member_problem(info, store)
+                if problem:
+                    raise ChecksumError(f"{name}: {problem}; refused, nothing unpacked")
+            _check_unpacked_size(path, name, infos, pinned=pinned)
+            bad = z.testzip()
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError) as exc:
         raise ChecksumError(f"{name}: not a valid zip archive ({exc}); refused, nothing unpacked") from None
     except (
@@ -342,11 +373,33 @@ def _check_archive(path: Path, name: str) -> list[zipfile.ZipInfo]:
         raise ChecksumError(f"{name}: damaged zip archive ({exc}); refused, nothing unpacked") from None
     if bad is not None:
         raise ChecksumError(f"{name}: member {bad} fails its CRC check (a damaged archive); refused, nothing unpacked")
-    for info in infos:
-        p = PurePosixPath(info.filename)
-        if p.is_absolute() or ".." in p.parts or "\\" in info.filename:
-            raise ChecksumError(f"{name}: unsafe member path {info.filename!r}; refused, nothing unpacked")
     return infos
+
+
+def _check_unpacked_size(path: Path, name: str, infos: list[zipfile.ZipInfo], *, pinned: bool) -> None:
+    total = sum(i.file_size for i in infos)
+    size = path.stat().st_size
+    if not pinned and total > MAX_UNPACK_RATIO * max(size, 1):
+        raise ChecksumError(
+            f"{name}: its members unpack to {_mb(total)}, over {MAX_UNPACK_RATIO}x the archive's {_mb(size)} "
+            "(archives of JSON files unpack to far less); refused as a likely zip bomb, nothing unpacked. "
+            "If the archive is genuine, pin its SHA-256 with --sha256"
+        )
+    free = shutil.disk_usage(path.parent).free
+    if total > free:
+        raise _disk_full(path.parent, need=total, free=free)
+
+
+def _blocking_file(root: Path, rel: str) -> Path | None:
+    """The first path of ``root/rel`` and its parents below ``root`` that exists and is not a folder."""
+    p = root
+    for part in PurePosixPath(rel).parts:
+        p = p / part
+        if p.exists() and not p.is_dir():
+            return p
+        if not p.exists():
+            return None
+    return None
 
 
 def _target_store(top: str, store: str) -> str:
@@ -361,8 +414,21 @@ def _target_store(top: str, store: str) -> str:
     return top
 
 
-def _unpack(path: Path, root: Path, store: str, name: str) -> int:
-    infos = _check_archive(path, name)
+def _in_the_way(name: str, path: Path, exc: OSError | None = None) -> DownloadError:
+    if exc is not None and exc.errno not in (errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+        return DownloadError(f"{name}: cannot unpack into {path} ({exc.strerror or exc})")
+    return DownloadError(
+        f"{name}: cannot unpack into {path}: a file stands where a folder goes (or the reverse); move it away and "
+        "run the same command again (the archive is kept until it is unpacked)"
+    )
+
+
+def _unpack(path: Path, root: Path, store: str, name: str, *, pinned: bool = False) -> int:
+    infos = _check_archive(path, name, store, pinned=pinned)
+    for top in sorted({PurePosixPath(i.filename).parts[0] for i in infos if len(PurePosixPath(i.filename).parts) > 1}):
+        blocking = _blocking_file(root, _target_store(top, store))
+        if blocking is not None:
+            raise _in_the_way(name, blocking)
     staging = Path(tempfile.mkdtemp(prefix=f".{name}.unpack-", dir=root))
     try:
         try:
@@ -376,18 +442,23 @@ def _unpack(path: Path, root: Path, store: str, name: str) -> int:
         for top in sorted(os.listdir(staging)):
             target_top = root / _target_store(top, store)
             src_top = staging / top
-            if src_top.is_file():
-                target_top.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(src_top, target_top)
-                moved += 1
-                continue
-            for dirpath, _, filenames in os.walk(src_top):
-                rel = Path(dirpath).relative_to(src_top)
-                dest = target_top / rel
-                dest.mkdir(parents=True, exist_ok=True)
-                for f in filenames:
-                    os.replace(Path(dirpath, f), dest / f)
+            try:
+                if src_top.is_file():
+                    target_top.parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(src_top, target_top)
                     moved += 1
+                    continue
+                for dirpath, _, filenames in os.walk(src_top):
+                    rel = Path(dirpath).relative_to(src_top)
+                    dest = target_top / rel
+                    dest.mkdir(parents=True, exist_ok=True)
+                    for f in filenames:
+                        os.replace(Path(dirpath, f), dest / f)
+                        moved += 1
+            except OSError as exc:
+                if _is_disk_full(exc):
+                    raise _disk_full(target_top, exc) from None
+                raise _in_the_way(name, Path(exc.filename or target_top), exc) from None
         return moved
     finally:
         shutil.rmtree(staging, ignore_errors=True)
@@ -494,7 +565,7 @@ def download(
                 "one with --sha256"
             )
         try:
-            files = _unpack(final, root, store, name)
+            files = _unpack(final, root, store, name, pinned=pin is not None)
         except ChecksumError:
             final.unlink(missing_ok=True)
             raise

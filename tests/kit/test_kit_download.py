@@ -369,3 +369,69 @@ def test_download_command_line(server, source, tmp_path, capsys):
     assert "unknown modality 'rgb'" in capsys.readouterr().err
     assert main([*args, "--sha256", "3d_objects=abc"]) == 1
     assert "64-digit hex" in capsys.readouterr().err
+
+
+def _zip_members(members: dict[str, bytes]) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return buf.getvalue()
+
+
+def test_a_zip_bomb_is_refused_from_its_directory_before_extracting(server, tmp_path, monkeypatch, capsys):
+    name = "bimacs_rgbd_data_ground_truth.zip"
+    bomb = _zip_members({f"{kit.GROUND_TRUTH_DIR}/subject_1/task_1_k_cooking/take_0.json": b"0" * 5_000_000})
+    assert len(bomb) * dl.MAX_UNPACK_RATIO < 5_000_000
+    server.files[name] = bomb
+
+    def no_decompressing(*args, **kwargs):
+        raise AssertionError("the archive was decompressed before its sizes were checked")
+
+    root = tmp_path / "kit"
+    with monkeypatch.context() as m:
+        m.setattr(zipfile.ZipFile, "testzip", no_decompressing)
+        m.setattr(zipfile.ZipFile, "extractall", no_decompressing)
+        with pytest.raises(dl.ChecksumError, match=f"{name}: its members unpack to 5.0 MB, over 100x the archive's"):
+            dl.download(root, ["ground_truth"], base_url=server.url, progress=False)
+    assert not (root / kit.GROUND_TRUTH_DIR).exists() and not dl.read_state(root)["archives"]
+    assert [p for p in root.rglob("*") if p.is_file()] == [], "the refused archive was kept"
+    args = ["download", "--root", str(root), "--base-url", server.url, "--quiet", "--modalities", "ground_truth"]
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("bimanual-bench: error: ") and name in err and "zip bomb" in err and "--sha256" in err
+    # a pinned hash vouches for the archive: the bound is for archives nobody vouched for
+    report = dl.download(
+        root, ["ground_truth"], base_url=server.url, sha256={name: hashlib.sha256(bomb).hexdigest()}, progress=False
+    )
+    assert report.archives[0].files == 1
+
+
+def test_an_archive_file_named_like_a_store_folder_is_refused(server, source, tmp_path, capsys):
+    name = "bimacs_derived_data_3d_objects.zip"
+    good = server.files[name]
+    root = tmp_path / "kit"
+    for member in (kit.DERIVED_DIR, "bimacs_derived_data_3d_objects", "subject_1", dl.STATE_FILE):
+        server.files[name] = _zip_members({member: b"not a folder"})
+        with pytest.raises(dl.ChecksumError, match=f"{name}: member '{member}' .*refused, nothing unpacked"):
+            dl.download(root, ["3d_objects"], base_url=server.url, progress=False)
+        assert not (root / kit.DERIVED_DIR).exists() and not (root / dl.STATE_FILE).exists()
+    server.files[name] = good  # the next download goes through
+    report = dl.download(root, ["3d_objects"], base_url=server.url, progress=False)
+    assert report.archives[0].files == len(_files(source[0], kit.DERIVED_DIR)) // 2
+
+
+def test_a_file_where_the_store_folder_goes_is_a_clear_error(server, source, tmp_path, capsys):
+    root = tmp_path / "kit"
+    root.mkdir()
+    (root / kit.DERIVED_DIR).write_text("left here by hand")
+    args = ["download", "--root", str(root), "--base-url", server.url, "--quiet", "--modalities", "3d_objects"]
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("bimanual-bench: error: ") and "Traceback" not in err
+    assert f"cannot unpack into {root / kit.DERIVED_DIR}: a file stands where a folder goes" in err
+    (root / kit.DERIVED_DIR).unlink()
+    before = len(server.log)
+    assert main(args) == 0
+    assert len(server.log) == before, "the archive kept after the error was downloaded again"
+    assert (root / kit.DERIVED_DIR).is_dir()
