@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -121,7 +122,8 @@ class BimanualActionsEnv(gym.Env):
 
     ## Starting State
 
-    ``reset(options={"recording": key})`` starts the recording ``key`` of the split; without it the split's
+    ``reset(options={"recording": key})`` starts the recording ``key`` of the split (any other option key is an
+    error, not ignored); without it the split's
     recordings are visited in their fixed dataset order, one per episode, cycling; a seeded reset restarts that order.
     The first observation is frame 0. The seed also seeds ``np_random``; the environment itself is deterministic.
 
@@ -213,7 +215,7 @@ class BimanualActionsEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._episode = 0  # a seeded reset restarts the fixed visiting order
-        key = (options or {}).get("recording")
+        key = _reset_options(options).get("recording")
         if key is None:
             key = self.keys[self._episode % len(self.keys)]
             self._episode += 1
@@ -261,6 +263,27 @@ class BimanualActionsEnv(gym.Env):
             self._t = ep.num_frames  # no further step
             info["frame"] = scored
         return obs, reward, terminated, False, info
+
+
+RESET_OPTIONS: tuple[str, ...] = ("recording",)
+"""The keys ``reset(options=...)`` accepts."""
+
+
+def _reset_options(options: Any) -> dict:
+    """``options`` of ``reset`` checked: None or a dict of :data:`RESET_OPTIONS` keys (never silently ignored)."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(
+            f"reset(options=...) must be a dict such as {{'recording': key}} or None, got {type(options).__name__}"
+        )
+    unknown = [k for k in options if k not in RESET_OPTIONS]
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {unknown}; accepted: {list(RESET_OPTIONS)} (the fold, split, boxes and context "
+            "are arguments of the environment: gymnasium.make(id, fold=..., split=...))"
+        )
+    return dict(options)
 
 
 def mirror_observation(obs: spaces.GraphInstance) -> spaces.GraphInstance:

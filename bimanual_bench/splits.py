@@ -7,6 +7,7 @@ is the training set.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -38,10 +39,10 @@ class Fold:
 
 
 def check_fold(fold: int) -> int:
-    """``fold`` as an int in 1..6, or a :class:`SplitError`."""
-    if isinstance(fold, bool) or not isinstance(fold, int) or fold not in FOLDS:
+    """``fold`` as a Python int in 1..6 (NumPy integers accepted), or a :class:`SplitError`."""
+    if isinstance(fold, bool) or not isinstance(fold, numbers.Integral) or int(fold) not in FOLDS:
         raise SplitError(f"unknown fold {fold!r}; expected one of {list(FOLDS)} (the test subject's number)")
-    return fold
+    return int(fold)
 
 
 def make_fold(keys: Iterable[str], fold: int) -> Fold:

@@ -117,6 +117,36 @@ def test_bad_use_is_rejected(tiny):
         TemporalWindow(TemporalWindow(_env(tiny), frames=10), frames=5)
 
 
+def test_reset_options_are_checked(tiny):
+    env = _env(tiny, fold=1, split="train")
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['fold'\]; accepted: \['recording'\]"):
+        env.reset(options={"fold": 2})
+    with pytest.raises(ValueError, match=r"\['recordings', 'split'\]; accepted: \['recording'\]"):
+        env.reset(options={"recording": env.keys[0], "recordings": [], "split": "test"})
+    for bad in (["recording"], "recording", 3):
+        with pytest.raises(TypeError, match=f"must be a dict such as .* or None, got {type(bad).__name__}"):
+            env.reset(options=bad)
+    # what is accepted still works: none, empty, or the recording key (also a read-only mapping)
+    from types import MappingProxyType
+
+    assert env.reset(options={})[1]["recording"] in env.keys
+    assert env.reset(options=None)[1]["recording"] in env.keys
+    assert env.reset(options=MappingProxyType({"recording": env.keys[2]}))[1]["recording"] == env.keys[2]
+
+
+@pytest.mark.parametrize("fold", [np.int64(2), np.int32(2), np.uint8(2)])
+def test_numpy_integer_folds_are_accepted(tiny, fold):
+    env = _env(tiny, fold=fold, split="test")
+    assert env.fold == 2 and type(env.fold) is int
+    assert env.keys == _env(tiny, fold=2, split="test").keys
+    made = gym.make("BimanualBench/BimacsSimMini-v1", dataset=tiny, fold=fold, split="validation")
+    assert made.unwrapped.fold == 2 and made.unwrapped.keys == tiny.fold(2).validation
+    assert tiny.fold(fold).test == tiny.fold(2).test
+    for bad in (np.int64(7), np.float64(2.0), True, np.bool_(True), "2"):
+        with pytest.raises(SplitError, match="unknown fold"):
+            _env(tiny, fold=bad)
+
+
 def test_registered_ids():
     for env_id in ("BimanualBench/BimacsSim-v1", "BimanualBench/BimacsSimMini-v1", "BimanualBench/Bimacs-v1"):
         assert env_id in gym.registry
