@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import bimanual_bench  # noqa: F401  (registers the ids)
 from bimanual_bench import vocab
-from bimanual_bench.env import BimanualActionsEnv
+from bimanual_bench.env import BimanualActionsEnv, mirror_observation
 from bimanual_bench.graphs import scene_graph
 from bimanual_bench.splits import SplitError
 from bimanual_bench.wrappers import Mirror, TemporalWindow
@@ -59,6 +61,54 @@ def test_episode_walks_every_frame_and_observations_match_scene_graphs(tiny):
         env.step(np.zeros((2, 14), np.float32))
 
 
+TEST_INFO_KEYS = {"recording", "frame", "fps", "instance_ids"}
+"""All that ``info`` of a test-split episode may hold (``scored_frame`` too after a step)."""
+
+
+def _relabelled(dataset, seed):
+    from bimanual_bench.data import Dataset
+
+    rng = np.random.default_rng(seed)
+    recs = [
+        dataclasses.replace(
+            r, labels=rng.integers(-1, 14, size=r.labels.shape).astype(r.labels.dtype), label_keyframes=None
+        )
+        for r in dataset.recordings
+    ]
+    return Dataset(dataset.id, tuple(recs), dataset.content_hash)
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b)
+    return type(a) is type(b) and a == b
+
+
+def test_test_split_info_holds_only_the_allowed_keys_and_nothing_from_the_labels(tiny):
+    """Two datasets that differ only in their labels give identical test episodes: observations, rewards, info."""
+    other = _relabelled(tiny, seed=1)
+    assert not all(np.array_equal(a.labels, b.labels) for a, b in zip(tiny, other))
+    rng = np.random.default_rng(0)
+    for fold in (1, 4):
+        envs = [_env(d, fold=fold, split="test") for d in (tiny, other)]
+        for _ in range(len(envs[0].keys)):
+            (obs_a, info_a), (obs_b, info_b) = (env.reset() for env in envs)
+            assert set(info_a) == TEST_INFO_KEYS and _same(info_a, info_b)
+            assert _same(obs_a, obs_b)
+            terminated = False
+            while not terminated:
+                action = rng.normal(size=(2, 14)).astype(np.float32)
+                step_a, step_b = (env.step(action) for env in envs)
+                obs_a, reward, terminated, truncated, info_a = step_a
+                assert set(info_a) == TEST_INFO_KEYS | {"scored_frame"}
+                assert reward == 0.0 and not truncated
+                assert _same(step_a, step_b), f"{info_a['recording']} frame {info_a['scored_frame']}"
+
+
 def test_test_split_never_reveals_labels(tiny):
     env = _env(tiny, fold=3, split="test")
     _, info = env.reset()
@@ -91,6 +141,59 @@ def test_mirror_wrapper_swaps_hands_and_sides(tiny):
     left, right = vocab.RELATION_ID["left of"], vocab.RELATION_ID["right of"]
     assert np.array_equal(a.edges[:, left], b.edges[:, right])
     assert np.array_equal(a.edges[:, 0], b.edges[:, 0]) and np.array_equal(a.edge_links, b.edge_links)
+    # and back, on every frame of every training recording: right hand -> left hand, right of -> left of (a mirror
+    # that swaps one way only fails here)
+    seen = np.zeros(4, bool)  # left hand, right hand, left of, right of
+    for key in plain.keys:
+        a, _ = plain.reset(options={"recording": key})
+        b, _ = mirrored.reset(options={"recording": key})
+        terminated = False
+        while True:
+            assert np.array_equal(a.nodes[:, vocab.LEFT_HAND], b.nodes[:, vocab.RIGHT_HAND])
+            assert np.array_equal(a.nodes[:, vocab.RIGHT_HAND], b.nodes[:, vocab.LEFT_HAND])
+            assert np.array_equal(a.edges[:, left], b.edges[:, right])
+            assert np.array_equal(a.edges[:, right], b.edges[:, left])
+            back = mirror_observation(b)
+            assert np.array_equal(back.nodes, a.nodes) and np.array_equal(back.edges, a.edges)
+            seen |= [a.nodes[:, c].any() for c in (vocab.LEFT_HAND, vocab.RIGHT_HAND)] + [
+                a.edges[:, r].any() for r in (left, right)
+            ]
+            if terminated:
+                break
+            a, _, terminated, _, _ = plain.step(np.zeros((2, 14), np.float32))
+            b, *_ = mirrored.step(np.zeros((2, 14), np.float32))
+    assert seen.all(), "no frame shows both hands and both side relations: the test would be vacuous"
+
+
+def test_mirror_table_is_an_involution_on_every_column():
+    """Mirroring permutes feature columns: exactly the two hands and left of/right of swap, each pair both ways."""
+    from gymnasium import spaces
+
+    from bimanual_bench.graphs import mirror_bits, mirror_classes
+
+    width = len(vocab.OBJECTS)
+    obs = spaces.GraphInstance(
+        np.eye(width, dtype=np.float32),  # node c: class c
+        np.eye(vocab.NUM_EDGE_FEATURES, dtype=np.float32),  # edge r: feature r only
+        np.zeros((vocab.NUM_EDGE_FEATURES, 2), dtype=np.int64),
+    )
+    left, right = vocab.RELATION_ID["left of"], vocab.RELATION_ID["right of"]
+    class_swap = {vocab.LEFT_HAND: vocab.RIGHT_HAND, vocab.RIGHT_HAND: vocab.LEFT_HAND}
+    edge_swap = {left: right, right: left}
+    mirrored = mirror_observation(obs)
+    assert mirrored.nodes.argmax(1).tolist() == [class_swap.get(c, c) for c in range(width)]
+    assert mirrored.edges.argmax(1).tolist() == [edge_swap.get(r, r) for r in range(vocab.NUM_EDGE_FEATURES)]
+    assert (mirrored.nodes.sum(1) == 1).all() and (mirrored.edges.sum(1) == 1).all()
+    twice = mirror_observation(mirrored)
+    assert np.array_equal(twice.nodes, obs.nodes) and np.array_equal(twice.edges, obs.edges)
+    # the graphs' own mirror (the baselines' training batches) follows the same table
+    classes = np.arange(width, dtype=np.int8)
+    assert mirror_classes(classes).tolist() == [class_swap.get(c, c) for c in range(width)]
+    assert np.array_equal(mirror_classes(mirror_classes(classes)), classes)
+    bits = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
+    expected = [1 << edge_swap.get(r, r) for r in range(vocab.NUM_EDGE_FEATURES)]
+    assert mirror_bits(bits).tolist() == expected
+    assert np.array_equal(mirror_bits(mirror_bits(bits)), bits)
 
 
 def test_boxes_in_node_features(tiny):
