@@ -15,6 +15,16 @@ left out). Agreement is only meaningful for a trained model: pass ``--checkpoint
 e.g. ``runs/paper/models/reference/fold_1``); without it the model is a seeded, untrained one of ``--preset`` and the
 agreement is reported with a warning (its latencies are valid: they do not depend on the weights).
 
+On a CPU without bfloat16 matrix units (no ``avx512_bf16``/``amx_bf16``: :func:`bfloat16_native`) bfloat16 is
+emulated and far slower than float32 (the paper preset's agreement pass alone took more than 15 minutes on a 2-core
+AMD EPYC), so the reduced-precision figures are skipped there unless ``--reduced`` asks for them: the table says so,
+and ``--json`` gives ``"reduced_ms": null`` (and the other bfloat16 figures null) with ``"bfloat16_native": false``.
+
+The measurement is bounded by ``--max-seconds`` (default :data:`DEFAULT_MAX_SECONDS`; loading the dataset and the
+model is not counted): when the budget runs out, fewer frames are timed (at least :data:`MIN_FRAMES`) and only the
+recordings expected to fit enter the agreement (none, and the agreement is null, when not even one does), and the
+output says so (``"budget_reached": true``). A progress bar on stderr follows both passes (``--quiet`` hides it).
+
 On a machine whose cores are busy with other work, ``--threads 1`` is faster than two threads (measured on a shared
 2-core VM: 29 ms instead of 96 ms per frame for the fast path).
 """
@@ -32,7 +42,22 @@ import numpy as np
 
 DEFAULT_FRAMES = 40
 DEFAULT_AGREEMENT_FRAMES = 600
+DEFAULT_MAX_SECONDS = 120.0
+"""The default bound of the measurement (``--max-seconds``): timing and agreement stop early to keep within it."""
+MIN_FRAMES = 3
+"""Frames timed however small the budget (a median and a p95 need some)."""
 AGENTS = ("fast", "reduced", "straightforward")
+
+
+def bfloat16_native() -> bool:
+    """Whether this CPU has bfloat16 matrix units (``avx512_bf16`` or ``amx_bf16``); else bfloat16 is emulated."""
+    from .graph_network.fast import bfloat16_native as detect
+
+    return detect()
+
+
+def _deadline_passed(deadline: float | None) -> bool:
+    return deadline is not None and time.perf_counter() >= deadline
 
 
 def online_observations(dataset, fold: int, frames: int, window: int, *, stride: int = 7) -> list:
@@ -66,18 +91,32 @@ def online_observations(dataset, fold: int, frames: int, window: int, *, stride:
     return out
 
 
-def time_agents(agents: dict, observations: list, *, warmup: int = 2) -> tuple[dict[str, np.ndarray], dict]:
+def time_agents(
+    agents: dict,
+    observations: list,
+    *,
+    warmup: int = 2,
+    deadline: float | None = None,
+    min_frames: int = MIN_FRAMES,
+    progress: bool = False,
+) -> tuple[dict[str, np.ndarray], dict]:
     """Per-frame ``act`` latencies (ms) of every agent on every observation, and their scores.
 
-    The agents take turns on each frame, in an order rotated from frame to frame.
+    The agents take turns on each frame, in an order rotated from frame to frame. Past ``deadline`` (a
+    ``time.perf_counter()`` value) no further frame is started once ``min_frames`` are timed, so fewer frames may come
+    back than were given.
     """
+    from tqdm import tqdm
+
     names = list(agents)
     for obs in observations[:warmup]:
         for name in names:
             agents[name].act(obs, {})
     times: dict[str, list[float]] = {name: [] for name in names}
     scores: dict[str, list[np.ndarray]] = {name: [] for name in names}
-    for i, obs in enumerate(observations):
+    for i, obs in enumerate(tqdm(observations, desc="timing", unit="frame", disable=not progress, leave=False)):
+        if i >= min_frames and _deadline_passed(deadline):
+            break
         for name in names[i % len(names) :] + names[: i % len(names)]:
             t0 = time.perf_counter()
             s = agents[name].act(obs, {})
@@ -86,12 +125,29 @@ def time_agents(agents: dict, observations: list, *, warmup: int = 2) -> tuple[d
     return {k: np.asarray(v) for k, v in times.items()}, {k: np.stack(v) for k, v in scores.items()}
 
 
-def precision_agreement(model, dataset, fold: int, config, frames: int, precision: str = "bfloat16") -> dict:
+def precision_agreement(
+    model,
+    dataset,
+    fold: int,
+    config,
+    frames: int,
+    precision: str = "bfloat16",
+    *,
+    deadline: float | None = None,
+    seconds_per_frame: float | None = None,
+    progress: bool = False,
+) -> dict:
     """Top-1 agreement of ``precision`` with float32 over both hands of test frames of ``fold`` (batched).
 
     ``frames`` > 0 takes whole test recordings, spread over the fold's list, until at least that many frames; 0
-    takes every test frame of the fold. Also the batched frames/s of both precisions.
+    takes every test frame of the fold. Also the batched frames/s of both precisions. With a ``deadline`` (a
+    ``time.perf_counter()`` value) a recording is only started when it is expected to end in time, at
+    ``seconds_per_frame`` (both precisions; e.g. the online latencies, which batching only beats) or else at the pace
+    of the recordings done so far; ``budget_reached`` says whether any was left out (the agreement is NaN when none
+    fitted).
     """
+    from tqdm import tqdm
+
     from .graph_network.training import predict
 
     keys = list(dataset.fold(fold).test)
@@ -104,12 +160,28 @@ def precision_agreement(model, dataset, fold: int, config, frames: int, precisio
             chosen.append(key)
             total += dataset[key].num_frames
         keys = chosen
-    out: dict = {"recordings": len(keys)}
-    scores = {}
+    out: dict = {"recordings_requested": len(keys), "budget_reached": False}
+    parts: dict[str, list[np.ndarray]] = {"float32": [], precision: []}
+    seconds = {"float32": 0.0, precision: 0.0}
+    done = 0
+    for key in tqdm(keys, desc=f"agreement {precision}", unit="recording", disable=not progress, leave=False):
+        if deadline is not None:
+            frames_done = sum(len(x) for x in parts["float32"])
+            seen_pace = (seconds["float32"] + seconds[precision]) / frames_done if frames_done else 0.0
+            pace = max(seen_pace, seconds_per_frame or 0.0)
+            if time.perf_counter() + pace * dataset[key].num_frames > deadline:
+                out["budget_reached"] = True
+                break
+        for p in ("float32", precision):
+            t0 = time.perf_counter()
+            parts[p].extend(predict(model, dataset, [key], config, progress=False, precision=p).values())
+            seconds[p] += time.perf_counter() - t0
+        done += 1
+    out["recordings"] = done
+    empty = np.zeros((0, 2, 14), np.float32)
+    scores = {p: np.concatenate(v) if v else empty for p, v in parts.items()}
     for p in ("float32", precision):
-        t0 = time.perf_counter()
-        scores[p] = np.concatenate(list(predict(model, dataset, keys, config, progress=False, precision=p).values()))
-        out[f"{p}_batched_frames_per_s"] = len(scores[p]) / (time.perf_counter() - t0)
+        out[f"{p}_batched_frames_per_s"] = len(scores[p]) / seconds[p] if seconds[p] else float("nan")
     ref, low = scores["float32"].reshape(-1, 14), scores[precision].reshape(-1, 14)
     scored = ref.sum(axis=1) > 0  # edgeless graphs score all-zero in both
     out["frames"] = len(scores["float32"])
@@ -134,6 +206,16 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__} ({torch.get_num_threads()} threads)"
 
 
+def _skip_reason(native: bool, asked: bool) -> str | None:
+    """Why the bfloat16 figures are not measured (None: they are)."""
+    if native or asked:
+        return None
+    return (
+        "this CPU has no bfloat16 matrix units (no avx512_bf16/amx_bf16): bfloat16 would be emulated, far slower "
+        "than float32; pass --reduced to measure it anyway"
+    )
+
+
 def run(args) -> int:
     """The ``bench-inference`` command."""
     import torch
@@ -144,9 +226,12 @@ def run(args) -> int:
     from .graph_network import experiment, load_checkpoint
     from .graph_network.agent import GraphNetworkAgent
     from .graph_network.config import ExperimentConfig
-    from .graph_network.fast import bfloat16_native
     from .graph_network.training import build_model
 
+    max_seconds = getattr(args, "max_seconds", DEFAULT_MAX_SECONDS)
+    if not max_seconds > 0:
+        raise BimanualBenchError(f"--max-seconds must be positive, got {max_seconds}")
+    progress = not getattr(args, "quiet", False)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
     dataset = bimanual_bench.load_dataset(args.dataset, root=args.root, progress=False)
@@ -168,36 +253,61 @@ def run(args) -> int:
     if config.model.features != "all":
         raise BimanualBenchError(f"the online agent runs models on all relations, not {config.model.features!r}")
     model.eval()
-    agents = {
-        "fast": GraphNetworkAgent(model, config, precision="float32"),
-        "reduced": GraphNetworkAgent(model, config, precision="bfloat16"),
-        "straightforward": GraphNetworkAgent(model, config, straightforward=True),
-    }
+    native = bfloat16_native()
+    skipped = _skip_reason(native, getattr(args, "reduced", False))
+    agents = {"fast": GraphNetworkAgent(model, config, precision="float32")}
+    if not skipped:
+        agents["reduced"] = GraphNetworkAgent(model, config, precision="bfloat16")
+    agents["straightforward"] = GraphNetworkAgent(model, config, straightforward=True)
     observations = online_observations(dataset, fold, args.frames, config.model.window)
     if not observations:
         raise BimanualBenchError(f"fold {fold}: no test frame with edges to time")
-    times, scores = time_agents(agents, observations)
+    start = time.perf_counter()
+    deadline = start + max_seconds
+    # the timing pass gets half the budget when the agreement pass follows, all of it otherwise
+    timing_deadline = start + (max_seconds if skipped else max_seconds / 2)
+    times, scores = time_agents(agents, observations, deadline=timing_deadline, progress=progress)
+    timed = len(times["fast"])
     med = {k: float(np.median(v)) for k, v in times.items()}
     p95 = {k: float(np.percentile(v, 95)) for k, v in times.items()}
-    agree = precision_agreement(model, dataset, fold, config, args.agreement_frames)
+    agree = None
+    if not skipped:
+        agree = precision_agreement(
+            model,
+            dataset,
+            fold,
+            config,
+            args.agreement_frames,
+            deadline=deadline,
+            seconds_per_frame=(med["fast"] + med["reduced"]) / 1000.0,
+            progress=progress,
+        )
+        if not agree["recordings"]:
+            agree["agreement"] = None  # JSON null (NaN is not JSON)
+    budget_reached = timed < len(observations) or bool(agree and agree["budget_reached"])
     m = config.model
     result = {
         "fast_ms": med["fast"],
-        "reduced_ms": med["reduced"],
+        "reduced_ms": med.get("reduced"),
         "straightforward_ms": med["straightforward"],
         "ratio": med["straightforward"] / med["fast"],
-        "reduced_ratio": med["straightforward"] / med["reduced"],
-        "agreement": agree["agreement"],
+        "reduced_ratio": med["straightforward"] / med["reduced"] if "reduced" in med else None,
+        "agreement": agree["agreement"] if agree else None,
         "trained": bool(args.checkpoint),
         "fast_p95_ms": p95["fast"],
-        "reduced_p95_ms": p95["reduced"],
+        "reduced_p95_ms": p95.get("reduced"),
         "straightforward_p95_ms": p95["straightforward"],
         "max_abs_score_diff": float(np.abs(scores["fast"] - scores["straightforward"]).max()),
-        "frames": len(observations),
-        "edges_per_frame": float(np.mean([len(o.edge_links) for o in observations])),
-        "nodes_per_frame": float(np.mean([len(o.nodes) for o in observations])),
+        "frames": timed,
+        "frames_requested": len(observations),
+        "edges_per_frame": float(np.mean([len(o.edge_links) for o in observations[:timed]])),
+        "nodes_per_frame": float(np.mean([len(o.nodes) for o in observations[:timed]])),
         "agreement_detail": agree,
-        "bfloat16_native": bfloat16_native(),
+        "bfloat16_native": native,
+        "reduced_skipped": skipped,
+        "max_seconds": max_seconds,
+        "budget_reached": budget_reached,
+        "seconds": time.perf_counter() - start,
         "model": {
             "source": source,
             "preset": config.preset,
@@ -210,7 +320,7 @@ def run(args) -> int:
         "fold": fold,
         "machine": machine(),
     }
-    if not args.checkpoint:
+    if not args.checkpoint and agree and agree["agreement"] is not None:
         warnings.warn(
             "agreement measured on an untrained model says little about a trained one: pass --checkpoint DIR",
             stacklevel=1,
@@ -224,26 +334,40 @@ def run(args) -> int:
         f"window {m.window})"
     )
     print(
-        f"{dataset.id} fold {fold} test: {len(observations)} frames, both hands per call "
+        f"{dataset.id} fold {fold} test: {timed} frames, both hands per call "
         f"(~{result['nodes_per_frame']:.0f} nodes, {result['edges_per_frame']:.0f} edges per window graph)"
     )
-    print(f"machine: {result['machine']}; bfloat16 matrix units: {'yes' if result['bfloat16_native'] else 'no'}\n")
+    print(f"machine: {result['machine']}; bfloat16 matrix units: {'yes' if native else 'no'}\n")
     print(f"  {'path':34s} {'median ms':>10s} {'p95 ms':>10s}")
     for name, label in zip(AGENTS, ("fast (float32, exact)", "reduced (bfloat16)", "straightforward (float32)")):
-        print(f"  {label:34s} {med[name]:10.2f} {p95[name]:10.2f}")
+        if name in med:
+            print(f"  {label:34s} {med[name]:10.2f} {p95[name]:10.2f}")
+        else:
+            print(f"  {label:34s} {'skipped':>10s}")
+    reduced_ratio = f" (bfloat16: {result['reduced_ratio']:.2f}x)" if "reduced" in med else ""
     print(
-        f"\n  ratio straightforward / fast: {result['ratio']:.2f}x (bfloat16: {result['reduced_ratio']:.2f}x); "
+        f"\n  ratio straightforward / fast: {result['ratio']:.2f}x{reduced_ratio}; "
         f"max |score difference| fast vs straightforward {result['max_abs_score_diff']:.1e}"
     )
-    print(
-        f"  top-1 agreement bfloat16 vs float32: {100 * agree['agreement']:.2f} % of {agree['samples']} samples "
-        f"({agree['frames']} frames of {agree['recordings']} test recordings)"
-        + ("" if args.checkpoint else " [untrained model]")
-    )
-    print(
-        f"  batched frames/s: float32 {agree['float32_batched_frames_per_s']:.0f}, "
-        f"bfloat16 {agree['bfloat16_batched_frames_per_s']:.0f}"
-    )
+    if skipped:
+        print(f"  bfloat16 figures skipped: {skipped}")
+    elif agree["agreement"] is None:
+        print("  top-1 agreement bfloat16 vs float32: not measured, no test recording fitted in the budget")
+    else:
+        print(
+            f"  top-1 agreement bfloat16 vs float32: {100 * agree['agreement']:.2f} % of {agree['samples']} samples "
+            f"({agree['frames']} frames of {agree['recordings']} test recordings)"
+            + ("" if args.checkpoint else " [untrained model]")
+        )
+        print(
+            f"  batched frames/s: float32 {agree['float32_batched_frames_per_s']:.0f}, "
+            f"bfloat16 {agree['bfloat16_batched_frames_per_s']:.0f}"
+        )
+    if budget_reached:
+        parts = [f"{timed} of {len(observations)} frames timed"]
+        if agree:
+            parts.append(f"{agree['recordings']} of {agree['recordings_requested']} agreement recordings")
+        print(f"  budget of --max-seconds {max_seconds:g} reached: {', '.join(parts)} (raise it to measure more)")
     return 0
 
 
@@ -251,7 +375,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``bench-inference`` subcommand to a ``bimanual-bench-baselines`` parser."""
     p = subparsers.add_parser(
         "bench-inference",
-        help="time online inference (fast, bfloat16, straightforward) and the bfloat16 agreement",
+        help="time online inference (fast, bfloat16 where native, straightforward) and the bfloat16 agreement",
         description=__doc__.split("\n\n", 1)[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -269,6 +393,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the untrained model (without --checkpoint)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument(
+        "--reduced",
+        action="store_true",
+        help="measure the bfloat16 figures even on a CPU without bfloat16 matrix units (emulated there: slow)",
+    )
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=DEFAULT_MAX_SECONDS,
+        help=f"bound of the measurement, loading not counted (default {DEFAULT_MAX_SECONDS:g}): fewer frames and "
+        "recordings are measured when it runs out, and the output says so",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=run)
     return p

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import warnings
 
 import numpy as np
 import pytest
@@ -227,6 +229,9 @@ def test_bench_inference_json(tiny, monkeypatch, capsys):
         frames=4,
         agreement_frames=20,
         json=True,
+        reduced=True,  # measured on any CPU (emulated where bfloat16 is not native)
+        max_seconds=600.0,
+        quiet=True,
     )
     with pytest.warns(UserWarning, match="untrained"):
         assert bench_inference.run(args) == 0
@@ -245,6 +250,135 @@ def test_bench_inference_is_a_cli_subcommand():
     args = build_parser().parse_args(["bench-inference", "--preset", "paper", "--json"])
     assert args.func is bench_inference.run and args.json and args.preset == "paper"
     assert args.frames == bench_inference.DEFAULT_FRAMES and args.checkpoint is None
+    assert args.max_seconds == bench_inference.DEFAULT_MAX_SECONDS == 120 and not args.reduced and not args.quiet
+    args = build_parser().parse_args(["bench-inference", "--reduced", "--max-seconds", "30", "--quiet"])
+    assert args.reduced and args.max_seconds == 30.0 and args.quiet
+
+
+def _bench_args(**kw):
+    args = dict(
+        threads=None,
+        dataset="tiny",
+        root=None,
+        checkpoint=None,
+        preset="quick",
+        fold=2,
+        seed=0,
+        frames=4,  # all that fold 2's test recordings of the tiny dataset give
+        agreement_frames=10,
+        json=True,
+        reduced=False,
+        max_seconds=600.0,
+        quiet=True,
+    )
+    args.update(kw)
+    return argparse.Namespace(**args)
+
+
+@pytest.fixture
+def tiny_bench(tiny, monkeypatch):
+    import bimanual_bench
+
+    monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: tiny)
+    return monkeypatch
+
+
+def test_bench_inference_skips_bfloat16_without_matrix_units(tiny_bench, capsys):
+    def refuse(*args, **kwargs):
+        raise AssertionError("the bfloat16 agreement ran on a CPU without bfloat16 matrix units")
+
+    tiny_bench.setattr(bench_inference, "bfloat16_native", lambda: False)
+    tiny_bench.setattr(bench_inference, "precision_agreement", refuse)
+    assert bench_inference.run(_bench_args()) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["bfloat16_native"] is False and out["reduced_ms"] is None and out["reduced_p95_ms"] is None
+    assert out["reduced_ratio"] is None and out["agreement"] is None and out["agreement_detail"] is None
+    assert "no bfloat16 matrix units" in out["reduced_skipped"] and "--reduced" in out["reduced_skipped"]
+    assert out["fast_ms"] > 0 and out["straightforward_ms"] > 0 and out["frames"] == 4 and not out["budget_reached"]
+    assert bench_inference.run(_bench_args(json=False)) == 0
+    text = capsys.readouterr().out
+    assert re.search(r"reduced \(bfloat16\) +skipped", text)
+    assert "bfloat16 figures skipped: this CPU has no bfloat16 matrix units" in text and "--reduced" in text
+    assert "bfloat16 matrix units: no" in text and "top-1 agreement" not in text
+
+
+@pytest.mark.parametrize("native, asked", [(True, False), (False, True)])
+def test_bench_inference_measures_bfloat16_when_native_or_asked(tiny_bench, capsys, native, asked):
+    tiny_bench.setattr(bench_inference, "bfloat16_native", lambda: native)
+    with pytest.warns(UserWarning, match="untrained"):
+        assert bench_inference.run(_bench_args(reduced=asked)) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["bfloat16_native"] is native and out["reduced_skipped"] is None
+    assert out["reduced_ms"] > 0 and out["reduced_ratio"] > 0 and 0 <= out["agreement"] <= 1
+    assert out["agreement_detail"]["recordings"] == out["agreement_detail"]["recordings_requested"]
+
+
+def test_bench_inference_keeps_within_its_budget_and_says_so(tiny_bench, capsys):
+    tiny_bench.setattr(bench_inference, "bfloat16_native", lambda: True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no agreement measured: no warning about what it would mean
+        assert bench_inference.run(_bench_args(agreement_frames=0, max_seconds=1e-6)) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["budget_reached"] and out["max_seconds"] == 1e-6
+    assert out["frames"] == bench_inference.MIN_FRAMES < out["frames_requested"] == 4
+    assert out["agreement_detail"]["recordings"] == 0 < out["agreement_detail"]["recordings_requested"] == 4
+    assert out["agreement"] is None
+    assert bench_inference.run(_bench_args(agreement_frames=0, max_seconds=1e-6, json=False)) == 0
+    text = capsys.readouterr().out
+    assert f"budget of --max-seconds 1e-06 reached: {bench_inference.MIN_FRAMES} of 4 frames timed, 0 of 4 " in text
+    assert "agreement bfloat16 vs float32: not measured, no test recording fitted in the budget" in text
+
+
+def test_the_agreement_pass_starts_only_recordings_that_fit(tiny, monkeypatch):
+    """On a clock that each recording advances by 1 s per frame and precision, the pass stops at the first recording
+    that the pace so far (or the given seconds per frame) says would end after the deadline."""
+    from types import SimpleNamespace
+
+    from baselines.graph_network import training
+
+    config = experiment("reference", "quick", latent_size=16, num_steps=2, window=2)
+    model = build_model(config)
+    whole = bench_inference.precision_agreement(model, tiny, 2, config, 0)
+    assert whole["recordings"] == whole["recordings_requested"] == 4 and not whole["budget_reached"]
+    clock = [0.0]
+    real_predict = training.predict
+
+    def slow_predict(model, dataset, keys, *args, **kwargs):
+        clock[0] += sum(dataset[k].num_frames for k in keys)
+        return real_predict(model, dataset, keys, *args, **kwargs)
+
+    monkeypatch.setattr(training, "predict", slow_predict)
+    monkeypatch.setattr(bench_inference, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    first = tiny[tiny.fold(2).test[0]].num_frames  # 4 test recordings: the spread order is the fold's order
+    part = bench_inference.precision_agreement(model, tiny, 2, config, 0, deadline=2 * first + 0.5)
+    assert part["recordings"] == 1 and part["budget_reached"] and part["frames"] == first
+    clock[0] = 0.0
+    none = bench_inference.precision_agreement(model, tiny, 2, config, 0, deadline=2 * first - 1, seconds_per_frame=2)
+    assert none["recordings"] == 0 and none["budget_reached"] and np.isnan(none["agreement"])
+
+
+def test_bench_inference_shows_a_progress_bar(tiny_bench, capsys):
+    tiny_bench.setattr(bench_inference, "bfloat16_native", lambda: False)
+    assert bench_inference.run(_bench_args(quiet=False)) == 0
+    assert "timing" in capsys.readouterr().err
+    assert bench_inference.run(_bench_args(quiet=True)) == 0
+    assert "timing" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "flags, native",
+    [("fpu sse2 avx512f avx512_bf16", True), ("fpu amx_bf16 amx_tile", True), ("fpu sse2 avx2 avx512f", False)],
+)
+def test_bfloat16_detection_reads_the_cpu_flags(monkeypatch, flags, native):
+    from pathlib import Path
+
+    from baselines.graph_network import fast
+
+    real = Path.read_text
+    monkeypatch.setattr(
+        Path, "read_text", lambda self, *a, **k: f"flags\t\t: {flags}\n" if str(self) == "/proc/cpuinfo" else real(self)
+    )
+    assert fast.bfloat16_native.__wrapped__() is native
 
 
 def _benchmark_table():
