@@ -89,3 +89,56 @@ def test_context_node_agent_steps_online(sim_keyed):
     obs, info = env.reset(options={"recording": key})
     with pytest.raises(ValueError, match="18-class one-hot"):
         agent.act(obs, info)
+
+
+def test_template_command_trains_scores_and_writes_predictions(tiny, monkeypatch, tmp_path, capsys):
+    """``bimanual-bench-baselines template``: fold k's agent is the template fitted with seed 100*seed + k, its
+    predictions are the evaluation runner's, and the printed figures are those predictions' scores."""
+    import bimanual_bench
+    from baselines.cli import main
+    from bimanual_bench.evaluation import load_predictions
+
+    monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: tiny)
+    out = tmp_path / "template.npz"
+    args = ["template", "--dataset", "tiny", "--folds", "2", "--seed", "1", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    saved = load_predictions(out)
+    assert sorted(saved) == sorted(tiny.fold(2).test)
+    agent = TemplateAgent.fit(tiny, tiny.fold(2).train, seed=102)
+    direct = evaluate(agent, tiny, folds=[2], batched=True, progress=False).predictions
+    for key in direct:
+        assert saved[key].shape == (tiny[key].num_frames, 2, 14)
+        np.testing.assert_allclose(saved[key], direct[key], rtol=0, atol=1e-6)
+    summary = score(direct, tiny, [2]).summary()
+    assert f"macro F1 {summary['top1_macro_f1']:.3f} (top-1) / {summary['top3_macro_f1']:.3f} (top-3)" in printed
+    assert all(action in printed for action in vocab.ACTIONS)  # Table I: one row per action
+    assert f"predictions written to {out}" in printed
+
+
+def test_presets_command_lists_every_preset_and_model_with_its_configuration(capsys):
+    import json
+
+    from baselines.cli import main
+    from baselines.graph_network.config import ALL_MODELS, PRESETS
+
+    assert main(["presets"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    tables: dict[str, dict[str, dict]] = {}
+    for line in lines:
+        if not line.startswith("  "):
+            name, description = line.split(": ", 1)
+            assert description == PRESETS[name].description
+            tables[name] = {}
+        else:
+            model, config = line.strip().split(": ", 1)
+            tables[name][model] = json.loads(config)
+    assert list(tables) == list(PRESETS) and all(list(t) == list(ALL_MODELS) for t in tables.values())
+    quick = tables["quick"]["reference"]
+    assert quick["preset"] == "quick" and quick["model_name"] == "reference"
+    assert quick["model"]["latent_size"] == 64 and quick["model"]["num_steps"] == 1 and quick["model"]["window"] == 10
+    assert quick["train"]["max_iterations"] == 3000 and quick["train"]["eval_every"] == 25
+    paper = tables["paper"]["reference"]["model"]
+    assert (paper["latent_size"], paper["num_layers"], paper["num_steps"]) == (256, 2, 10)
+    assert tables["quick"]["no-temporal"]["model"]["window"] == 1
+    assert tables["quick"]["contact"]["model"]["features"] == "contact"
