@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bimanual_bench.atomic import atomic_path, write_json_atomic, write_text_atomic
 from bimanual_bench.data import DATASETS, REAL_DATASETS
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import load_predictions, save_predictions
@@ -60,8 +61,6 @@ from .graph_network.checkpoint import (
     META,
     WEIGHTS,
     CheckpointError,
-    atomic_write_bytes,
-    atomic_write_json,
     read_meta,
     save_checkpoint,
     sha256_file,
@@ -292,13 +291,6 @@ def _clear_partial(pair: Path) -> None:
             child.unlink()
 
 
-def _write_npz(path: Path, predictions: dict[str, np.ndarray]) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    save_predictions(tmp, predictions)
-    os.replace(tmp, path)
-    return path
-
-
 def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Path, device: str, progress: bool):
     """Train, predict and save one pair into ``pair``: ``(predictions, summary line)``."""
     split = dataset.fold(fold)
@@ -318,7 +310,7 @@ def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Pat
         "training": {k: v for k, v in result.summary().items() if k != "history"},
     }
     save_checkpoint(pair, result.model, meta)
-    _write_npz(pair / PREDICTIONS, preds)
+    save_predictions(pair / PREDICTIONS, preds)
     record = {
         **meta,
         "model": config.model_name,
@@ -328,7 +320,7 @@ def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Pat
         "torch_threads": torch.get_num_threads(),
         "predictions_sha256": sha256_file(pair / PREDICTIONS),
     }
-    atomic_write_json(pair / RESULT, record)
+    write_json_atomic(pair / RESULT, record)
     message = (
         f"{label}: {result.iterations} iterations ({result.samples_seen} samples) in {result.seconds:.1f} s, "
         f"best val loss {result.best_val_loss:.4f} at iteration {result.best_iteration}; "
@@ -482,7 +474,7 @@ def reproduce(
     _check_run(out, record)
     out.mkdir(parents=True, exist_ok=True)
     if not (out / "run.json").exists():
-        atomic_write_json(out / "run.json", record)
+        write_json_atomic(out / "run.json", record)
 
     result = ReproduceResult({}, out, folds)
     order = [(m, f) for m in models for f in folds]
@@ -535,7 +527,7 @@ def reproduce(
     figures = out / "figures"
     predictions: dict[str, dict[str, np.ndarray]] = {}
     stops = stopping_record(out, [(m, f) for m, f in order if (m, f) in pair_predictions])
-    files.append(atomic_write_json(out / "run.json", {**record, "training": stops}))
+    files.append(write_json_atomic(out / "run.json", {**record, "training": stops}))
     capped = [f"{m} fold {f}" for m, per_fold in stops.items() for f, s in per_fold.items() if s["stopped_by"] == "cap"]
     if capped:
         log(
@@ -547,11 +539,11 @@ def reproduce(
             continue
         predictions[model] = {k: v for f in folds for k, v in pair_predictions[(model, f)].items()}
         result.complete_models.append(model)
-        files.append(_write_npz(_mkparent(out / "predictions" / f"{model}.npz"), predictions[model]))
+        files.append(save_predictions(out / "predictions" / f"{model}.npz", predictions[model]))
         report = score(predictions[model], dataset, folds)
         result.reports[model] = report
         report_record = {**report.to_dict(), "training": stops[model]}
-        files.append(atomic_write_json(out / "reports" / f"{model}.json", report_record))
+        files.append(write_json_atomic(out / "reports" / f"{model}.json", report_record))
         files.append(
             _atomic_figure(
                 figures / f"val_loss_{model}.png",
@@ -571,7 +563,7 @@ def reproduce(
             )
     if result.failed:
         files.append(
-            atomic_write_json(out / FAILURES, _failures_record(result, dataset, preset, seed, executor, models))
+            write_json_atomic(out / FAILURES, _failures_record(result, dataset, preset, seed, executor, models))
         )
         result.files = files
         result.wall_seconds = time.perf_counter() - t_start
@@ -587,19 +579,19 @@ def reproduce(
     )
     header = f"{dataset.id} ({dataset.content_hash[:12]}), preset {preset}, seed {seed}, folds {_folds_text(folds)}"
     t1 = result.reports[main_model].table_i()
-    files.append(_atomic_text(out / "table_i.md", f"# Table I: {main_model}\n\n{header}\n\n{t1}\n"))
+    files.append(write_text_atomic(out / "table_i.md", f"# Table I: {main_model}\n\n{header}\n\n{t1}\n"))
     files.append(
-        atomic_write_json(
+        write_json_atomic(
             out / "table_i.json",
             {"model": main_model, **_meta(dataset, preset, seed, folds, executor, models), **_table_i(result)},
         )
     )
     t2 = table_ii(result.reports, paper=True)
-    files.append(_atomic_text(out / "table_ii.md", f"# Table II\n\n{header}\n\n{t2}\n"))
+    files.append(write_text_atomic(out / "table_ii.md", f"# Table II\n\n{header}\n\n{t2}\n"))
     result.wall_seconds = time.perf_counter() - t_start
     pair_seconds = _pair_seconds(out, models, folds)
     files.append(
-        atomic_write_json(
+        write_json_atomic(
             out / "table_ii.json",
             {
                 **_meta(dataset, preset, seed, folds, executor, models),
@@ -707,18 +699,8 @@ def _pair_seconds(out: Path, models, folds) -> dict:
     return times
 
 
-def _mkparent(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def _atomic_text(path: Path, text: str) -> Path:
-    return atomic_write_bytes(path, text.encode())
-
-
 def _atomic_figure(path: Path, draw) -> Path:
-    _mkparent(path)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    draw(tmp)
-    os.replace(tmp, path)
+    """``draw(file name)`` into a temporary file renamed to ``path`` (:func:`bimanual_bench.atomic.atomic_path`)."""
+    with atomic_path(path) as tmp:
+        draw(tmp)
     return path

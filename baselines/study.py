@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from bimanual_bench.atomic import write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.scoring import recording_scores
 
 from .graph_network import training as graph_network
-from .graph_network.checkpoint import atomic_write_json
 from .graph_network.config import ABLATIONS, ConfigError, experiment
 from .reproduce import pair_seed
 
@@ -167,7 +167,7 @@ def run_study(
             continue
         record = run_cell(dataset, cell, preset=preset, seed=seed_of(cell), max_iterations=max_iterations,
                           device=device, progress=progress)  # fmt: skip
-        atomic_write_json(path, record)
+        write_json_atomic(path, record)
         written.append(path)
         t, v = record["training"], record["validation"]
         log(
@@ -357,5 +357,5 @@ def report(out: str | Path) -> dict[str, Path]:
     md.write_text(
         f"# Steps × latent study\n\n{header}\n\n{table(rows)}\n\nPreset choices (validation only):\n\n{choices}\n"
     )
-    js = atomic_write_json(out / "study.json", {"header": header, "rows": rows, "choices": choices})
+    js = write_json_atomic(out / "study.json", {"header": header, "rows": rows, "choices": choices})
     return {"table": md, "json": js, "figure": plot(rows, out / "study.png")}

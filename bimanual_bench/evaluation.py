@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from .atomic import atomic_write
 from .data import Dataset, load_dataset
 from .env import BimanualActionsEnv
 from .scoring.report import PredictionsError
@@ -52,10 +53,10 @@ class EvaluationResult:
 
 
 def save_predictions(path: str | Path, predictions: dict[str, np.ndarray]) -> Path:
-    """Write predictions (key → scores ``[T, 2, 14]``) to a compressed ``.npz``; float32 is kept as is."""
+    """Write predictions (key → scores ``[T, 2, 14]``) to a compressed ``.npz``, atomically (a reader never sees a
+    partial file; :mod:`bimanual_bench.atomic`); float32 is kept as is."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as fh:
+    with atomic_write(path) as fh:
         np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in predictions.items()})
     return path
 

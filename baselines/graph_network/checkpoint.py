@@ -9,13 +9,13 @@ against what the caller expects and refuses a mismatch with a :class:`Checkpoint
 from __future__ import annotations
 
 import hashlib
+import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import torch
 
+from bimanual_bench.atomic import write_bytes_atomic, write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
 
 from .config import ExperimentConfig
@@ -38,39 +38,16 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def atomic_write_json(path: str | Path, obj) -> Path:
-    return atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())
-
-
 def save_checkpoint(directory: str | Path, model: torch.nn.Module, meta: dict) -> Path:
     """Write ``weights.pt`` then ``checkpoint.json`` (``meta`` plus format and weights hash) into ``directory``."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    import io
-
     buf = io.BytesIO()
     torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()}, buf)
-    atomic_write_bytes(directory / WEIGHTS, buf.getvalue())
+    write_bytes_atomic(directory / WEIGHTS, buf.getvalue())
     record = {"format": FORMAT, "format_version": FORMAT_VERSION, **meta}
     record["weights_sha256"] = sha256_file(directory / WEIGHTS)
-    atomic_write_json(directory / META, record)
+    write_json_atomic(directory / META, record)
     return directory
 
 

@@ -44,6 +44,7 @@ from pathlib import Path, PurePosixPath
 
 from tqdm import tqdm
 
+from ..atomic import write_json_atomic
 from ..errors import BimanualBenchError
 from .paths import CAM_NORM_FILE, DERIVED_DIR, GROUND_TRUTH_DIR, MODALITIES, RGBD_DIR
 
@@ -133,15 +134,7 @@ def read_state(root: str | os.PathLike) -> dict:
 
 
 def _write_state(root: Path, state: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=STATE_FILE + ".", suffix=".tmp", dir=root)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(state, f, indent=2, sort_keys=True)
-            f.write("\n")
-        os.replace(tmp, root / STATE_FILE)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_json_atomic(root / STATE_FILE, state, sort_keys=True)
 
 
 # --- errors ------------------------------------------------------------------------------------------------------

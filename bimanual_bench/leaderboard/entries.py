@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..atomic import fsync_dir, write_bytes_atomic, write_text_atomic
 from ..data import DATASETS, SIM_DATASETS, load_dataset
 from ..errors import BimanualBenchError
 from ..scoring import score
@@ -194,13 +195,14 @@ def submit(
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=target.parent))
     try:
         for fname, data in files.items():
-            (tmp / fname).write_bytes(data)
+            write_bytes_atomic(tmp / fname, data)  # fsync-ed: the renamed folder holds whole files after a crash
         old = None
         if target.exists():
             old = Path(tempfile.mkdtemp(prefix=f".old-{name}-", dir=target.parent))
             os.rmdir(old)
             os.rename(target, old)
         os.rename(tmp, target)
+        fsync_dir(target.parent)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
     except BaseException:
@@ -246,9 +248,7 @@ def render_leaderboard(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> list[Pa
     for path, text in files.items():
         path.parent.mkdir(parents=True, exist_ok=True)
         if not path.exists() or path.read_text(encoding="utf-8") != text:
-            tmp = path.with_name(f".{path.name}.tmp")
-            tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, path)
+            write_text_atomic(path, text)
         written.append(path)
     return written
 

@@ -1,0 +1,95 @@
+"""Atomic writes: the whole new file or the old one, no temporary file left, stale ones of killed writers removed."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bimanual_bench import atomic
+
+
+def _temps(folder):
+    return sorted(p.name for p in folder.iterdir() if ".tmp" in p.name)
+
+
+def test_helpers_write_whole_files_and_leave_no_temporary_file(tmp_path):
+    path = tmp_path / "sub" / "a.json"
+    assert atomic.write_json_atomic(path, {"b": 1, "a": [1, 2]}, sort_keys=True) == path
+    assert path.read_text() == '{\n  "a": [\n    1,\n    2\n  ],\n  "b": 1\n}\n'
+    atomic.write_text_atomic(path, "é\n")
+    assert path.read_bytes() == "é\n".encode()
+    atomic.write_bytes_atomic(path, b"\x00\x01")
+    assert path.read_bytes() == b"\x00\x01"
+    with atomic.atomic_write(path, "w") as fh:
+        fh.write("text")
+    assert path.read_text() == "text"
+    with atomic.atomic_path(tmp_path / "fig.png") as tmp:
+        assert tmp.suffix == ".png" and tmp.parent == tmp_path and tmp.name.startswith(".fig.png.")
+        tmp.write_bytes(b"png")
+    assert (tmp_path / "fig.png").read_bytes() == b"png"
+    assert _temps(tmp_path) == [] and _temps(path.parent) == []
+
+
+def test_a_new_file_gets_the_usual_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        atomic.write_bytes_atomic(tmp_path / "f", b"x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "f").stat().st_mode & 0o777 == 0o644  # as open() makes it, not mkstemp's 0600
+
+
+def test_a_failed_write_keeps_the_old_file_and_removes_the_temporary_one(tmp_path):
+    path = tmp_path / "a.bin"
+    path.write_bytes(b"old")
+    for exc in (OSError("disk full"), KeyboardInterrupt()):
+        with pytest.raises(type(exc)), atomic.atomic_write(path) as fh:
+            fh.write(b"new, half written")
+            raise exc
+        assert path.read_bytes() == b"old" and _temps(tmp_path) == []
+    with pytest.raises(ValueError, match="mode"), atomic.atomic_write(path, "a"):
+        pass
+
+
+def _orphan(path, pid, host=None):
+    """A temporary file as a writer of ``pid`` on ``host`` (default: this one) names it."""
+    name = f".{path.name}.{host or atomic._host()}.{pid}.0123abcd.tmp"
+    (path.parent / name).write_bytes(b"partial")
+    return path.parent / name
+
+
+def _dead_pid():
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+@pytest.mark.skipif(os.name == "nt", reason="a process's liveness is not checked on Windows (age only)")
+def test_clean_stale_removes_temporary_files_of_gone_writers_only(tmp_path):
+    path = tmp_path / "d.npz"
+    dead = _orphan(path, _dead_pid())
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        live = _orphan(path, sleeper.pid)
+        own = _orphan(path, os.getpid())  # another thread of this process may be writing it
+        remote = _orphan(path, _dead_pid(), host="another-node")  # its pid says nothing here
+        other_target = _orphan(tmp_path / "e.npz", _dead_pid())  # another file's: not this write's business
+        old_remote = _orphan(path, 1, host="gone-node")
+        legacy = tmp_path / "d.npz.k2j3h4.tmp"  # the name the cache's writer used before this module
+        legacy.write_bytes(b"x")
+        fresh_legacy = tmp_path / "d.npz.zz99zz.tmp"
+        fresh_legacy.write_bytes(b"x")
+        day_ago = time.time() - atomic.STALE_SECONDS - 60
+        for p in (old_remote, legacy):
+            os.utime(p, (day_ago, day_ago))
+        assert atomic.stale_temp_files(path) == sorted([dead, old_remote, legacy])
+        atomic.write_bytes_atomic(path, b"new", clean_stale=True)
+        assert path.read_bytes() == b"new"
+        assert _temps(tmp_path) == sorted(p.name for p in (live, own, remote, other_target, fresh_legacy))
+    finally:
+        sleeper.kill()
+        sleeper.wait()
