@@ -3,7 +3,9 @@
 A dataset's recordings are packed into a few concatenated arrays (no per-recording files, no pickles) plus a JSON
 header that holds the keys, instance names, raw label key frames and metadata. The header records the cache format
 version and a SHA-256 *content hash* of every array and of the header's content; a load recomputes it, so a
-truncated, corrupted, stale or foreign file is detected (and the caller rebuilds it) instead of being used.
+truncated, corrupted, stale or foreign file is detected (and the caller rebuilds it) instead of being used. A write
+also removes the temporary files that earlier writes of the same file left when killed (:mod:`.atomic`; those of a
+build still running are kept, so concurrent builds stay correct).
 
 The cache folder is ``$BIMANUAL_BENCH_CACHE`` if set, else ``~/.cache/bimanual-bench``.
 """
@@ -13,12 +15,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write
 from .errors import BimanualBenchError
 from .recording import Recording, SkippedFrame
 
@@ -43,6 +45,14 @@ _ARRAYS = (
 
 class CacheError(BimanualBenchError):
     """A cache file that cannot be used (truncated, corrupted, stale or built for something else)."""
+
+
+class CacheMismatchError(CacheError):
+    """A valid cache file built for something else: its header's ``extra[field]`` is ``found``, not ``expected``."""
+
+    def __init__(self, path: Path, field: str, found, expected) -> None:
+        self.path, self.field, self.found, self.expected = Path(path), field, found, expected
+        super().__init__(f"{path}: built for {field}={found!r}, expected {expected!r}")
 
 
 def cache_dir() -> Path:
@@ -143,26 +153,18 @@ def write(path: Path, recordings: Sequence[Recording], *, extra: dict | None = N
     arrays, header = pack(recordings)
     header["extra"] = extra or {}
     header["content_hash"] = content_hash(arrays, header)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-            np.savez(fh, header=header_bytes, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    with atomic_write(path, clean_stale=True) as fh:  # also removes the temporary files of killed writers
+        np.savez(fh, header=header_bytes, **arrays)
     return header["content_hash"]
 
 
 def read(path: Path, *, expect: dict | None = None) -> tuple[list[Recording], str, dict]:
     """Load and verify a cache file: ``(recordings, content_hash, extra)``.
 
-    ``expect`` holds ``extra`` header values that must match (e.g. the dataset id and generator version); any
-    mismatch, a wrong format version, a missing array or a content hash that does not match raises
-    :class:`CacheError`.
+    ``expect`` holds ``extra`` header values that must match (e.g. the dataset id and generator version): a
+    mismatch raises :class:`CacheMismatchError`; a header that is not a JSON object of the expected fields, a wrong
+    format version, a missing array or a content hash that does not match raise :class:`CacheError`.
     """
     path = Path(path)
     try:
@@ -173,12 +175,21 @@ def read(path: Path, *, expect: dict | None = None) -> tuple[list[Recording], st
         raise
     except Exception as exc:  # a truncated or foreign file fails in many ways
         raise CacheError(f"{path}: unreadable cache file ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(header, dict):
+        raise CacheError(f"{path}: cache header is a JSON {type(header).__name__}, expected an object")
     if header.get("format_version") != FORMAT_VERSION:
-        raise CacheError(f"{path}: cache format {header.get('format_version')}, expected {FORMAT_VERSION}")
+        raise CacheError(f"{path}: cache format {header.get('format_version')!r}, expected {FORMAT_VERSION}")
+    extra = header.get("extra", {})
+    if not isinstance(extra, dict) or not isinstance(header.get("recordings"), list):
+        raise CacheError(f"{path}: cache header without an 'extra' object and a 'recordings' list")
     for name, value in (expect or {}).items():
-        if header.get("extra", {}).get(name) != value:
-            raise CacheError(f"{path}: built for {name}={header.get('extra', {}).get(name)!r}, expected {value!r}")
+        if extra.get(name) != value:
+            raise CacheMismatchError(path, name, extra.get(name), value)
     digest = content_hash(arrays, header)
     if digest != header.get("content_hash"):
         raise CacheError(f"{path}: content hash mismatch (file corrupted or modified)")
-    return unpack(arrays, header), digest, header.get("extra", {})
+    try:
+        recordings = unpack(arrays, header)
+    except Exception as exc:  # a consistent hash over a header this module did not write
+        raise CacheError(f"{path}: unreadable cache header ({type(exc).__name__}: {exc})") from exc
+    return recordings, digest, extra

@@ -201,7 +201,8 @@ def prepare_dataset(name: str, root: str | Path, *, progress: bool = True, force
             report = PrepareReport.from_dict(extra.get("report", {}))
             return Dataset(name, tuple(recordings), digest, source=str(path)), report
         except cache.CacheError as exc:
-            why = f"the KIT tree under {root} changed since it was prepared" if "fingerprint=" in str(exc) else exc
+            changed = isinstance(exc, cache.CacheMismatchError) and exc.field == "fingerprint"
+            why = f"the KIT tree under {root} changed since it was prepared" if changed else exc
             warnings.warn(f"rebuilding the cache: {why}", stacklevel=3)
     recordings, extra, report = _build_real(name, root, progress, expect)
     digest = cache.write(path, recordings, extra=extra)

@@ -214,6 +214,17 @@ def test_modified_array_with_a_stale_hash_is_rebuilt(fake_sim):
     assert fake_sim.calls == 2 and rebuilt.content_hash == good.content_hash
 
 
+@pytest.mark.parametrize("header", [[1, 2], None])
+def test_header_of_the_wrong_json_type_is_rebuilt(fake_sim, header):
+    good = load_dataset(MINI, progress=False)
+    with np.load(fake_sim.path) as z:
+        arrays = {k: z[k] for k in z.files if k != "header"}
+    np.savez(fake_sim.path, header=np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays)
+    with pytest.warns(UserWarning, match="rebuilding the cache: .*cache header is a JSON"):
+        rebuilt = load_dataset(MINI, progress=False)
+    assert fake_sim.calls == 2 and rebuilt.content_hash == good.content_hash
+
+
 def test_stale_generator_or_foreign_file_is_rebuilt(fake_sim, monkeypatch):
     load_dataset(MINI, progress=False)
     monkeypatch.setattr(sim, "GENERATOR_VERSION", "test-2")
