@@ -183,7 +183,8 @@ class BimanualActionsEnv(gym.Env):
     # -- the episode's data ---------------------------------------------------------------------------------------
     def episode_graphs(self, window: int) -> _EpisodeGraphs:
         """The current recording's observations for a window length (built once per recording and window)."""
-        assert self._key is not None, "call reset() first"
+        if self._key is None:
+            raise gym.error.ResetNeeded("call reset() before using the environment")
         cache_key = (self._key, window)
         if cache_key not in self._cache:
             self._cache = {k: v for k, v in self._cache.items() if k[0] == self._key}

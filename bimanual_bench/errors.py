@@ -2,9 +2,28 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 
 class BimanualBenchError(Exception):
     """Base class of every error this package raises on purpose."""
+
+
+class UsageError(BimanualBenchError, ValueError):
+    """A command line that cannot run as given: an option's value or a combination of options is wrong (the
+    command-line programs exit with code 2, as for argparse's own errors)."""
+
+
+@contextmanager
+def option_errors(option: str | None = None) -> Iterator[None]:
+    """Turn the errors raised while a command checks its options into :class:`UsageError` (prefixed ``option: ``)."""
+    try:
+        yield
+    except UsageError:
+        raise
+    except BimanualBenchError as exc:
+        raise UsageError(f"{option}: {exc}" if option else str(exc)) from exc
 
 
 class KitFormatError(BimanualBenchError, ValueError):

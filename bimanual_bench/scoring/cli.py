@@ -5,8 +5,9 @@ conventions, and the edit score) and the per-fold macro F1 with its mean ± std;
 (:meth:`Report.to_dict`), ``confusion_top1.png``, ``confusion_top3.png`` and ``timeline.png`` (the first test
 recording) to ``--out`` (default: ``<predictions stem>_report/`` beside the predictions).
 
-Bad input (a missing or unreadable file, an unknown dataset id, a missing recording, NaN scores, a bad ``--folds``)
-raises a :class:`~bimanual_bench.errors.BimanualBenchError`, which the main command line prints as one line.
+Bad input (a missing or unreadable file, an unknown dataset id, a missing recording, NaN scores) raises a
+:class:`~bimanual_bench.errors.BimanualBenchError`, which the main command line prints as one line (exit code 1); a
+bad ``--folds`` is a usage error (one line, exit code 2; :mod:`bimanual_bench.cli`).
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..data import load_dataset
-from ..errors import BimanualBenchError
-from ..splits import FOLDS, SplitError
+from ..errors import BimanualBenchError, option_errors
+from ..splits import FOLDS, parse_folds
 
 SEGMENTAL_HEADERS = ("convention", "F1@10", "F1@25", "F1@50", "edit")
 FOLD_HEADERS = ("fold", "test recordings", "macro F1", "macro F1@3")
@@ -27,32 +28,6 @@ OUTPUT_FILES = ("report.json", "confusion_top1.png", "confusion_top3.png", "time
 
 class OutputError(BimanualBenchError, OSError):
     """The report folder cannot be written."""
-
-
-def parse_folds(text: str) -> tuple[int, ...]:
-    """``"1-6"``, ``"1,3"``, ``"2"`` or a mix (``"1-3,5"``) as sorted fold numbers; raises :class:`SplitError`."""
-    folds: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        lo, sep, hi = part.partition("-")
-        try:
-            if not part:
-                raise ValueError
-            values = list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
-            if sep and int(lo) > int(hi):
-                raise ValueError
-        except ValueError:
-            raise SplitError(
-                f"--folds {text!r}: {part!r} is not a fold number or a range a-b; "
-                f"expected e.g. '1-6', '1,3' or '2' (folds {FOLDS[0]}..{FOLDS[-1]})"
-            ) from None
-        for f in values:
-            if f not in FOLDS:
-                raise SplitError(f"--folds {text!r}: no fold {f}; folds are {FOLDS[0]}..{FOLDS[-1]}")
-            if f in folds:
-                raise SplitError(f"--folds {text!r}: fold {f} is given twice")
-            folds.append(f)
-    return tuple(sorted(folds))
 
 
 def default_out(predictions: Path) -> Path:
@@ -130,7 +105,8 @@ def run_score(
 
 
 def _score_command(args: argparse.Namespace) -> int:
-    folds = parse_folds(args.folds)
+    with option_errors("--folds"):
+        folds = parse_folds(args.folds)
     text, _ = run_score(args.predictions, args.dataset, root=args.root, folds=folds, out=args.out)
     print(text)
     return 0
@@ -156,4 +132,4 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
-__all__ = ["add_parser", "default_out", "fold_table", "parse_folds", "run_score", "segmental_table"]
+__all__ = ["add_parser", "default_out", "fold_table", "run_score", "segmental_table"]

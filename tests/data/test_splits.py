@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import pytest
 
 from bimanual_bench import vocab
-from bimanual_bench.splits import FOLDS, SplitError, make_fold
+from bimanual_bench.splits import FOLDS, SplitError, check_disjoint, make_fold, parse_folds
 
 ALL_KEYS = [f"{s}/{t}/{k}" for s in vocab.SUBJECTS for t in vocab.TASKS for k in vocab.TAKES]
 
@@ -35,3 +38,42 @@ def test_unknown_fold(bad):
 def test_unknown_split_name():
     with pytest.raises(SplitError, match="unknown split"):
         make_fold(ALL_KEYS, 1).split("val")
+
+
+def test_a_fold_whose_splits_overlap_is_refused_even_under_python_O():
+    """The protocol's separation is an error, not an ``assert`` (which ``python -O`` removes)."""
+    good = make_fold(ALL_KEYS, 3)
+    assert check_disjoint(good) is good
+    leaked = dataclasses.replace(good, train=good.train + good.test[:1])
+    with pytest.raises(SplitError, match=f"{good.test[0]} is in both train and test"):
+        check_disjoint(leaked)
+    with pytest.raises(SplitError, match="in both validation and test"):
+        check_disjoint(dataclasses.replace(good, validation=good.test[1:2]))
+
+
+@pytest.mark.parametrize(
+    ("text", "folds"),
+    [("1-6", FOLDS), ("3,1", (1, 3)), (" 2 ", (2,)), ("1-2,5", (1, 2, 5)), ([2, 1], (1, 2)), (np.arange(4, 6), (4, 5))],
+)
+def test_parse_folds(text, folds):
+    assert parse_folds(text) == folds
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("1,1", "fold 1 is given twice"),
+        ("1-3,2", "fold 2 is given twice"),
+        ([4, 4], "fold 4 is given twice"),
+        ("7", "unknown fold 7"),
+        ("1-100000000000", "unknown fold 100000000000"),  # refused before a range of that length is built
+        ("a", "'a' is not a fold number"),
+        ("1,,2", "an empty item"),
+        ("3-1", "'3-1' is not a fold number or a range"),
+        ([], "no folds given"),
+        ([True], "unknown fold True"),
+    ],
+)
+def test_parse_folds_refuses_duplicates_and_bad_items(text, message):
+    with pytest.raises(SplitError, match=message):
+        parse_folds(text)

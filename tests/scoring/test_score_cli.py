@@ -16,7 +16,7 @@ from bimanual_bench.evaluation import save_predictions
 from bimanual_bench.kit import default_metadata, write_recording
 from bimanual_bench.scoring import cli as score_cli
 from bimanual_bench.scoring import score
-from bimanual_bench.splits import SplitError
+from bimanual_bench.splits import SplitError, parse_folds
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -166,11 +166,11 @@ def test_score_a_kit_folder_end_to_end(tmp_path, capsys):
     assert "bimacs-v1" in out
 
 
-# --- bad input: one line on stderr, exit code 1 ----------------------------------------------------------------------
+# --- bad input: one line on stderr, exit code 1 (a bad --folds: a usage error, exit code 2) ------------------------
 
 
-def check_error(code, out, err, *fragments):
-    assert code == 1
+def check_error(code, out, err, *fragments, exit_code=1):
+    assert code == exit_code
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
     assert lines[0].startswith("bimanual-bench: error: ")
@@ -241,7 +241,8 @@ def test_unknown_recording(tmp_path, tiny, capsys):
 )
 def test_bad_folds(tmp_path, tiny, capsys, folds, fragment):
     path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
-    check_error(*run(["score", str(path), "--dataset", "tiny-test", "--folds", folds], capsys), "--folds", fragment)
+    argv = ["score", str(path), "--dataset", "tiny-test", "--folds", folds]
+    check_error(*run(argv, capsys), "--folds", fragment, exit_code=2)
 
 
 def test_unwritable_out(tmp_path, tiny, capsys):
@@ -252,9 +253,9 @@ def test_unwritable_out(tmp_path, tiny, capsys):
 
 
 def test_parse_folds():
-    assert score_cli.parse_folds("1-6") == (1, 2, 3, 4, 5, 6)
-    assert score_cli.parse_folds("3,1") == (1, 3)
-    assert score_cli.parse_folds(" 2 ") == (2,)
-    assert score_cli.parse_folds("1-2,5") == (1, 2, 5)
+    assert parse_folds("1-6") == (1, 2, 3, 4, 5, 6)
+    assert parse_folds("3,1") == (1, 3)
+    assert parse_folds(" 2 ") == (2,)
+    assert parse_folds("1-2,5") == (1, 2, 5)
     with pytest.raises(SplitError, match="no fold 9"):
-        score_cli.parse_folds("9")
+        parse_folds("9")
