@@ -29,8 +29,6 @@ iterations in one run and ran all 300 in another), as any change of thread count
 
 from __future__ import annotations
 
-import copy
-import math
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -43,7 +41,9 @@ from tqdm.auto import tqdm
 
 from bimanual_bench import vocab
 from bimanual_bench.graphs import BOX_FEATURE_MODES
+from bimanual_bench.splits import check_disjoint
 
+from ..early_stopping import EarlyStopping
 from .config import ExperimentConfig
 from .context import scene_graphs
 from .fast import resolve_precision
@@ -318,7 +318,7 @@ def train(
 
     ``fold`` is a :class:`bimanual_bench.splits.Fold`; its test recordings are not read.
     """
-    assert not set(fold.test) & (set(fold.train) | set(fold.validation)), "test subject in train/validation"
+    check_disjoint(fold)
     if not fold.train or not fold.validation:
         raise ValueError(f"fold {fold.fold} has no training or no validation recordings")
     t0 = time.perf_counter()
@@ -351,18 +351,22 @@ def train(
             if state["empty"] > len(pool) // tc.batch_size + 1:  # a whole epoch without a usable sample
                 raise ValueError(f"fold {fold.fold}: no training sample is labelled and has edges")
 
-    best_state, best_val, best_it = copy.deepcopy(model.state_dict()), math.inf, 0
-    history: list[dict] = []
-    seen, checks_without_gain, stopped_early = 0, 0, False
-    window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
-    bar = tqdm(total=tc.max_iterations, desc=desc, unit="it", disable=not progress, leave=False)
-    it = 0
+    stop = EarlyStopping(
+        model,
+        patience=tc.patience,
+        max_iterations=tc.max_iterations,
+        eval_every=tc.eval_every,
+        progress=progress,
+        desc=desc,
+        throughput=True,
+        postfix_every=5,
+    )
     model.train()
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
         upcoming = loader.submit(next_batch)
-        while it < tc.max_iterations:
+        while not stop.done:
             pieces = upcoming.result()
-            if it + 1 < tc.max_iterations:
+            if stop.iteration + 1 < tc.max_iterations:
                 upcoming = loader.submit(next_batch)  # built while this one trains
             n = sum(len(labels) for _, labels in pieces)
             optimizer.zero_grad(set_to_none=True)
@@ -373,44 +377,20 @@ def train(
                 loss_sum += float(loss.detach())
                 del loss
             optimizer.step()
-            it += 1
-            seen += n
-            window_loss += loss_sum * n
-            window_n += n
-            bar.update(1)
-            if it % tc.eval_every == 0 or it == tc.max_iterations:
-                val = validation_loss(model, val_batches)
-                elapsed = time.perf_counter() - window_t
-                history.append(
-                    {
-                        "iteration": it,
-                        "loss": window_loss / window_n,
-                        "val_loss": val,
-                        "samples_per_s": window_n / elapsed,
-                    }
-                )
-                bar.set_postfix(loss=f"{window_loss / window_n:.3f}", val=f"{val:.3f}", sps=f"{window_n / elapsed:.0f}")
-                window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
-                if val < best_val:
-                    best_val, best_it, checks_without_gain = val, it, 0
-                    best_state = copy.deepcopy(model.state_dict())
-                else:
-                    checks_without_gain += 1
-                    if checks_without_gain >= tc.patience:
-                        stopped_early = True
-                        break
-            elif it % 5 == 0 and window_n:
-                elapsed = time.perf_counter() - window_t
-                bar.set_postfix(
-                    loss=f"{window_loss / window_n:.3f}",
-                    val="-" if not history else f"{history[-1]['val_loss']:.3f}",
-                    sps=f"{window_n / elapsed:.0f}",
-                )
+            if stop.step(loss_sum, n):
+                stop.check(validation_loss(model, val_batches))
         upcoming.cancel()
-    bar.close()
-    model.load_state_dict(best_state)
-    model.eval()
-    return TrainResult(model, best_it, best_val, it, seen, time.perf_counter() - t0, stopped_early, history)
+    stop.finish()
+    return TrainResult(
+        model,
+        stop.best_iteration,
+        stop.best_loss,
+        stop.iteration,
+        stop.samples_seen,
+        time.perf_counter() - t0,
+        stop.stopped_early,
+        stop.history,
+    )
 
 
 # -- prediction -------------------------------------------------------------------------------------------------------

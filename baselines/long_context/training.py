@@ -31,8 +31,6 @@ alone with that seed); stage 2's initialisation draws from torch's generator see
 
 from __future__ import annotations
 
-import copy
-import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -41,12 +39,14 @@ import torch
 from torch.nn import functional as F
 from tqdm.auto import tqdm
 
+from baselines.early_stopping import EarlyStopping
 from baselines.graph_network.config import ExperimentConfig
 from baselines.graph_network.context import scene_graphs
 from baselines.graph_network.model import GraphInputs
 from baselines.graph_network.training import LEFT, TrainResult, hand_samples, keep_one_in
 from baselines.graph_network.training import train as train_frames
 from bimanual_bench import vocab
+from bimanual_bench.splits import check_disjoint
 
 from .model import LongContextModel, build_model
 
@@ -179,7 +179,7 @@ def train(
     """
     if config.sequence is None:
         raise ValueError(f"{config.model_name!r} has no sequence configuration; use baselines.graph_network.train")
-    assert not set(fold.test) & (set(fold.train) | set(fold.validation)), "test subject in train/validation"
+    check_disjoint(fold)
     t0 = time.perf_counter()
     s = config.sequence
 
@@ -212,13 +212,17 @@ def train(
 
     lengths = np.array([len(x) for x in train_seqs.inputs])
     order, cursor = rng.permutation(len(train_seqs)), 0
-    best_state = copy.deepcopy(model.state_dict())
-    best_val, best_it, checks_without_gain, stopped_early = validate(), 0, 0, False
-    history = [{"stage": "frames", **h} for h in frames.history]
-    history.append({"stage": "sequence", "iteration": 0, "loss": math.nan, "val_loss": best_val})
-    window_loss, window_n, seen, it = 0.0, 0, 0, 0
-    bar = tqdm(total=s.seq_iterations, desc=f"{desc} sequence", unit="it", disable=not progress, leave=False)
-    while it < s.seq_iterations:
+    stop = EarlyStopping(
+        model,
+        patience=s.seq_patience,
+        max_iterations=s.seq_iterations,
+        eval_every=s.seq_eval_every,
+        progress=progress,
+        desc=f"{desc} sequence",
+        tags={"stage": "sequence"},
+    )
+    stop.start(validate())
+    while not stop.done:
         if cursor >= len(order):
             order, cursor = rng.permutation(len(train_seqs)), 0
         index = order[cursor : cursor + s.seq_batch]
@@ -238,37 +242,18 @@ def train(
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, 1.0)
         optimizer.step()
-        it += 1
-        n = int(m.sum())
-        seen += n
-        window_loss += float(loss.detach()) * n
-        window_n += n
-        bar.update(1)
-        if it % s.seq_eval_every == 0 or it == s.seq_iterations:
-            val = validate()
-            history.append({"stage": "sequence", "iteration": it, "loss": window_loss / window_n, "val_loss": val})
-            bar.set_postfix(loss=f"{window_loss / window_n:.3f}", val=f"{val:.3f}")
-            window_loss, window_n = 0.0, 0
-            if val < best_val:
-                best_val, best_it, checks_without_gain = val, it, 0
-                best_state = copy.deepcopy(model.state_dict())
-            else:
-                checks_without_gain += 1
-                if checks_without_gain >= s.seq_patience:
-                    stopped_early = True
-                    break
-    bar.close()
-    model.load_state_dict(best_state)
-    model.eval()
+        if stop.step(float(loss.detach()), int(m.sum())):
+            stop.check(validate())
+    stop.finish()
     return TrainResult(
         model,
-        best_it,
-        best_val,
-        frames.iterations + it,
-        frames.samples_seen + seen,
+        stop.best_iteration,
+        stop.best_loss,
+        frames.iterations + stop.iteration,
+        frames.samples_seen + stop.samples_seen,
         time.perf_counter() - t0,
-        stopped_early,
-        history,
+        stop.stopped_early,
+        [{"stage": "frames", **h} for h in frames.history] + stop.history,
     )
 
 

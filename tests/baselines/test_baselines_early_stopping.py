@@ -1,0 +1,65 @@
+"""The early-stopping helper both trainers use: best state, patience, history, stop reason."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from baselines.early_stopping import EarlyStopping, stopped_by
+from baselines.graph_network import experiment, train
+from bimanual_bench.splits import SplitError
+
+
+def _run(val_losses, *, patience, max_iterations, eval_every=1, start=None):
+    model = torch.nn.Linear(1, 1, bias=False)
+    torch.nn.init.zeros_(model.weight)  # the initial state holds 0
+    stop = EarlyStopping(model, patience=patience, max_iterations=max_iterations, eval_every=eval_every, progress=False)
+    if start is not None:
+        stop.start(start)
+    losses = iter(val_losses)
+    while not stop.done:
+        with torch.no_grad():
+            model.weight.fill_(stop.iteration + 1)  # the state after iteration k holds k
+        if stop.step(loss=0.5, samples=4):
+            stop.check(next(losses))
+    stop.finish()
+    return stop, float(model.weight.detach())
+
+
+def test_the_rule_stops_after_patience_checks_without_a_new_minimum_and_keeps_the_best_state():
+    stop, weight = _run([3.0, 2.0, 2.5, 2.0, 1.0], patience=2, max_iterations=10)
+    assert stop.stopped_early and stop.stopped_by == "rule" and stop.iteration == 4  # 2.5, then 2.0 (not < 2.0)
+    assert (stop.best_iteration, stop.best_loss, weight) == (2, 2.0, 2.0)  # the best state is loaded back
+    assert [h["iteration"] for h in stop.history] == [1, 2, 3, 4]
+    assert stop.history[0] == {"iteration": 1, "loss": 0.5, "val_loss": 3.0} and stop.samples_seen == 16
+
+
+def test_the_cap_ends_training_when_the_rule_does_not():
+    stop, weight = _run([3.0, 2.0, 1.0], patience=3, max_iterations=5, eval_every=2)
+    assert not stop.stopped_early and stop.stopped_by == "cap" and stop.iteration == 5
+    assert [h["iteration"] for h in stop.history] == [2, 4, 5]  # every eval_every iterations and at the last
+    assert (stop.best_iteration, weight) == (5, 5.0)
+    assert stopped_by(True) == "rule" and stopped_by(False) == "cap"
+
+
+def test_a_start_check_and_no_improvement_keep_the_initial_state():
+    stop, weight = _run([4.0, 5.0], patience=2, max_iterations=10, start=3.0)
+    assert stop.stopped_early and stop.best_iteration == 0 and stop.best_loss == 3.0 and weight == 0.0
+    assert math.isnan(stop.history[0]["loss"]) and stop.history[0]["iteration"] == 0
+
+
+def test_trainers_refuse_a_fold_whose_test_recordings_are_trained_on(tiny):
+    """The protocol's separation is an error (an ``assert`` would vanish under ``python -O``)."""
+    from baselines import long_context
+
+    fold = tiny.fold(1)
+    leaked = dataclasses.replace(fold, train=fold.train + fold.test[:1])
+    config = experiment("no-temporal", "quick", latent_size=8, max_iterations=2, eval_every=2, val_samples=16)
+    with pytest.raises(SplitError, match="in both train and test"):
+        train(tiny, leaked, config, seed=0, progress=False)
+    lc = experiment("long-context", "quick", latent_size=8, max_iterations=2, eval_every=2, val_samples=16)
+    with pytest.raises(SplitError, match="in both train and test"):
+        long_context.train(tiny, leaked, lc, seed=0, progress=False)
