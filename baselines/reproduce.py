@@ -53,8 +53,9 @@ from bimanual_bench.data import DATASETS, REAL_DATASETS
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import load_predictions, save_predictions
 from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score, table_ii
-from bimanual_bench.splits import FOLDS
+from bimanual_bench.splits import FOLDS, SplitError, parse_folds
 
+from .early_stopping import stopped_by
 from .executors import Executor, Task, make_executor
 from .graph_network import training as graph_network
 from .graph_network.checkpoint import (
@@ -118,31 +119,6 @@ class PairsFailedError(BimanualBenchError):
 
 
 # -- arguments --------------------------------------------------------------------------------------------------------
-def parse_folds(text: str | Iterable[int]) -> tuple[int, ...]:
-    """Folds from ``"1-6"``, ``"1,3"``, ``"2"``, ``"1-3,5"`` (or an iterable of ints), sorted and de-duplicated."""
-    if not isinstance(text, str):
-        folds = [int(f) for f in text]
-    else:
-        folds = []
-        for part in text.replace(" ", "").split(","):
-            if not part:
-                raise ReproduceError(f"bad fold list {text!r}: empty item (use e.g. 1-6, 1,3 or 2)")
-            lo, sep, hi = part.partition("-")
-            try:
-                a, b = int(lo), int(hi) if sep else int(lo)
-            except ValueError:
-                raise ReproduceError(f"bad fold list {text!r}: {part!r} is not a fold or a range a-b") from None
-            if b < a:
-                raise ReproduceError(f"bad fold range {part!r}: {b} < {a}")
-            folds.extend(range(a, b + 1))
-    bad = [f for f in folds if f not in FOLDS]
-    if bad:
-        raise ReproduceError(f"unknown fold {bad[0]}; folds are {FOLDS[0]}..{FOLDS[-1]} (the test subject's number)")
-    if not folds:
-        raise ReproduceError("no folds given")
-    return tuple(sorted(set(folds)))
-
-
 def model_family(name: str):
     """The module whose ``train`` / ``predict`` run model ``name``: the graph network, or the long-context model."""
     if name in SEQUENCE_MODELS:
@@ -177,7 +153,8 @@ def pick_device(device: str | None) -> str:
 
 
 def pair_seed(seed: int, fold: int) -> int:
-    """The seed of one (model, fold) pair: every model of a fold gets the same one (paired comparison)."""
+    """The seed of one (model, fold) pair, ``100 * seed + fold``: every model of a fold gets the same one (paired
+    comparison); also the per-frame baselines' seed of fold ``fold`` (:mod:`baselines.submission`, ``template``)."""
     return seed * 100 + fold
 
 
@@ -189,7 +166,10 @@ def check_arguments(preset, models, folds, device=None, overrides=None, *, execu
     if preset not in PRESETS:
         raise ReproduceError(f"unknown preset {preset!r}; expected one of {list(PRESETS)}")
     models = parse_models(models)
-    folds = parse_folds(folds)
+    try:
+        folds = parse_folds(folds)
+    except SplitError as exc:
+        raise ReproduceError(str(exc)) from None
     device = pick_device(device) if executor is None else executor.resolve_device(device)
     try:
         configs = {m: experiment(m, preset, **dict(overrides or {})) for m in models}
@@ -623,7 +603,7 @@ def stopping_record(out: Path, pairs: Iterable[tuple[str, int]]) -> dict[str, di
             stage = h.get("stage")
             curve.append([h["iteration"] + offset, h["val_loss"]])
         record.setdefault(model, {})[str(fold)] = {
-            "stopped_by": "rule" if t["stopped_early"] else "cap",
+            "stopped_by": stopped_by(t["stopped_early"]),
             "best_iteration": t["best_iteration"],
             "iterations": t["iterations"],
             "best_val_loss": t["best_val_loss"],

@@ -30,7 +30,7 @@ from .graph_network.agent import GraphNetworkAgent
 from .graph_network.checkpoint import load_checkpoint
 from .graph_network.config import ExperimentConfig
 from .graph_network.model import count_parameters
-from .reproduce import model_family
+from .reproduce import model_family, pair_seed
 
 PAPER = "https://bimanual-actions.humanoids.kit.edu"
 """The KIT Bimanual Actions page (the paper and the dataset), as the paper itself gives it."""
@@ -255,7 +255,7 @@ def frame_baseline_submission(
     predictions, validation, seeds, first = {}, {}, [], None
     for fold in FOLDS:
         split = dataset.fold(fold)
-        s = seed * 100 + fold
+        s = pair_seed(seed, fold)
         agent = fit(dataset, split.train, seed=s)
         predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
         val = agent.predict(dataset, split.validation)

@@ -12,10 +12,11 @@ import bimanual_bench
 from baselines import reproduce as reproduce_module
 from baselines.cli import main
 from baselines.graph_network import MODELS, load_checkpoint
-from baselines.reproduce import ReproduceError, parse_folds, parse_models, reproduce
+from baselines.reproduce import ReproduceError, parse_models, reproduce
 from bimanual_bench.data import Dataset
 from bimanual_bench.evaluation import load_predictions
 from bimanual_bench.scoring import score
+from bimanual_bench.splits import SplitError, parse_folds
 
 FAST = {"latent_size": 8, "max_iterations": 3, "eval_every": 3, "val_samples": 64, "predict_batch": 512}
 FAST_ARGS = [a for k, v in FAST.items() for a in ("--set", f"{k}={v}")]
@@ -136,21 +137,35 @@ def test_bad_arguments(tiny, tmp_path):
         ("3-1", "3-1"),
         ("", "empty"),
     ):
-        with pytest.raises(ReproduceError, match=msg):
+        with pytest.raises(SplitError, match=msg):  # the one folds parser (bimanual_bench.splits)
             parse_folds(bad)
+        with pytest.raises(ReproduceError, match=msg):  # reproduce's own arguments error
+            _run(tiny, tmp_path, folds=bad)
     assert parse_models("contact,reference,contact") == ("contact", "reference")
+
+
+def _usage_exit(argv) -> int:
+    """The exit code of a command line that argparse refuses (``choices=``): it exits with SystemExit itself."""
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    return info.value.code
 
 
 def test_cli_reports_errors_clearly(tmp_path, capsys):
     base = ["reproduce", "--out", str(tmp_path), "--no-progress", "--dataset", "bimacs-sim-mini-v1"]
     assert main([*base, "--models", "reference,nope"]) == 2
     assert "unknown model 'nope'" in capsys.readouterr().err
-    assert main([*base, "--preset", "fast"]) == 2
-    assert "unknown preset 'fast'" in capsys.readouterr().err
+    assert _usage_exit([*base, "--preset", "fast"]) == 2
+    assert "argument --preset: invalid choice: 'fast'" in capsys.readouterr().err
     assert main([*base, "--folds", "1-7"]) == 2
     assert "unknown fold 7" in capsys.readouterr().err
-    assert main([*base, "--device", "tpu"]) == 2
-    assert "unknown device" in capsys.readouterr().err
+    assert main([*base, "--folds", "1,1"]) == 2
+    assert "fold 1 is given twice" in capsys.readouterr().err
+    assert _usage_exit([*base, "--device", "tpu"]) == 2
+    assert "argument --device: invalid choice: 'tpu'" in capsys.readouterr().err
+    assert main([*base, "--set", "latent_size"]) == 2
+    assert "--set expects FIELD=VALUE" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # refused before anything is written
 
 
 def test_cli_predict_refuses_a_checkpoint_of_another_preset_or_dataset(tiny, tmp_path, capsys):
@@ -159,7 +174,7 @@ def test_cli_predict_refuses_a_checkpoint_of_another_preset_or_dataset(tiny, tmp
     ckpt = tmp_path / "run/models/no-temporal/fold_3"
     out = tmp_path / "p.npz"
     args = ["predict", "--checkpoint", str(ckpt), "--out", str(out), "--no-progress"]
-    assert main([*args, "--dataset", "bimacs-sim-mini-v1", "--preset", "paper"]) == 2
+    assert main([*args, "--dataset", "bimacs-sim-mini-v1", "--preset", "paper"]) == 1  # the work failed: exit 1
     assert "preset is 'quick', expected 'paper'" in capsys.readouterr().err
     assert main([*args, "--dataset", "bimacs-sim-mini-v1", "--preset", "quick"]) == 0
     preds = load_predictions(out)
@@ -169,7 +184,7 @@ def test_cli_predict_refuses_a_checkpoint_of_another_preset_or_dataset(tiny, tmp
     meta = json.loads((ckpt / "checkpoint.json").read_text())
     meta["dataset"]["content_hash"] = "0" * 64  # as if trained on another version of the data
     (ckpt / "checkpoint.json").write_text(json.dumps(meta))
-    assert main([*args, "--dataset", "bimacs-sim-mini-v1"]) == 2
+    assert main([*args, "--dataset", "bimacs-sim-mini-v1"]) == 1
     assert "dataset content hash is '000" in capsys.readouterr().err
 
 
@@ -229,3 +244,18 @@ def test_stopping_record_reads_each_pair_and_offsets_a_second_stage(tmp_path):
     }
     assert record["long-context"]["2"]["stopped_by"] == "cap"
     assert record["long-context"]["2"]["val_curve"] == [[100, 1.0], [100, 0.9], [120, 0.7], [140, 0.8]]
+
+
+def test_cli_exit_codes_without_a_command_and_on_interrupt(monkeypatch, capsys):
+    """The convention of bimanual_bench.cli: 2 (help) without a command, 130 on Ctrl-C."""
+    from baselines.commands import reproduce as commands
+
+    assert main([]) == 2
+    assert "reproduce" in capsys.readouterr().out
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(commands, "cmd_presets", interrupted)
+    assert main(["presets"]) == 130
+    assert "interrupted; re-run the same command to resume" in capsys.readouterr().err

@@ -259,3 +259,13 @@ def test_parse_folds():
     assert parse_folds("1-2,5") == (1, 2, 5)
     with pytest.raises(SplitError, match="no fold 9"):
         parse_folds("9")
+
+
+def test_interrupt_is_exit_code_130(tmp_path, tiny, capsys, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(score_cli, "run_score", interrupted)
+    path = save_predictions(tmp_path / "p.npz", random_predictions(tiny, tiny.keys))
+    code, _, err = run(["score", str(path), "--dataset", "tiny-test"], capsys)
+    assert code == 130 and err.strip() == "bimanual-bench: interrupted"

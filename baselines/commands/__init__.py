@@ -1,0 +1,57 @@
+"""The sub-commands of ``bimanual-bench-baselines``, one module per capability (see :mod:`baselines.cli`).
+
+Each module has an ``add_parser(subparsers)`` that adds its sub-commands and sets ``func`` on each; this package
+holds the options and steps they share.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from bimanual_bench.errors import UsageError
+
+DEVICES: tuple[str, ...] = ("cpu", "cuda")
+"""The values of ``--device``."""
+
+
+def add_common(parser: argparse.ArgumentParser, *, dataset: bool = True) -> None:
+    """``--dataset``/``--root`` (unless ``dataset=False``), ``--threads`` and ``--no-progress``."""
+    if dataset:
+        parser.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: bimacs-sim-v1)")
+        parser.add_argument("--root", default=None, help="KIT folder (only for the real dataset bimacs-v1)")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def set_threads(n: int | None) -> None:
+    """torch's CPU thread count, when ``--threads`` is given."""
+    if n is not None:
+        import torch
+
+        torch.set_num_threads(n)
+
+
+def load(name: str, root: str | None):
+    """The dataset of ``--dataset`` (and ``--root``)."""
+    import bimanual_bench
+
+    return bimanual_bench.load_dataset(name, root=root)
+
+
+def _value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def parse_overrides(items) -> dict:
+    """``--set FIELD=VALUE`` options as a dict (values read as JSON where they parse, else as text)."""
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--set expects FIELD=VALUE, got {item!r}")
+        out[key.strip()] = _value(value)
+    return out
