@@ -44,6 +44,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -201,6 +202,7 @@ class ReproduceResult:
     files: list[Path] = field(default_factory=list)
     failed: list[PairFailure] = field(default_factory=list)
     complete_models: list[str] = field(default_factory=list)  # models whose pairs all finished (reports written)
+    started: float = field(default_factory=time.perf_counter)  # perf_counter() at the start of the call
 
 
 def _run_record(dataset, preset: str, seed: int, overrides: dict) -> dict:
@@ -418,6 +420,192 @@ def _failures_record(result: ReproduceResult, dataset, preset: str, seed: int, e
     }
 
 
+@dataclass
+class RunPlan:
+    """What a :func:`reproduce` call will do, checked before anything runs (:func:`plan_run`)."""
+
+    dataset: Any
+    out: Path
+    preset: str
+    seed: int
+    models: tuple[str, ...]
+    folds: tuple[int, ...]
+    configs: dict[str, ExperimentConfig]
+    record: dict  # run.json's identity
+    executor: Executor
+    order: list[tuple[str, int]]  # every (model, fold) pair, in the order of the tables
+    tasks: list[Task]  # the pairs to run
+    reused: dict[tuple[str, int], dict[str, np.ndarray]]  # the predictions of the pairs finished earlier
+
+
+def plan_run(
+    dataset,
+    *,
+    preset: str,
+    models: Sequence[str],
+    folds: Iterable[int] | str,
+    out: str | Path,
+    device: str | None,
+    seed: int,
+    overrides: dict | None,
+    progress: bool,
+    log: Callable[[str], None],
+    executor: str | Executor,
+    root: str | Path | None,
+) -> RunPlan:
+    """Check the arguments and the output folder, write ``run.json`` for a new folder, reuse the pairs finished
+    earlier and make one task per pair still to run (:func:`reproduce`'s arguments; nothing is trained here)."""
+    executor = make_executor(executor) if isinstance(executor, str) else executor
+    models, folds, device, configs = check_arguments(preset, models, folds, device, overrides, executor=executor)
+    overrides = dict(overrides or {})
+    _check_folds_exist(dataset, folds)
+    if executor.remote:
+        _check_loadable(dataset, root)
+    out = Path(out)
+    record = _run_record(dataset, preset, seed, overrides)
+    _check_run(out, record)
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / "run.json").exists():
+        write_json_atomic(out / "run.json", record)
+
+    order = [(m, f) for m in models for f in folds]
+    plan = RunPlan(dataset, out, preset, seed, models, folds, configs, record, executor, order, [], {})
+    inject = _injected_failures()
+    for model, fold in order:
+        pair = _pair_dir(out, model, fold)
+        s = pair_seed(seed, fold)
+        if _finished(pair, configs[model], dataset, s):
+            plan.reused[(model, fold)] = load_predictions(pair / PREDICTIONS)
+            log(f"{model} fold {fold}: finished earlier, reusing {pair}")
+            continue
+        kwargs = {
+            "dataset_id": dataset.id,
+            "root": None if root is None else str(root),
+            "fold": fold,
+            "config": configs[model].to_dict(),
+            "seed": s,
+            "pair_dir": str(pair),
+            "device": device,
+            "content_hash": dataset.content_hash,
+            "threads": executor.threads,
+        }
+        if (model, fold) in inject:
+            kwargs["inject_failure"] = True
+        local = {"dataset": dataset, "progress": progress, "log": log, "return_predictions": True}
+        plan.tasks.append(Task((model, fold), f"{model} fold {fold}", run_pair_job, kwargs, local))
+    return plan
+
+
+def run_pairs(plan: RunPlan, result: ReproduceResult, log: Callable[[str], None]) -> dict:
+    """Run the plan's tasks on its executor: the predictions of every finished pair (reused ones included), keyed by
+    (model, fold); ``result.ran``, ``result.skipped`` and ``result.failed`` say which pairs did what."""
+    predictions = dict(plan.reused)
+    result.skipped.extend(p for p in plan.order if p in plan.reused)
+    with contextlib.closing(plan.executor.run(plan.tasks, log=log)) as outcomes:  # closed (pending cancelled) on errors
+        for outcome in outcomes:
+            model, fold = key = outcome.task.key
+            if outcome.ok:
+                try:
+                    seed = pair_seed(plan.seed, fold)
+                    predictions[key] = _collect(outcome, plan.out, plan.configs[model], plan.dataset, seed)
+                    result.ran.append(key)
+                    if plan.executor.remote:  # an in-process task logged its line itself
+                        retried = f", attempt {outcome.attempts}" if outcome.attempts > 1 else ""
+                        log(f"{outcome.value['message']} [{outcome.value['node']}{retried}]")
+                    continue
+                except ReproduceError as exc:
+                    outcome.error, outcome.traceback = str(exc), None
+            result.failed.append(PairFailure(model, fold, outcome.error, outcome.attempts, outcome.traceback))
+            log(f"{model} fold {fold}: FAILED after {outcome.attempts} attempt(s): {outcome.error}")
+    result.ran.sort(key=plan.order.index)
+    result.failed.sort(key=lambda f: plan.order.index((f.model, f.fold)))
+    return predictions
+
+
+def write_results(plan: RunPlan, result: ReproduceResult, pair_predictions: dict, log: Callable[[str], None]) -> None:
+    """Write what the finished pairs allow: ``run.json``'s stopping record; each complete model's predictions,
+    report and figures; then, with every pair finished, the timeline and Tables I and II — else ``failures.json``
+    and :class:`PairsFailedError`. ``result`` gets the reports and the files written."""
+    out, dataset = plan.out, plan.dataset
+    stops = stopping_record(out, [p for p in plan.order if p in pair_predictions])
+    result.files.append(write_json_atomic(out / "run.json", {**plan.record, "training": stops}))
+    capped = [f"{m} fold {f}" for m, per_fold in stops.items() for f, s in per_fold.items() if s["stopped_by"] == "cap"]
+    if capped:
+        log(
+            f"WARNING: {len(capped)} pair(s) hit the iteration cap before the stopping rule ended training "
+            f"(their best state may not be the validation minimum): {', '.join(capped)}"
+        )
+    predictions: dict[str, dict[str, np.ndarray]] = {}
+    for model in plan.models:
+        if any((model, f) not in pair_predictions for f in plan.folds):
+            continue
+        predictions[model] = {k: v for f in plan.folds for k, v in pair_predictions[(model, f)].items()}
+        result.complete_models.append(model)
+        _write_model(plan, result, model, predictions[model], stops[model])
+    if result.failed:
+        record = _failures_record(result, dataset, plan.preset, plan.seed, plan.executor, plan.models)
+        result.files.append(write_json_atomic(out / FAILURES, record))
+        raise PairsFailedError(result)
+    (out / FAILURES).unlink(missing_ok=True)
+    _write_tables(plan, result, predictions)
+
+
+def _write_model(plan: RunPlan, result: ReproduceResult, model: str, predictions: dict, stops: dict) -> None:
+    """One complete model's pooled predictions, official report, validation curves and confusion figures."""
+    out, dataset, folds, figures = plan.out, plan.dataset, plan.folds, plan.out / "figures"
+    result.files.append(save_predictions(out / "predictions" / f"{model}.npz", predictions))
+    report = score(predictions, dataset, folds)
+    result.reports[model] = report
+    result.files.append(write_json_atomic(out / "reports" / f"{model}.json", {**report.to_dict(), "training": stops}))
+    result.files.append(
+        _atomic_figure(
+            figures / f"val_loss_{model}.png",
+            lambda p: plot_validation_curves(
+                stops, p, title=f"{model}: validation loss ({dataset.id}, preset {plan.preset})"
+            ),
+        )
+    )
+    for k, matrix in ((1, report.confusion_top1), (3, report.confusion_top3)):
+        result.files.append(
+            _atomic_figure(
+                figures / f"confusion_{model}_top{k}.png",
+                lambda p, m=matrix, k=k: plot_confusion(
+                    m, p, title=f"{model}, top-{k} ({dataset.id}, folds {_folds_text(folds)})"
+                ),
+            )
+        )
+
+
+def _write_tables(plan: RunPlan, result: ReproduceResult, predictions: dict) -> None:
+    """The timeline figure and Tables I and II (Markdown and JSON), once every pair has finished."""
+    out, dataset, folds, models = plan.out, plan.dataset, plan.folds, plan.models
+    meta = _meta(dataset, plan.preset, plan.seed, folds, plan.executor, models)
+    main_model = "reference" if "reference" in models else models[0]
+    timeline_key = dataset.fold(folds[0]).test[0]
+    result.files.append(
+        _atomic_figure(
+            out / "figures" / "timeline.png",
+            lambda p: plot_timeline(dataset, predictions[main_model], timeline_key, p),
+        )
+    )
+    header = f"{dataset.id} ({dataset.content_hash[:12]}), preset {plan.preset}, seed {plan.seed}"
+    header += f", folds {_folds_text(folds)}"
+    t1 = result.reports[main_model].table_i()
+    result.files.append(write_text_atomic(out / "table_i.md", f"# Table I: {main_model}\n\n{header}\n\n{t1}\n"))
+    result.files.append(write_json_atomic(out / "table_i.json", {"model": main_model, **meta, **_table_i(result)}))
+    t2 = table_ii(result.reports, paper=True)
+    result.files.append(write_text_atomic(out / "table_ii.md", f"# Table II\n\n{header}\n\n{t2}\n"))
+    result.wall_seconds = time.perf_counter() - result.started
+    timing = {
+        "seconds_this_invocation": round(result.wall_seconds, 1),
+        "pairs_run": [list(p) for p in result.ran],
+        "pairs_reused": [list(p) for p in result.skipped],
+        "train_and_predict_seconds": _pair_seconds(out, models, folds),
+    }
+    summaries = {m: r.summary() for m, r in result.reports.items()}
+    result.files.append(write_json_atomic(out / "table_ii.json", {**meta, "models": summaries, "timing": timing}))
+
+
 def reproduce(
     dataset,
     *,
@@ -441,151 +629,31 @@ def reproduce(
     :class:`~baselines.executors.Executor`; a remote one loads the dataset by id (and ``root``, for the real
     dataset) on its workers and needs ``out`` to be a folder every node can reach. If pairs fail (remote executors
     only; the local one stops at the first error), the rest is written and :class:`PairsFailedError` raised.
+
+    Three steps: :func:`plan_run` (check, reuse finished pairs, make the tasks), :func:`run_pairs` (run them),
+    :func:`write_results` (the files).
     """
-    t_start = time.perf_counter()
-    executor = make_executor(executor) if isinstance(executor, str) else executor
-    models, folds, device, configs = check_arguments(preset, models, folds, device, overrides, executor=executor)
-    overrides = dict(overrides or {})
-    _check_folds_exist(dataset, folds)
-    if executor.remote:
-        _check_loadable(dataset, root)
-    out = Path(out)
-    record = _run_record(dataset, preset, seed, overrides)
-    _check_run(out, record)
-    out.mkdir(parents=True, exist_ok=True)
-    if not (out / "run.json").exists():
-        write_json_atomic(out / "run.json", record)
-
-    result = ReproduceResult({}, out, folds)
-    order = [(m, f) for m in models for f in folds]
-    pair_predictions: dict[tuple[str, int], dict[str, np.ndarray]] = {}
-    inject = _injected_failures()
-    tasks = []
-    for model, fold in order:
-        pair = _pair_dir(out, model, fold)
-        s = pair_seed(seed, fold)
-        if _finished(pair, configs[model], dataset, s):
-            pair_predictions[(model, fold)] = load_predictions(pair / PREDICTIONS)
-            result.skipped.append((model, fold))
-            log(f"{model} fold {fold}: finished earlier, reusing {pair}")
-            continue
-        kwargs = {
-            "dataset_id": dataset.id,
-            "root": None if root is None else str(root),
-            "fold": fold,
-            "config": configs[model].to_dict(),
-            "seed": s,
-            "pair_dir": str(pair),
-            "device": device,
-            "content_hash": dataset.content_hash,
-            "threads": executor.threads,
-        }
-        if (model, fold) in inject:
-            kwargs["inject_failure"] = True
-        local = {"dataset": dataset, "progress": progress, "log": log, "return_predictions": True}
-        tasks.append(Task((model, fold), f"{model} fold {fold}", run_pair_job, kwargs, local))
-
-    with contextlib.closing(executor.run(tasks, log=log)) as outcomes:  # closed (pending tasks cancelled) on errors
-        for outcome in outcomes:
-            model, fold = key = outcome.task.key
-            if outcome.ok:
-                try:
-                    pair_predictions[key] = _collect(outcome, out, configs[model], dataset, pair_seed(seed, fold))
-                    result.ran.append(key)
-                    if executor.remote:  # an in-process task logged its line itself
-                        retried = f", attempt {outcome.attempts}" if outcome.attempts > 1 else ""
-                        log(f"{outcome.value['message']} [{outcome.value['node']}{retried}]")
-                    continue
-                except ReproduceError as exc:
-                    outcome.error, outcome.traceback = str(exc), None
-            result.failed.append(PairFailure(model, fold, outcome.error, outcome.attempts, outcome.traceback))
-            log(f"{model} fold {fold}: FAILED after {outcome.attempts} attempt(s): {outcome.error}")
-    result.ran.sort(key=order.index)
-    result.failed.sort(key=lambda f: order.index((f.model, f.fold)))
-
-    files: list[Path] = []
-    figures = out / "figures"
-    predictions: dict[str, dict[str, np.ndarray]] = {}
-    stops = stopping_record(out, [(m, f) for m, f in order if (m, f) in pair_predictions])
-    files.append(write_json_atomic(out / "run.json", {**record, "training": stops}))
-    capped = [f"{m} fold {f}" for m, per_fold in stops.items() for f, s in per_fold.items() if s["stopped_by"] == "cap"]
-    if capped:
-        log(
-            f"WARNING: {len(capped)} pair(s) hit the iteration cap before the stopping rule ended training "
-            f"(their best state may not be the validation minimum): {', '.join(capped)}"
-        )
-    for model in models:
-        if any((model, f) not in pair_predictions for f in folds):
-            continue
-        predictions[model] = {k: v for f in folds for k, v in pair_predictions[(model, f)].items()}
-        result.complete_models.append(model)
-        files.append(save_predictions(out / "predictions" / f"{model}.npz", predictions[model]))
-        report = score(predictions[model], dataset, folds)
-        result.reports[model] = report
-        report_record = {**report.to_dict(), "training": stops[model]}
-        files.append(write_json_atomic(out / "reports" / f"{model}.json", report_record))
-        files.append(
-            _atomic_figure(
-                figures / f"val_loss_{model}.png",
-                lambda p, model=model: plot_validation_curves(
-                    stops[model], p, title=f"{model}: validation loss ({dataset.id}, preset {preset})"
-                ),
-            )
-        )
-        for k, matrix in ((1, report.confusion_top1), (3, report.confusion_top3)):
-            files.append(
-                _atomic_figure(
-                    figures / f"confusion_{model}_top{k}.png",
-                    lambda p, m=matrix, k=k, model=model: plot_confusion(
-                        m, p, title=f"{model}, top-{k} ({dataset.id}, folds {_folds_text(folds)})"
-                    ),
-                )
-            )
-    if result.failed:
-        files.append(
-            write_json_atomic(out / FAILURES, _failures_record(result, dataset, preset, seed, executor, models))
-        )
-        result.files = files
-        result.wall_seconds = time.perf_counter() - t_start
-        raise PairsFailedError(result)
-    (out / FAILURES).unlink(missing_ok=True)
-    main_model = "reference" if "reference" in models else models[0]
-    timeline_key = dataset.fold(folds[0]).test[0]
-    files.append(
-        _atomic_figure(
-            figures / "timeline.png",
-            lambda p: plot_timeline(dataset, predictions[main_model], timeline_key, p),
-        )
+    started = time.perf_counter()
+    plan = plan_run(
+        dataset,
+        preset=preset,
+        models=models,
+        folds=folds,
+        out=out,
+        device=device,
+        seed=seed,
+        overrides=overrides,
+        progress=progress,
+        log=log,
+        executor=executor,
+        root=root,
     )
-    header = f"{dataset.id} ({dataset.content_hash[:12]}), preset {preset}, seed {seed}, folds {_folds_text(folds)}"
-    t1 = result.reports[main_model].table_i()
-    files.append(write_text_atomic(out / "table_i.md", f"# Table I: {main_model}\n\n{header}\n\n{t1}\n"))
-    files.append(
-        write_json_atomic(
-            out / "table_i.json",
-            {"model": main_model, **_meta(dataset, preset, seed, folds, executor, models), **_table_i(result)},
-        )
-    )
-    t2 = table_ii(result.reports, paper=True)
-    files.append(write_text_atomic(out / "table_ii.md", f"# Table II\n\n{header}\n\n{t2}\n"))
-    result.wall_seconds = time.perf_counter() - t_start
-    pair_seconds = _pair_seconds(out, models, folds)
-    files.append(
-        write_json_atomic(
-            out / "table_ii.json",
-            {
-                **_meta(dataset, preset, seed, folds, executor, models),
-                "models": {m: r.summary() for m, r in result.reports.items()},
-                "timing": {
-                    "seconds_this_invocation": round(result.wall_seconds, 1),
-                    "pairs_run": [list(p) for p in result.ran],
-                    "pairs_reused": [list(p) for p in result.skipped],
-                    "train_and_predict_seconds": pair_seconds,
-                },
-            },
-        )
-    )
-    result.files = files
+    result = ReproduceResult({}, plan.out, plan.folds, started=started)
+    pair_predictions = run_pairs(plan, result, log)
+    try:
+        write_results(plan, result, pair_predictions, log)
+    finally:
+        result.wall_seconds = time.perf_counter() - started
     return result
 
 
