@@ -36,10 +36,10 @@ table-node     ``all``           10      the scene graphs get the *table* contex
 head-node      ``all``           10      the scene graphs get the subject's *head* context node
 long-context   ``all``           10      the reference's graph network, frozen, embeds every frame; a causal GRU
                                          over the whole recording so far scores it (:mod:`baselines.long_context`,
-                                         sized by :class:`SequenceConfig`)
+                                         sized by :class:`~baselines.long_context.config.SequenceConfig`)
 =============  ================  ======  ====================================================================
 
-The ``paper`` preset gives the long-context model the paper's graph network and a :class:`SequenceConfig` at its
+The ``paper`` preset gives the long-context model the paper's graph network and a ``SequenceConfig`` at its
 defaults (the paper has no sequence model: those sizes are not the paper's and were not measured). In ``quick`` the
 GRU has 64 units and trains on windows of at most 256 frames (measured on fold 1 of ``bimacs-sim-v1``, 2 shared
 cores: the same segmental F1@50, 0.45, as 128 units on 600-frame windows, at a third of the cost; a one-frame
@@ -79,6 +79,8 @@ from dataclasses import asdict, dataclass, field
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.graphs import class_count, node_feature_size
 
+from ..long_context.config import SequenceConfig
+
 
 class ConfigError(BimanualBenchError, ValueError):
     """An unknown model, preset or configuration field."""
@@ -104,24 +106,6 @@ class ModelConfig:
     @property
     def node_size(self) -> int:
         return node_feature_size(self.features, class_count(self.context))
-
-
-@dataclass(frozen=True)
-class SequenceConfig:
-    """The causal sequence model of ``long-context`` and its training recipe (stage 2, on frozen frame embeddings).
-
-    Field names carry a ``seq_`` prefix so that they can be given as overrides beside the graph network's.
-    """
-
-    seq_hidden: int = 128  # GRU hidden units
-    seq_layers: int = 1  # stacked GRU layers
-    seq_batch: int = 32  # (recording, hand) sequences per iteration
-    seq_max_frames: int = 600  # training sequences are random windows of at most this many frames (memory, speed)
-    seq_learning_rate: float = 3e-3
-    seq_smoothing: float = 0.0  # weight of the smoothing loss (MS-TCN's truncated MSE of frame-to-frame log-probs)
-    seq_iterations: int = 1000  # at most
-    seq_eval_every: int = 50
-    seq_patience: int = 4  # checks without a new validation minimum before stopping
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,34 @@ use (the same calls as :mod:`baselines.graph_network`)::
     result = train(dataset, fold, config, seed=101)                 # reads fold.train and fold.validation only
     scores = predict(result.model, dataset, fold.test, config)       # key -> [T, 2, 14]
     online = bimanual_bench.evaluate(LongContextAgent(result.model, config), dataset, folds=[1])  # frame by frame
+
+The names below load on first use (PEP 562): the graph network's configuration imports :mod:`.config` (its
+``SequenceConfig``), and an eager import of the sequence model here would import the graph network back while its
+configuration is still being defined.
 """
 
-from .agent import LongContextAgent
-from .model import LongContextModel, build_model
-from .training import frame_embeddings, predict, train
+from __future__ import annotations
 
-__all__ = ["LongContextAgent", "LongContextModel", "build_model", "frame_embeddings", "predict", "train"]
+import importlib
+
+_EXPORTS = {
+    "LongContextAgent": ".agent",
+    "LongContextModel": ".model",
+    "SequenceConfig": ".config",
+    "build_model": ".model",
+    "frame_embeddings": ".training",
+    "predict": ".training",
+    "train": ".training",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
