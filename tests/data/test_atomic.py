@@ -93,3 +93,15 @@ def test_clean_stale_removes_temporary_files_of_gone_writers_only(tmp_path):
     finally:
         sleeper.kill()
         sleeper.wait()
+
+
+def test_save_predictions_is_atomic(tmp_path):
+    """A write that fails halfway (here: a value that is no score array) keeps the previous file whole."""
+    import numpy as np
+
+    from bimanual_bench.evaluation import load_predictions, save_predictions
+
+    path = save_predictions(tmp_path / "p.npz", {"a": np.zeros((3, 2, 14), np.float32)})
+    with pytest.raises((TypeError, ValueError)):
+        save_predictions(path, {"a": np.ones((3, 2, 14)), "b": object()})
+    assert set(load_predictions(path)) == {"a"} and _temps(tmp_path) == []
