@@ -8,8 +8,9 @@ the rename survives a power cut). Any failure, an interrupt included, removes th
 A temporary file is named ``.<name>.<host>.<pid>.<random>.tmp`` (plus the target's suffix for :func:`atomic_path`):
 hidden, and naming its writer. A writer killed outright (SIGKILL, power cut) cannot remove its own; with
 ``clean_stale=True`` the next write of the same target removes the temporary files whose writer is gone — a process
-of this host that no longer runs, or any file older than :data:`STALE_SECONDS` — and never one that a live writer
-(another process building the same file at the same time) is still writing.
+of this host that no longer runs (and the file untouched for :data:`PID_GRACE_SECONDS`), or any file older than
+:data:`STALE_SECONDS` — and never one that a live writer (another process building the same file at the same time)
+is still writing.
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ from typing import IO, Any
 
 STALE_SECONDS = 24 * 3600.0
 """A temporary file this old is stale whoever wrote it (no write of this package takes a day)."""
+
+PID_GRACE_SECONDS = 60.0
+"""A temporary file written to within this time is kept even when no process of its writer's pid runs here: the
+writer may run in another pid namespace (a container with the same host name sharing the folder)."""
 
 _NAME_PART = 96  # of the target's name in a temporary file's name (names stay far below the usual 255-byte limit)
 
@@ -104,7 +109,13 @@ def stale_temp_files(path: str | os.PathLike, *, now: float | None = None) -> li
             age = now - (path.parent / name).stat().st_mtime
         except OSError:  # removed meanwhile
             continue
-        gone = writer is not None and writer[0] == host and writer[1] != me and not _alive(writer[1])
+        gone = (
+            writer is not None
+            and writer[0] == host
+            and writer[1] != me
+            and age > PID_GRACE_SECONDS
+            and not _alive(writer[1])
+        )
         if gone or age > STALE_SECONDS:
             stale.append(path.parent / name)
     return sorted(stale)

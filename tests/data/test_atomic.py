@@ -55,11 +55,12 @@ def test_a_failed_write_keeps_the_old_file_and_removes_the_temporary_one(tmp_pat
         pass
 
 
-def _orphan(path, pid, host=None):
-    """A temporary file as a writer of ``pid`` on ``host`` (default: this one) names it."""
-    name = f".{path.name}.{host or atomic._host()}.{pid}.0123abcd.tmp"
-    (path.parent / name).write_bytes(b"partial")
-    return path.parent / name
+def _orphan(path, pid, host=None, age=2 * atomic.PID_GRACE_SECONDS):
+    """A temporary file as a writer of ``pid`` on ``host`` (default: this one) names it, last written ``age`` ago."""
+    tmp = path.parent / f".{path.name}.{host or atomic._host()}.{pid}.{os.urandom(4).hex()}.tmp"
+    tmp.write_bytes(b"partial")
+    os.utime(tmp, (time.time() - age, time.time() - age))
+    return tmp
 
 
 def _dead_pid():
@@ -72,6 +73,7 @@ def _dead_pid():
 def test_clean_stale_removes_temporary_files_of_gone_writers_only(tmp_path):
     path = tmp_path / "d.npz"
     dead = _orphan(path, _dead_pid())
+    just_written = _orphan(path, _dead_pid(), age=0)  # within the grace: its writer may be in another pid namespace
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         live = _orphan(path, sleeper.pid)
@@ -89,7 +91,8 @@ def test_clean_stale_removes_temporary_files_of_gone_writers_only(tmp_path):
         assert atomic.stale_temp_files(path) == sorted([dead, old_remote, legacy])
         atomic.write_bytes_atomic(path, b"new", clean_stale=True)
         assert path.read_bytes() == b"new"
-        assert _temps(tmp_path) == sorted(p.name for p in (live, own, remote, other_target, fresh_legacy))
+        kept = (just_written, live, own, remote, other_target, fresh_legacy)
+        assert _temps(tmp_path) == sorted(p.name for p in kept)
     finally:
         sleeper.kill()
         sleeper.wait()

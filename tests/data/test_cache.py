@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -150,7 +151,9 @@ def test_cache_write_removes_the_orphan_of_a_killed_writer(tmp_path):
     child = _child(path, "kill")
     child.communicate(timeout=120)
     assert child.returncode == -signal.SIGKILL
-    assert len(_temps(tmp_path)) == 1  # the killed write's temporary file
+    (orphan,) = (p for p in tmp_path.iterdir() if ".tmp" in p.name)  # the killed write's temporary file
+    a_while_ago = time.time() - 120
+    os.utime(orphan, (a_while_ago, a_while_ago))  # the next write comes later (atomic.PID_GRACE_SECONDS)
     cache.write(path, tiny_dataset(subjects=(1,), takes=(0,)).recordings)
     assert _temps(tmp_path) == []
     cache.read(path)
