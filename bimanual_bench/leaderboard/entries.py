@@ -46,7 +46,7 @@ MAX_ENTRY_BYTES = 5 * 1024 * 1024
 
 DEFAULT_LEADERBOARD = Path("leaderboards")
 HEADLINE = ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@25", "f1@50", "latency_ms_median")
-_ENTRY_NAME = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
+_ENTRY_NAME = re.compile(r"[a-z0-9][a-z0-9._-]{0,63}")  # the whole name (fullmatch: no trailing newline)
 _ABS_TOL = 1e-9
 _ABS_TOL_ROUNDED = 2e-6  # the confusion matrices are stored rounded to 6 decimals
 
@@ -85,7 +85,7 @@ def entry_name(text: str) -> str:
 
 
 def check_entry_name(name: str) -> str:
-    if not isinstance(name, str) or not _ENTRY_NAME.match(name):
+    if not isinstance(name, str) or not _ENTRY_NAME.fullmatch(name):
         raise SubmissionError(
             f"entry name {name!r} is not valid: 1-64 characters of a-z, 0-9, '.', '_' and '-', starting with a "
             "letter or digit"

@@ -67,14 +67,20 @@ OPTIONAL: dict[str, str] = {
     "preset": "str",
 }
 
-_URL = re.compile(r"^https?://\S+$")
-_HASH = re.compile(r"^[0-9a-f]{64}$")
-_REPO_PATH = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*(/[A-Za-z0-9_][A-Za-z0-9_.\-]*)*/?$")
+# whole-string patterns, always applied with ``fullmatch`` (``$`` would also match before a final newline)
+_URL = re.compile(r"https?://\S+")
+_HASH = re.compile(r"[0-9a-f]{64}")
+_REPO_PATH = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*(/[A-Za-z0-9_][A-Za-z0-9_.\-]*)*/?")
+
+
+def is_url(value) -> bool:
+    """An http(s) link: the whole string, no whitespace anywhere (a trailing newline included)."""
+    return isinstance(value, str) and _URL.fullmatch(value) is not None
 
 
 def is_repository_path(value: str) -> bool:
     """A relative path inside this repository (no ``..``, no leading ``/``): code kept next to the leaderboard."""
-    return bool(_REPO_PATH.match(value)) and ".." not in value.split("/")
+    return _REPO_PATH.fullmatch(value) is not None and ".." not in value.split("/")
 
 
 class MetadataError(SubmissionError):
@@ -93,13 +99,13 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
         if not isinstance(value, str) or not value.strip():
             bad("a non-empty string")
     elif kind == "url":
-        if not isinstance(value, str) or not _URL.match(value):
+        if not is_url(value):
             bad("an http(s):// link")
     elif kind == "code":
-        if not isinstance(value, str) or not (_URL.match(value) or is_repository_path(value)):
+        if not isinstance(value, str) or not (is_url(value) or is_repository_path(value)):
             bad("an http(s):// link or a path inside this repository such as 'baselines/graph_network'")
     elif kind == "url-or-null":
-        if value is not None and (not isinstance(value, str) or not _URL.match(value)):
+        if value is not None and not is_url(value):
             bad("an http(s):// link or null")
     elif kind == "bool":
         if not isinstance(value, bool):
@@ -111,7 +117,7 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
         if not _number(value) or value <= 0:
             bad("a positive number of milliseconds")
     elif kind == "hash":
-        if not isinstance(value, str) or not _HASH.match(value):
+        if not isinstance(value, str) or not _HASH.fullmatch(value):
             bad("a content hash of 64 lowercase hex digits")
     elif kind == "seeds":
         if not isinstance(value, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in value):
