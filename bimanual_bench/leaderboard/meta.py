@@ -190,19 +190,55 @@ def validate_meta(meta: Mapping, *, dataset=None, where: str = "meta") -> dict:
     return json.loads(json.dumps(dict(meta)))
 
 
-def read_meta(path: str | Path) -> dict:
-    """Parse a ``meta.json`` (not yet validated); a missing or malformed file raises :class:`MetadataError`."""
+MAX_META_BYTES = 1 << 20
+"""Upper bound of a ``meta.json`` (a real one holds a few KB)."""
+
+
+def read_json_file(path: str | Path, *, what: str, max_bytes: int, error: type[Exception] = MetadataError):
+    """The JSON document in ``path``, read as at most ``max_bytes`` of UTF-8; any problem raises ``error``.
+
+    Valid-looking JSON that Python cannot hold (an integer of thousands of digits, nesting deep enough to exhaust
+    the recursion limit) is refused like malformed JSON, naming the file.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            data = fh.read(max_bytes + 1)
     except FileNotFoundError:
-        raise MetadataError(f"{path}: no such metadata file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MetadataError(f"{path}: cannot read the metadata ({exc})") from None
+        raise error(f"{path}: no such {what} file") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    if len(data) > max_bytes:
+        raise error(f"{path}: larger than the {max_bytes / 1e6:.2f} MB a {what} may hold")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}); a {what} is UTF-8 JSON") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise MetadataError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise error(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except ValueError as exc:  # e.g. an integer beyond Python's 4300-digit conversion limit
+        raise error(f"{path}: not a valid {what} ({exc})") from None
+    except RecursionError:
+        raise error(f"{path}: not a valid {what} (nested too deeply)") from None
 
 
-__all__ = ["INPUTS", "INPUT_LABELS", "OPTIONAL", "REQUIRED", "MetadataError", "read_meta", "validate_meta"]
+def read_meta(path: str | Path) -> dict:
+    """Parse a ``meta.json`` (not yet validated); a missing, oversized or malformed file raises
+    :class:`MetadataError`."""
+    return read_json_file(path, what="meta.json", max_bytes=MAX_META_BYTES)
+
+
+__all__ = [
+    "INPUTS",
+    "INPUT_LABELS",
+    "MAX_META_BYTES",
+    "OPTIONAL",
+    "REQUIRED",
+    "MetadataError",
+    "is_url",
+    "read_json_file",
+    "read_meta",
+    "validate_meta",
+]

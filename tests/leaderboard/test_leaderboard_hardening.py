@@ -6,6 +6,7 @@ exit code 1 and one message naming the file and field, never a traceback."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -14,7 +15,15 @@ import pytest
 from test_leaderboard_submit import META, snapshot
 
 from bimanual_bench.cli import main
-from bimanual_bench.leaderboard import SubmissionError, check_entry_name, make_submission, submit, validate_meta
+from bimanual_bench.leaderboard import (
+    MetadataError,
+    SubmissionError,
+    check_entry_name,
+    make_submission,
+    read_meta,
+    submit,
+    validate_meta,
+)
 
 
 @pytest.fixture(scope="module")
@@ -89,4 +98,40 @@ def test_links_paths_and_hashes_with_a_trailing_newline_are_refused(field, value
     before = snapshot(board)
     rc, text = run(submit_args(sub, board, write_meta(tmp_path, sub, **{field: value})), capsys)
     assert rc == 1 and f"field '{field}'" in text and "changed.meta.json" in text
+    assert snapshot(board) == before
+
+
+# --- 6. read_meta: bounded, and JSON that Python cannot hold is a clear error ---------------------------------------
+
+
+def _meta_text(sub, kind: str) -> str:
+    text = sub.meta.read_text()
+    if kind == "huge-integer":
+        return text.replace('"parameters": 0', '"parameters": 1' + "0" * 5000)
+    if kind == "deep-nesting":
+        return text.replace('"seeds": []', '"seeds": ' + "[" * 100_000 + "]" * 100_000)
+    if kind == "oversized":
+        return json.dumps({**json.loads(text), "notes": "x" * 2_000_000})
+    if kind == "not-utf8":
+        return text.replace("Counting agent", "Counting agent \udcff")
+    raise AssertionError(kind)
+
+
+BAD_META_FILES = {
+    "huge-integer": "not a valid meta.json",
+    "deep-nesting": "not a valid meta.json (nested too deeply)",
+    "oversized": "larger than the 1.05 MB a meta.json may hold",
+    "not-utf8": "not UTF-8 text",
+}
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_META_FILES))
+def test_unholdable_or_oversized_meta_is_a_clear_error(kind, sub, board, tmp_path, capsys):
+    path = tmp_path / "bad.meta.json"
+    path.write_bytes(_meta_text(sub, kind).encode("utf-8", "surrogateescape"))
+    with pytest.raises(MetadataError, match=f"{path}: {re.escape(BAD_META_FILES[kind])}"):
+        read_meta(path)
+    before = snapshot(board)
+    rc, text = run(submit_args(sub, board, path), capsys)
+    assert rc == 1 and str(path) in text and BAD_META_FILES[kind] in text
     assert snapshot(board) == before
