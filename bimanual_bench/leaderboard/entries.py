@@ -36,7 +36,14 @@ from ..errors import BimanualBenchError
 from ..scoring import score
 from ..splits import FOLDS
 from .meta import MetadataError, read_meta, validate_meta
-from .predictions import CompactPredictions, SubmissionError, compact_from_scores, parse_compact, read_predictions
+from .predictions import (
+    CompactPredictions,
+    SubmissionError,
+    compact_from_scores,
+    load_arrays,
+    parse_compact,
+    read_predictions,
+)
 from .render import render_files
 
 META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
@@ -318,8 +325,7 @@ def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
         problems.append(f"{where}: {exc}")
         return
     try:
-        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        arrays = load_arrays(io.BytesIO(raw), dataset, where=str(e_dir / PREDICTIONS))
         if "top3" not in arrays:
             raise SubmissionError("a stored entry keeps top-3 ids ('top3'), not full scores")
         compact = parse_compact(arrays, dataset, where=str(e_dir / PREDICTIONS))

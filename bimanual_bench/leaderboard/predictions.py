@@ -15,6 +15,11 @@ A frame is *labelled* when at least one hand has a label; both hands are stored 
 ignored by the scorer). Rows may come in any order; rows for unlabelled frames of test recordings are accepted and
 dropped. Every labelled frame of the dataset version must appear exactly once.
 
+**Bounded reading.** Before any data is decompressed, each member's ``.npy`` header (shape, dtype) and the archive's
+uncompressed sizes are checked against the dataset (:func:`load_arrays`): no array may hold more values than one
+per frame of the dataset allows (twice that, for a precise error on repeated rows), so a small file that declares
+or inflates to a huge array is refused, naming it.
+
 **Re-scoring top-3 predictions.** The official metrics depend on the scores only through the ranking of the three
 best actions: top-1 is the arg-max, the top-3 rule asks whether the true class ranks < 3, and segmental F1 uses the
 top-1 sequence (ties always go to the lower action id). The scorer is therefore fed the reconstructed scores
@@ -26,10 +31,13 @@ submitted scores did.
 
 from __future__ import annotations
 
+import io
+import math
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -146,29 +154,150 @@ def compact_from_scores(predictions: Mapping[str, np.ndarray], dataset) -> Compa
     return _canonical(dataset, per_key)
 
 
-def _load_npz(path: Path) -> dict[str, np.ndarray]:
-    if not path.is_file():
-        raise SubmissionError(f"{path}: no such predictions file")
-    try:
-        with open(path, "rb") as fh:
-            magic = fh.read(6)
-    except OSError as exc:
-        raise SubmissionError(f"{path}: cannot read the predictions ({exc.strerror or exc})") from None
+MAX_STRING_CHARS = 256
+"""Longest string an array of a submission may hold (dataset ids, hashes and recording keys are far shorter)."""
+MAX_ITEM_BYTES = 8
+"""Widest number a submission may hold (float64 scores)."""
+_ZIP_SLACK = 1 << 20
+
+
+def max_submission_bytes(dataset) -> int:
+    """The largest a valid predictions file of ``dataset`` can be: float64 scores of every frame, plus the zip's
+    overhead (any file of a larger size is refused before it is opened)."""
+    return int(np.sum(dataset.num_frames)) * 2 * NUM_ACTIONS * MAX_ITEM_BYTES + _ZIP_SLACK
+
+
+def _compact_limits(dataset) -> dict[str, int]:
+    """The most values each array of a compact submission may declare: two rows per frame of the dataset (a valid
+    file has at most one; the margin leaves a few repeated rows to the coverage check, which names the frame)."""
+    frames = 2 * int(np.sum(dataset.num_frames))
+    return {
+        "format": 1,
+        "dataset": 1,
+        "content_hash": 1,
+        "keys": len(dataset),
+        "recording": frames,
+        "frame": frames,
+        "top3": frames * 2 * TOP_K,
+        "scores": frames * 2 * NUM_ACTIONS,
+    }
+
+
+def _npy_header(fh) -> tuple[tuple[int, ...], np.dtype, int]:
+    """Shape, dtype and header length of the ``.npy`` stream ``fh``, read without touching its data."""
+    version = np.lib.format.read_magic(fh)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+    elif version == (2, 0):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+    else:
+        raise ValueError(f".npy format version {version[0]}.{version[1]} (expected 1.0 or 2.0)")
+    return tuple(int(n) for n in shape), dtype, fh.tell()
+
+
+def _check_members(zf: zipfile.ZipFile, dataset, where: str) -> None:
+    """Refuse, from the archive's directory and each member's ``.npy`` header alone, any array that no valid
+    submission of ``dataset`` holds: unknown names, other shapes or more values than the dataset has frames, object
+    or over-wide dtypes, or more bytes than the header declares. Nothing is decompressed beyond the headers."""
+    infos = zf.infolist()
+    names = [info.filename for info in infos]
+    for name in names:
+        if not name.endswith(".npy"):
+            raise SubmissionError(f"{where}: member {name!r} is not a .npy array (an .npz holds arrays only)")
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise SubmissionError(f"{where}: member {dup!r} appears more than once in the archive")
+    arrays = [n[: -len(".npy")] for n in names]
+    compact = "format" in arrays
+    limits = _compact_limits(dataset)
+    if compact:
+        unknown = sorted(set(arrays) - set(limits))
+        if unknown:
+            raise SubmissionError(f"{where}: unknown array(s) {unknown}")
+    for info, name in zip(infos, arrays):
+        if not compact and name not in dataset:
+            raise SubmissionError(
+                f"{where}: array {name!r} is neither a recording of {dataset.id} nor part of the compact format "
+                f"(which starts with a 'format' array)"
+            )
+        try:
+            with zf.open(info) as fh:
+                shape, dtype, header_bytes = _npy_header(fh)
+        except Exception as exc:  # a bad magic string or header (ValueError), a damaged member (zlib, zip errors)
+            raise SubmissionError(
+                f"{where}: member {info.filename!r} has no readable .npy header ({type(exc).__name__}: {exc})"
+            ) from None
+        if dtype.hasobject:
+            raise SubmissionError(f"{where}: array {name!r} holds Python objects (dtype {dtype}); they are refused")
+        count = math.prod(shape)
+        if compact:
+            if count > limits[name]:
+                raise SubmissionError(
+                    f"{where}: array {name!r} declares shape {shape} ({count:,} values), more than any submission "
+                    f"for {dataset.id} ({int(np.sum(dataset.num_frames)):,} frames) holds: at most {limits[name]:,}"
+                )
+        else:
+            expected = (dataset[name].num_frames, 2, NUM_ACTIONS)
+            if shape != expected:
+                raise SubmissionError(f"{where}: {name}: scores have shape {shape}, expected {expected}")
+            if not np.issubdtype(dtype, np.floating):
+                raise SubmissionError(f"{where}: {name}: scores must be floating point, got dtype {dtype}")
+        widest = 4 * MAX_STRING_CHARS if dtype.kind == "U" else MAX_ITEM_BYTES
+        if dtype.itemsize > widest:
+            raise SubmissionError(
+                f"{where}: array {name!r} has dtype {dtype} of {dtype.itemsize}-byte items; at most {widest} bytes"
+            )
+        if info.file_size > header_bytes + count * dtype.itemsize:
+            raise SubmissionError(
+                f"{where}: member {info.filename!r} holds {info.file_size:,} bytes, more than its header declares "
+                f"(shape {shape}, dtype {dtype})"
+            )
+
+
+def load_arrays(source: str | Path | BinaryIO, dataset, *, where: str | None = None) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` predictions file (a path or an open binary file), each member's header checked
+    against ``dataset`` before its data is read (:func:`max_submission_bytes` bounds the file): a small file that
+    declares or decompresses to a huge array is refused without allocating it."""
+    if isinstance(source, str | Path):
+        path = Path(source)
+        where = where or str(path)
+        if not path.is_file():
+            raise SubmissionError(f"{where}: no such predictions file")
+        try:
+            with open(path, "rb") as fh:
+                return load_arrays(fh, dataset, where=where)
+        except OSError as exc:
+            raise SubmissionError(f"{where}: cannot read the predictions ({exc.strerror or exc})") from None
+    where = where or "predictions"
+    magic = source.read(6)
+    source.seek(0, io.SEEK_END)
+    size = source.tell()
+    source.seek(0)
     if magic == b"\x93NUMPY":
-        raise SubmissionError(f"{path}: a single .npy array, not an .npz archive of predictions")
+        raise SubmissionError(f"{where}: a single .npy array, not an .npz archive of predictions")
     if not magic.startswith(b"PK"):
-        raise SubmissionError(f"{path}: not an .npz file (no zip header; expected np.savez_compressed output)")
+        raise SubmissionError(f"{where}: not an .npz file (no zip header; expected np.savez_compressed output)")
+    if size > max_submission_bytes(dataset):
+        raise SubmissionError(
+            f"{where}: {size / 1e6:.1f} MB, larger than any predictions file of {dataset.id} can be "
+            f"({max_submission_bytes(dataset) / 1e6:.1f} MB: float64 scores of every frame)"
+        )
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+        with zipfile.ZipFile(source) as zf:
+            _check_members(zf, dataset, where)
+            out = {}
+            for info in zf.infolist():
+                with zf.open(info) as fh:
+                    out[info.filename[: -len(".npy")]] = np.lib.format.read_array(fh, allow_pickle=False)
+            return out
     except SubmissionError:
         raise
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
         raise SubmissionError(
-            f"{path}: not a readable .npz file (truncated or damaged: {type(exc).__name__}: {exc})"
+            f"{where}: not a readable .npz file (truncated or damaged: {type(exc).__name__}: {exc})"
         ) from None
     except Exception as exc:  # zlib.error and the like from a damaged member
-        raise SubmissionError(f"{path}: not a readable .npz file ({type(exc).__name__}: {exc})") from None
+        raise SubmissionError(f"{where}: not a readable .npz file ({type(exc).__name__}: {exc})") from None
 
 
 def _string(arrays, name: str, where: str) -> str:
@@ -311,20 +440,12 @@ def read_predictions(path: str | Path, dataset) -> CompactPredictions:
     :class:`~bimanual_bench.scoring.PredictionsError` for full scores) naming the file and what is wrong.
     """
     path = Path(path)
-    arrays = _load_npz(path)
+    arrays = load_arrays(path, dataset)
     if "format" in arrays:
         return parse_compact(arrays, dataset, where=str(path))
     if not arrays:
         raise SubmissionError(f"{path}: the .npz holds no arrays")
-    for key, a in arrays.items():
-        if key not in dataset:
-            raise SubmissionError(
-                f"{path}: array {key!r} is neither a recording of {dataset.id} nor part of the compact format "
-                f"(which starts with a 'format' array)"
-            )
-        if not np.issubdtype(a.dtype, np.floating):
-            raise SubmissionError(f"{path}: {key}: scores must be floating point, got dtype {a.dtype}")
-    try:
+    try:  # load_arrays checked every name, shape and dtype against the dataset
         return compact_from_scores(arrays, dataset)
     except PredictionsError as exc:
         raise SubmissionError(f"{path}: {exc}") from None
@@ -336,6 +457,8 @@ __all__ = [
     "SubmissionError",
     "compact_from_scores",
     "labelled_mask",
+    "load_arrays",
+    "max_submission_bytes",
     "parse_compact",
     "read_predictions",
     "scores_from_top3",

@@ -5,14 +5,18 @@ exit code 1 and one message naming the file and field, never a traceback."""
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import shutil
+import time
+import tracemalloc
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_leaderboard_submit import META, snapshot
+from test_leaderboard_submit import DATASET, META, snapshot
 
 from bimanual_bench.cli import main
 from bimanual_bench.leaderboard import (
@@ -21,9 +25,12 @@ from bimanual_bench.leaderboard import (
     check_entry_name,
     make_submission,
     read_meta,
+    read_predictions,
     submit,
     validate_meta,
+    verify,
 )
+from bimanual_bench.leaderboard.predictions import max_submission_bytes
 
 
 @pytest.fixture(scope="module")
@@ -135,3 +142,94 @@ def test_unholdable_or_oversized_meta_is_a_clear_error(kind, sub, board, tmp_pat
     rc, text = run(submit_args(sub, board, path), capsys)
     assert rc == 1 and str(path) in text and BAD_META_FILES[kind] in text
     assert snapshot(board) == before
+
+
+# --- 1. .npz members are checked from their headers before any data is read ----------------------------------------
+
+
+def _npy_header(shape, descr: str) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": descr, "fortran_order": False, "shape": shape})
+    return buf.getvalue()
+
+
+def _zip(path: Path, members: dict[str, bytes]) -> Path:
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    return path
+
+
+def _compact_members(sub) -> dict[str, bytes]:
+    """The members of the valid compact submission, as raw .npy bytes."""
+    with zipfile.ZipFile(sub.predictions) as zf:
+        return {name: zf.read(name) for name in zf.namelist()}
+
+
+def _peak_bytes(fn) -> tuple[int, BaseException | None]:
+    """The largest traced allocation total while ``fn`` ran (numpy's data buffers included), and what it raised."""
+    tracemalloc.start()
+    try:
+        fn()
+        raised = None
+    except BaseException as exc:  # returned to the caller
+        raised = exc
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak, raised
+
+
+def _huge_declared(kind: str, sub, sim_mini, tmp_path: Path) -> tuple[Path, str]:
+    """A file of a few hundred bytes whose member's header declares a huge array; and the expected message."""
+    if kind == "full-scores":
+        key = sim_mini.keys[0]
+        n = sim_mini[key].num_frames
+        path = _zip(tmp_path / "huge_full.npz", {f"{key}.npy": _npy_header((10**9, 2, 14), "<f4")})
+        return path, f"{key}: scores have shape (1000000000, 2, 14), expected ({n}, 2, 14)"
+    members = _compact_members(sub)
+    members["top3.npy"] = _npy_header((10**9, 2, 3), "|u1")
+    path = _zip(tmp_path / "huge_compact.npz", members)
+    return path, "array 'top3' declares shape (1000000000, 2, 3)"
+
+
+@pytest.mark.parametrize("kind", ["full-scores", "compact"])
+def test_a_member_declaring_a_huge_array_is_refused_without_allocating(kind, sub, sim_mini, board, tmp_path, capsys):
+    path, message = _huge_declared(kind, sub, sim_mini, tmp_path)
+    assert path.stat().st_size < 20_000
+    t0 = time.perf_counter()
+    peak, raised = _peak_bytes(lambda: read_predictions(path, sim_mini))
+    assert time.perf_counter() - t0 < 5.0
+    assert isinstance(raised, SubmissionError) and message in str(raised) and str(path) in str(raised), raised
+    assert peak < 20e6, peak
+    before = snapshot(board)
+    rc, text = run(submit_args(sub, board, None, path, "--entry", "huge"), capsys)
+    assert rc == 1 and message in text and str(path) in text
+    assert snapshot(board) == before
+
+
+def test_a_highly_compressible_member_is_refused_before_it_is_inflated(sub, sim_mini, tmp_path):
+    key = sim_mini.keys[0]
+    path = tmp_path / "zeros.npz"
+    np.savez_compressed(path, **{key: np.zeros((300_000, 2, 14), np.float32)})  # 34 MB of zeros in ~40 KB
+    assert path.stat().st_size < 1e6
+    peak, raised = _peak_bytes(lambda: read_predictions(path, sim_mini))
+    assert isinstance(raised, SubmissionError) and f"{key}: scores have shape (300000, 2, 14)" in str(raised), raised
+    assert peak < 5e6, peak
+
+
+def test_a_file_larger_than_any_submission_is_refused_unopened(sub, sim_mini, tmp_path):
+    path = tmp_path / "big.npz"
+    path.write_bytes(b"PK\x03\x04" + bytes(max_submission_bytes(sim_mini)))
+    with pytest.raises(SubmissionError, match="larger than any predictions file of bimacs-sim-mini-v1"):
+        read_predictions(path, sim_mini)
+
+
+def test_verify_refuses_a_stored_member_declaring_a_huge_array(sub, sim_mini, board, tmp_path, capsys):
+    stored = board / DATASET / "first" / "predictions.npz"
+    members = _compact_members(sub)
+    members["frame.npy"] = _npy_header((10**9,), "<u4")
+    _zip(stored, members)
+    peak, raised = _peak_bytes(lambda: verify(board))
+    assert raised is None and peak < 50e6, (peak, raised)
+    rc, text = run(["leaderboard", "verify", "--leaderboard", board], capsys)
+    assert rc == 1 and f"{stored}: array 'frame' declares shape (1000000000,)" in text
