@@ -373,6 +373,10 @@ def verify(
         dataset = None
         for e_dir in e_dirs:
             out.entries.append(f"{ds_dir.name}/{e_dir.name}")
+            try:
+                check_entry_name(e_dir.name)  # the rule submit applies
+            except SubmissionError as exc:
+                out.problems.append(f"{e_dir}: {exc}")
             missing = [f for f in ENTRY_FILES if not (e_dir / f).is_file()]
             if missing:
                 out.problems.append(f"{e_dir}: missing file(s) {missing}")

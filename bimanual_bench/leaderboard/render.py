@@ -1,11 +1,13 @@
 """The rendered leaderboards: ``leaderboards/README.md`` (rules, how to submit, index) and one table per dataset.
 
 Both files are generated from the entries' ``meta.json`` and ``scores.json``; ``leaderboard verify`` fails when a
-committed file differs from what ``leaderboard render`` would write.
+committed file differs from what ``leaderboard render`` would write. No field reaches the Markdown raw: text goes
+through :func:`md_text` and link destinations through :func:`md_url`.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from tabulate import tabulate
@@ -97,13 +99,35 @@ Check the committed leaderboards with `bimanual-bench leaderboard verify` (re-sc
 """
 
 
+_MARKDOWN = re.compile(r"([\\`*_\[\]<>!|~$])")
+_URL_KEEP = re.compile(r"[^A-Za-z0-9\-._~:/?#@!$&'*+,;=%]")
+_PLAIN_ID = re.compile(r"[A-Za-z0-9._-]+")
+
+
+def md_text(value) -> str:
+    """A field as plain text in a Markdown table cell: every run of whitespace (newlines included) one space, and
+    each character that could start Markdown or HTML (links, images, emphasis, code, tags, the cell separator)
+    backslash-escaped, so a submitted name or description renders as exactly its text."""
+    return _MARKDOWN.sub(r"\\\1", " ".join(str(value).split()))
+
+
+def md_url(url: str) -> str:
+    """A link destination that cannot end early or carry Markdown: whitespace, brackets, parentheses, ``<``, ``>``,
+    ``|``, backslashes, quotes and any non-ASCII character are percent-encoded (UTF-8)."""
+    return _URL_KEEP.sub(lambda m: "".join(f"%{b:02X}" for b in m.group().encode()), url)
+
+
+def _code(text: str) -> str:
+    """An identifier in a code span when it is a plain id (as every valid one is), else escaped text."""
+    return f"`{text}`" if _PLAIN_ID.fullmatch(text) else md_text(text)
+
+
 def _fmt(value, digits: int = 3) -> str:
     return "–" if value is None else f"{value:.{digits}f}"
 
 
 def _link(text: str, url: str | None) -> str:
-    text = text.replace("|", "\\|")
-    return f"[{text}]({url})" if url else text
+    return f"[{md_text(text)}]({md_url(url)})" if url else md_text(text)
 
 
 def code_link(code: str) -> str:
@@ -147,9 +171,9 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
         rows.append(
             [
                 rank,
-                f"[{e.name}]({e.name}/)",
+                _link(e.name, f"{e.name}/"),
                 _link(m["method"], code_link(m["code"])),
-                m.get("preset", "–").replace("|", "\\|"),
+                md_text(m.get("preset", "–")),
                 _fmt(s["top1_macro_f1"]),
                 _fmt(s["top3_macro_f1"]),
                 _fmt(s["f1@10"]),
@@ -157,7 +181,7 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
                 _fmt(s["f1@50"]),
                 f"{m['latency_ms_median']:.3g} / {m['latency_ms_p95']:.3g}"
                 + (" (batched)" if m.get("latency_batched") else ""),
-                m["hardware"].replace("|", "\\|"),
+                md_text(m["hardware"]),
                 inputs_text(m["inputs"]),
                 f"{m['parameters']:,}",
                 _link("paper", m.get("paper")) if m.get("paper") else "–",
@@ -167,9 +191,9 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
     lines = [
         GENERATED,
         "",
-        f"# Leaderboard: `{dataset_id}`",
+        f"# Leaderboard: {_code(dataset_id)}",
         "",
-        f"Content hash `{hashes[0] if len(hashes) == 1 else ', '.join(hashes)}`. Scores are fractions pooled over "
+        f"Content hash {', '.join(_code(h) for h in hashes)}. Scores are fractions pooled over "
         "every labelled test frame of the 6 leave-one-subject-out folds and both hands, computed by the official "
         "scorer from each entry's `predictions.npz`; entries are ranked by top-1 macro F1 (the paper's Table II). "
         "The rules are in [../README.md](../README.md).",
@@ -182,11 +206,11 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
         lines += ["Per-fold macro F1 (mean ± std over the 6 folds):", ""]
         fold_rows = [
             [
-                e.name,
+                md_text(e.name),
                 f"{e.scores['top1_macro_f1_fold_mean']:.3f} ± {e.scores['top1_macro_f1_fold_std']:.3f}",
                 f"{e.scores['top3_macro_f1_fold_mean']:.3f} ± {e.scores['top3_macro_f1_fold_std']:.3f}",
                 ", ".join(str(s) for s in e.meta["seeds"]) or "none",
-                e.meta["description"].replace("|", "\\|"),
+                md_text(e.meta["description"]),
             ]
             for e in ranked(entries)
         ]
@@ -219,12 +243,11 @@ def index_readme(boards: dict[str, list]) -> str:
         if not entries:
             continue
         best = ranked(entries)[0]
-        method = best.meta["method"].replace("|", "\\|")
         rows.append(
             [
-                f"[`{dataset_id}`]({dataset_id}/README.md)",
+                f"[{_code(dataset_id)}]({md_url(dataset_id + '/README.md')})",
                 len(entries),
-                f"{best.name} ({method})",
+                f"{md_text(best.name)} ({md_text(best.meta['method'])})",
                 _fmt(best.scores["top1_macro_f1"]),
                 _fmt(best.scores["top3_macro_f1"]),
             ]
@@ -246,4 +269,14 @@ def render_files(root: Path, boards: dict[str, list]) -> dict[Path, str]:
     return files
 
 
-__all__ = ["HOW_TO_SUBMIT", "RULES", "SEGMENTAL_NOTE", "dataset_readme", "index_readme", "ranked", "render_files"]
+__all__ = [
+    "HOW_TO_SUBMIT",
+    "RULES",
+    "SEGMENTAL_NOTE",
+    "dataset_readme",
+    "index_readme",
+    "md_text",
+    "md_url",
+    "ranked",
+    "render_files",
+]

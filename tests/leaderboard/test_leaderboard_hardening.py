@@ -233,3 +233,60 @@ def test_verify_refuses_a_stored_member_declaring_a_huge_array(sub, sim_mini, bo
     assert raised is None and peak < 50e6, (peak, raised)
     rc, text = run(["leaderboard", "verify", "--leaderboard", board], capsys)
     assert rc == 1 and f"{stored}: array 'frame' declares shape (1000000000,)" in text
+
+
+# --- 4. no field reaches the rendered tables as Markdown; verify checks folder names like submit ------------------
+
+EVIL = {
+    "method": "Evil](https://evil.example/a) ![x](https://evil.example/x.png) <img src=https://evil.example/y.png>",
+    "description": "Line one\n\n# A heading | with a cell\n<script>alert(1)</script> `code` *bold*",
+    "hardware": "CPU | GPU ![h](https://evil.example/h.png)",
+    "preset": "quick](https://evil.example/p)",
+    "paper": "https://example.org/p)![i](https://evil.example/i.png)",
+    "code": "https://example.org/c)<b>[x](y)",
+}
+_UNESCAPED = re.compile(r"(?<!\\)[\[\]<>!`*]")
+_LINK = re.compile(r"\[((?:\\.|[^\\\[\]])*)\]\(([^()\s<>\[\]]*)\)")
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+
+
+def test_no_field_reaches_the_tables_as_markdown(sub, tmp_path, capsys):
+    from bimanual_bench.leaderboard.render import HEADERS
+
+    lb = tmp_path / "lb"
+    rc, text = run(submit_args(sub, lb, write_meta(tmp_path, sub, **EVIL), None, "--entry", "evil"), capsys)
+    assert rc == 0, text
+    table = (lb / DATASET / "README.md").read_text()
+    index = (lb / "README.md").read_text()
+    assert "![" not in table + index  # no image, anywhere
+    rows = [line for line in (table + index).splitlines() if "evil" in line or "Evil" in line]
+    assert len(rows) == 3, rows  # the ranked table, the per-fold table, the index: one line each
+    ranked, fold_row, index_row = rows
+    assert len(_cells(ranked)) == len(HEADERS)
+    assert len(_cells(fold_row)) == 5 and len(_cells(index_row)) == 5
+    for row in rows:
+        links = _LINK.findall(row)
+        rest = _LINK.sub("LINK", row)
+        assert not _UNESCAPED.search(rest), (row, rest)
+        for label, _ in links:
+            assert re.fullmatch(r"`[a-z0-9-]+`", label) or not _UNESCAPED.search(label), label  # a dataset id
+    cells = dict(zip(HEADERS, _cells(ranked)))
+    assert _LINK.fullmatch(cells["entry"]).groups() == ("evil", "evil/")
+    assert _LINK.fullmatch(cells["method"])[2] == "https://example.org/c%29%3Cb%3E%5Bx%5D%28y%29"
+    assert _LINK.fullmatch(cells["paper"]).groups() == (
+        "paper",
+        "https://example.org/p%29!%5Bi%5D%28https://evil.example/i.png%29",
+    )
+    assert cells["hardware"].startswith("CPU \\| GPU \\!\\[h\\]")
+    assert "Line one # A heading \\| with a cell \\<script\\>" in fold_row
+    assert verify(lb).ok
+
+
+@pytest.mark.parametrize("name", ["Odd Name|x", "nl\n", "UPPER"])
+def test_verify_checks_folder_names_with_the_submit_rule(name, board, capsys):
+    shutil.copytree(board / DATASET / "first", board / DATASET / name)
+    rc, text = run(["leaderboard", "verify", "--leaderboard", board], capsys)
+    assert rc == 1 and f"{board / DATASET / name}: entry name {name!r} is not valid" in text
