@@ -35,7 +35,7 @@ from ..data import DATASETS, SIM_DATASETS, load_dataset
 from ..errors import BimanualBenchError
 from ..scoring import score
 from ..splits import FOLDS
-from .meta import MetadataError, read_meta, validate_meta
+from .meta import _SHOWN, MetadataError, _number, meta_problems, read_json_file, read_meta, validate_meta
 from .predictions import (
     CompactPredictions,
     SubmissionError,
@@ -222,26 +222,84 @@ def _visible_dirs(path: Path) -> list[Path]:
     return sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
 
 
+SCORE_FIELDS: tuple[str, ...] = (
+    *HEADLINE,
+    "top1_macro_f1_fold_mean",
+    "top1_macro_f1_fold_std",
+    "top3_macro_f1_fold_mean",
+    "top3_macro_f1_fold_std",
+)
+"""The figures of ``scores.json`` the tables show: each must be a finite number."""
+
+
+def scores_problems(doc, *, where: str = "scores") -> list[str]:
+    """Every problem that keeps ``doc`` (a parsed ``scores.json``) out of the tables, one message per field."""
+    if not isinstance(doc, dict):
+        return [f"{where}: must be a JSON object, got {type(doc).__name__}"]
+    out = []
+    for k in SCORE_FIELDS:
+        if k not in doc:
+            out.append(f"{where}: field {k!r} missing")
+        elif not _number(doc[k]):
+            out.append(f"{where}: field {k!r} must be a number, got {_SHOWN.repr(doc[k])}")
+    return out
+
+
+def _read_scores(path: Path):
+    return read_json_file(path, what="scores.json", max_bytes=MAX_ENTRY_BYTES, error=VerifyError)
+
+
+def _read_entry(e_dir: Path, problems: list[str], *, dataset=None, missing_ok: bool = False) -> tuple[object, object]:
+    """``(meta, scores)`` of an entry folder as parsed JSON (None where unreadable), adding to ``problems`` every
+    problem of its name, its ``meta.json`` (the schema ``submit`` applies) and its ``scores.json`` (a missing one
+    too, unless ``missing_ok``)."""
+    try:
+        check_entry_name(e_dir.name)  # the rule submit applies
+    except SubmissionError as exc:
+        problems.append(f"{e_dir}: {exc}")
+    docs = []
+    for fname, read in ((META, read_meta), (SCORES, _read_scores)):
+        path = e_dir / fname
+        if not path.is_file():
+            if not missing_ok:
+                problems.append(f"{path}: missing (every entry holds {list(ENTRY_FILES)})")
+            docs.append(None)
+            continue
+        try:
+            docs.append(read(path))
+        except BimanualBenchError as exc:
+            problems.append(str(exc))
+            docs.append(None)
+            continue
+        if fname == META:
+            problems += meta_problems(docs[-1], dataset=dataset, where=str(path))
+        else:
+            problems += scores_problems(docs[-1], where=str(path))
+    return docs[0], docs[1]
+
+
 def load_entries(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> dict[str, list[Entry]]:
-    """Every entry (dataset id -> entries) with its ``meta.json`` and ``scores.json``; an absent folder has none."""
+    """Every entry (dataset id -> entries) with its ``meta.json`` and ``scores.json``; an absent folder has none.
+
+    A missing, unreadable or malformed file, or a folder name ``submit`` would refuse, raises :class:`VerifyError`
+    listing every such problem of every entry.
+    """
     leaderboard = Path(leaderboard)
     boards: dict[str, list[Entry]] = {}
     if not leaderboard.is_dir():
         return boards
+    problems: list[str] = []
     for ds_dir in _visible_dirs(leaderboard):
         entries = []
         for e_dir in _visible_dirs(ds_dir):
-            docs = []
-            for fname in (META, SCORES):
-                path = e_dir / fname
-                try:
-                    docs.append(json.loads(path.read_text(encoding="utf-8")))
-                except FileNotFoundError:
-                    raise VerifyError(f"{path}: missing (every entry holds {list(ENTRY_FILES)})") from None
-                except (OSError, ValueError) as exc:
-                    raise VerifyError(f"{path}: unreadable ({exc})") from None
-            entries.append(Entry(ds_dir.name, e_dir.name, e_dir, docs[0], docs[1]))
+            before = len(problems)
+            meta, scores = _read_entry(e_dir, problems)
+            if len(problems) == before:
+                entries.append(Entry(ds_dir.name, e_dir.name, e_dir, meta, scores))
         boards[ds_dir.name] = entries
+    if problems:
+        lines = "\n".join(f"  - {p}" for p in problems)
+        raise VerifyError(f"{len(problems)} problem(s) in the entries' files:\n{lines}")
     return boards
 
 
@@ -315,26 +373,43 @@ def _entries(n: int) -> str:
     return f"{n} entry" if n == 1 else f"{n} entries"
 
 
-def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
-    where = str(e_dir)
+def _read_bounded(path: Path, limit: int) -> bytes:
+    with open(path, "rb") as fh:
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise VerifyError(f"{path}: larger than the {limit / 1e6:.2f} MB an entry may hold")
+    return data
+
+
+def _stored_predictions(path: Path, dataset, problems: list[str]):
+    """``(raw bytes, arrays, compact)`` of an entry's ``predictions.npz``, or None after adding its problem."""
     try:
-        meta = validate_meta(read_meta(e_dir / META), dataset=dataset, where=str(e_dir / META))
-        raw = (e_dir / PREDICTIONS).read_bytes()
-        stored = json.loads((e_dir / SCORES).read_text(encoding="utf-8"))
-    except (BimanualBenchError, OSError, ValueError) as exc:
-        problems.append(f"{where}: {exc}")
-        return
-    try:
-        arrays = load_arrays(io.BytesIO(raw), dataset, where=str(e_dir / PREDICTIONS))
+        raw = _read_bounded(path, MAX_ENTRY_BYTES)
+        arrays = load_arrays(io.BytesIO(raw), dataset, where=str(path))
         if "top3" not in arrays:
-            raise SubmissionError("a stored entry keeps top-3 ids ('top3'), not full scores")
-        compact = parse_compact(arrays, dataset, where=str(e_dir / PREDICTIONS))
+            raise SubmissionError(f"{path}: a stored entry keeps top-3 ids ('top3'), not full scores")
+        return raw, arrays, parse_compact(arrays, dataset, where=str(path))
+    except OSError as exc:
+        problems.append(f"{path}: cannot read it ({exc.strerror or exc})")
     except BimanualBenchError as exc:
-        problems.append(f"{where}: {exc}")
+        problems.append(str(exc))
+    except Exception as exc:  # a check that did not anticipate some odd array: still one problem, not a traceback
+        problems.append(f"{path}: not a valid predictions file ({type(exc).__name__}: {exc})")
+    return None
+
+
+def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
+    """Check every file of an entry, reporting each problem by file and field; re-score it when all are sound."""
+    found: list[str] = []
+    missing = [f for f in ENTRY_FILES if not (e_dir / f).is_file()]
+    if missing:
+        found.append(f"{e_dir}: missing file(s) {missing}")
+    meta, stored = _read_entry(e_dir, found, dataset=dataset, missing_ok=True)
+    predictions = None if PREDICTIONS in missing else _stored_predictions(e_dir / PREDICTIONS, dataset, found)
+    if found:
+        problems += found
         return
-    except Exception as exc:
-        problems.append(f"{e_dir / PREDICTIONS}: not a readable .npz ({type(exc).__name__}: {exc})")
-        return
+    raw, arrays, compact = predictions
     if not _same_arrays(compact, arrays):
         problems.append(f"{e_dir / PREDICTIONS}: rows are not in canonical order (re-submit the entry)")
     report = score(compact.scores(dataset), dataset, FOLDS)
@@ -373,14 +448,6 @@ def verify(
         dataset = None
         for e_dir in e_dirs:
             out.entries.append(f"{ds_dir.name}/{e_dir.name}")
-            try:
-                check_entry_name(e_dir.name)  # the rule submit applies
-            except SubmissionError as exc:
-                out.problems.append(f"{e_dir}: {exc}")
-            missing = [f for f in ENTRY_FILES if not (e_dir / f).is_file()]
-            if missing:
-                out.problems.append(f"{e_dir}: missing file(s) {missing}")
-                continue
             if dataset is None:
                 try:
                     dataset = _load(ds_dir.name, root, progress)
@@ -392,7 +459,7 @@ def verify(
         try:
             files = render_files(leaderboard, load_entries(leaderboard))
         except VerifyError:
-            files = {}  # an entry's file is missing or unreadable: already reported above
+            files = {}  # an entry's file is missing, unreadable or malformed: already reported above
         for path, text in files.items():
             if not path.is_file():
                 out.problems.append(f"{path}: missing; run 'bimanual-bench leaderboard render'")
@@ -465,6 +532,7 @@ __all__ = [
     "ENTRY_FILES",
     "HEADLINE",
     "MAX_ENTRY_BYTES",
+    "SCORE_FIELDS",
     "Entry",
     "Submission",
     "VerifyError",
@@ -477,6 +545,7 @@ __all__ = [
     "prepare_entry",
     "render_leaderboard",
     "scores_document",
+    "scores_problems",
     "submit",
     "verify",
 ]

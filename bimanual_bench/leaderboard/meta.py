@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import reprlib
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -91,9 +92,14 @@ def _number(value) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+_SHOWN = reprlib.Repr()  # a value in a message: long strings, lists and objects shortened with "..."
+_SHOWN.maxstring = _SHOWN.maxother = 80
+_SHOWN.maxlevel = 2
+
+
 def _check_field(name: str, kind: str, value, where: str) -> None:
     def bad(expected: str):
-        raise MetadataError(f"{where}: field {name!r} must be {expected}, got {value!r}")
+        raise MetadataError(f"{where}: field {name!r} must be {expected}, got {_SHOWN.repr(value)}")
 
     if kind == "str":
         if not isinstance(value, str) or not value.strip():
@@ -157,36 +163,52 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
         raise AssertionError(kind)
 
 
-def validate_meta(meta: Mapping, *, dataset=None, where: str = "meta") -> dict:
-    """A copy of ``meta`` after checking every field (and, given ``dataset``, its id and content hash)."""
+def meta_problems(meta, *, dataset=None, where: str = "meta") -> list[str]:
+    """Every problem of ``meta``, one message per field, each starting with ``where``; empty when it is valid.
+
+    Given ``dataset``, the dataset id and content hash must be its own. ``leaderboard verify`` reports them all.
+    """
     if not isinstance(meta, Mapping):
-        raise MetadataError(f"{where}: metadata must be a JSON object, got {type(meta).__name__}")
+        return [f"{where}: metadata must be a JSON object, got {type(meta).__name__}"]
+    problems = []
     missing = [k for k in REQUIRED if k not in meta]
     if missing:
-        raise MetadataError(f"{where}: missing metadata field(s) {missing}")
-    unknown = sorted(set(meta) - set(REQUIRED) - set(OPTIONAL))
+        problems.append(f"{where}: missing metadata field(s) {missing}")
+    unknown = sorted(str(k) for k in set(meta) - set(REQUIRED) - set(OPTIONAL))
     if unknown:
-        raise MetadataError(
+        problems.append(
             f"{where}: unknown metadata field(s) {unknown}; fields are {list(REQUIRED)} and optionally {list(OPTIONAL)}"
         )
+    valid = set()
     for name, kind in {**REQUIRED, **OPTIONAL}.items():
         if name in meta:
-            _check_field(name, kind, meta[name], where)
-    if meta["latency_ms_p95"] < meta["latency_ms_median"]:
-        raise MetadataError(
+            try:
+                _check_field(name, kind, meta[name], where)
+                valid.add(name)
+            except MetadataError as exc:
+                problems.append(str(exc))
+    if {"latency_ms_median", "latency_ms_p95"} <= valid and meta["latency_ms_p95"] < meta["latency_ms_median"]:
+        problems.append(
             f"{where}: latency_ms_p95 ({meta['latency_ms_p95']}) is below "
             f"latency_ms_median ({meta['latency_ms_median']})"
         )
     if dataset is not None:
-        if meta["dataset"] != dataset.id:
-            raise MetadataError(
-                f"{where}: field 'dataset' is {meta['dataset']!r}, the predictions are for {dataset.id!r}"
-            )
-        if meta["content_hash"] != dataset.content_hash:
-            raise MetadataError(
+        if "dataset" in valid and meta["dataset"] != dataset.id:
+            problems.append(f"{where}: field 'dataset' is {meta['dataset']!r}, the predictions are for {dataset.id!r}")
+        if "content_hash" in valid and meta["content_hash"] != dataset.content_hash:
+            problems.append(
                 f"{where}: foreign dataset hash {meta['content_hash'][:16]}…: {dataset.id} has content hash "
                 f"{dataset.content_hash[:16]}… (results on another version of the data cannot be compared)"
             )
+    return problems
+
+
+def validate_meta(meta: Mapping, *, dataset=None, where: str = "meta") -> dict:
+    """A copy of ``meta`` after checking every field (and, given ``dataset``, its id and content hash); every
+    problem found (:func:`meta_problems`) is in the :class:`MetadataError`'s message."""
+    problems = meta_problems(meta, dataset=dataset, where=where)
+    if problems:
+        raise MetadataError("; ".join(problems))
     return json.loads(json.dumps(dict(meta)))
 
 
@@ -238,6 +260,7 @@ __all__ = [
     "REQUIRED",
     "MetadataError",
     "is_url",
+    "meta_problems",
     "read_json_file",
     "read_meta",
     "validate_meta",

@@ -290,3 +290,91 @@ def test_verify_checks_folder_names_with_the_submit_rule(name, board, capsys):
     shutil.copytree(board / DATASET / "first", board / DATASET / name)
     rc, text = run(["leaderboard", "verify", "--leaderboard", board], capsys)
     assert rc == 1 and f"{board / DATASET / name}: entry name {name!r} is not valid" in text
+
+
+# --- 5. verify reports every malformed entry file by entry and field, and goes on -----------------------------------
+
+
+def _edit_json(path: Path, change) -> None:
+    doc = json.loads(path.read_text())
+    doc = change(doc)
+    path.write_text(json.dumps(doc))
+
+
+def _set(key, value):
+    def change(doc):
+        doc[key] = value
+        return doc
+
+    return change
+
+
+def _drop(key):
+    def change(doc):
+        del doc[key]
+        return doc
+
+    return change
+
+
+MALFORMED = {
+    # entry: (file, change, expected fragments after "<entry folder>/<file>: ")
+    "score-string": (
+        "scores.json",
+        _set("top1_macro_f1", "high"),
+        ["field 'top1_macro_f1' must be a number, got 'high'"],
+    ),
+    "score-missing": ("scores.json", _drop("f1@50"), ["field 'f1@50' missing"]),
+    "scores-list": ("scores.json", lambda d: [d], ["must be a JSON object, got list"]),
+    "meta-no-method": ("meta.json", _drop("method"), ["missing metadata field(s) ['method']"]),
+    "meta-list": ("meta.json", lambda d: [d], ["metadata must be a JSON object, got list"]),
+    "meta-fields": (
+        "meta.json",
+        lambda d: {**d, "inputs": [], "parameters": "many", "seeds": "1"},
+        [
+            "field 'inputs' must be an object with true/false",
+            "field 'parameters' must be a non-negative integer, got 'many'",
+            "field 'seeds' must be a list of integer seeds",
+        ],
+    ),
+}
+
+
+@pytest.fixture
+def malformed_board(board):
+    """``first`` intact, and one copy of it per kind of malformed file."""
+    for name, (fname, change, _) in MALFORMED.items():
+        e_dir = board / DATASET / name
+        shutil.copytree(board / DATASET / "first", e_dir)
+        _edit_json(e_dir / fname, change)
+    return board
+
+
+def test_verify_reports_every_malformed_entry_file_and_goes_on(malformed_board, capsys):
+    board = malformed_board
+    rc, text = run(["leaderboard", "verify", "--leaderboard", board], capsys)
+    assert rc == 1
+    for name, (fname, _, fragments) in MALFORMED.items():
+        for fragment in fragments:
+            assert f"{board / DATASET / name / fname}: {fragment}" in text, (name, fragment, text)
+    report = verify(board)
+    assert len(report.entries) == len(MALFORMED) + 1
+    assert not any("/first" in p for p in report.problems), report.problems  # the sound entry re-scores cleanly
+    # render refuses the board the same way, naming every problem, with no traceback
+    rc, text = run(["leaderboard", "render", "--leaderboard", board], capsys)
+    assert rc == 1
+    for name, (fname, _, fragments) in MALFORMED.items():
+        assert f"{board / DATASET / name / fname}: {fragments[0]}" in text
+
+
+def test_verify_names_unreadable_and_oversized_entry_files(board, capsys):
+    entry = board / DATASET / "first"
+    (entry / "scores.json").write_text('{"top1_macro_f1": ' + "[" * 100_000 + "]" * 100_000 + "}")
+    (entry / "meta.json").write_bytes(b"\xff\xfe not utf-8")
+    with open(entry / "predictions.npz", "r+b") as fh:
+        fh.truncate(6_000_000)  # over the 5 MB an entry may hold
+    rc, text = run(["leaderboard", "verify", "--leaderboard", board], capsys)
+    assert rc == 1
+    assert f"{entry / 'scores.json'}: not a valid scores.json (nested too deeply)" in text
+    assert f"{entry / 'meta.json'}: not UTF-8 text" in text
+    assert f"{entry / 'predictions.npz'}: larger than the 5.24 MB an entry may hold" in text
