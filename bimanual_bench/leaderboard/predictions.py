@@ -349,9 +349,9 @@ def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "pr
     recording, frame = arrays["recording"], arrays["frame"]
     _check_dtype(recording, "recording", np.uint16, "[N]", where)
     _check_dtype(frame, "frame", np.uint32, "[N]", where)
-    n = len(frame)
-    if recording.shape != (n,) or frame.ndim != 1:
+    if frame.ndim != 1 or recording.shape != frame.shape:
         raise SubmissionError(f"{where}: 'recording' {recording.shape} and 'frame' {frame.shape} must be equal 1-D")
+    n = len(frame)
     if has_top3:
         top3 = arrays["top3"]
         _check_dtype(top3, "top3", np.uint8, f"[N, 2, {TOP_K}]", where)

@@ -378,3 +378,13 @@ def test_verify_names_unreadable_and_oversized_entry_files(board, capsys):
     assert f"{entry / 'scores.json'}: not a valid scores.json (nested too deeply)" in text
     assert f"{entry / 'meta.json'}: not UTF-8 text" in text
     assert f"{entry / 'predictions.npz'}: larger than the 5.24 MB an entry may hold" in text
+
+
+def test_a_zero_dimensional_frame_array_is_a_clear_error(sub, sim_mini, board, tmp_path, capsys):
+    with np.load(sub.predictions) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["frame"] = np.array(3, np.uint32)
+    path = tmp_path / "scalar_frame.npz"
+    np.savez_compressed(path, **arrays)
+    rc, text = run(submit_args(sub, board, None, path, "--entry", "scalar"), capsys)
+    assert rc == 1 and f"{path}: 'recording' (" in text and "and 'frame' () must be equal 1-D" in text
