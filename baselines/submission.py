@@ -23,11 +23,12 @@ import torch
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import evaluate, load_predictions
 from bimanual_bench.leaderboard import make_submission, submit
+from bimanual_bench.leaderboard.meta import read_json_file
 from bimanual_bench.scoring import recording_scores
 from bimanual_bench.splits import FOLDS
 
 from .graph_network.agent import GraphNetworkAgent
-from .graph_network.checkpoint import load_checkpoint
+from .graph_network.checkpoint import field_problems, load_checkpoint
 from .graph_network.config import ExperimentConfig
 from .graph_network.model import count_parameters
 from .reproduce import model_family
@@ -152,11 +153,38 @@ def _pair_dir(run: Path, model: str, fold: int) -> Path:
     return run / "models" / model / f"fold_{fold}"
 
 
+MAX_RECORD_BYTES = 16 << 20
+"""Upper bound of a run's ``run.json`` or ``result.json`` (with a full training history: well under 1 MB)."""
+RUN_FIELDS = {
+    "dataset": dict,
+    "dataset.id": str,
+    "dataset.content_hash": str,
+    "preset": str,
+    "seed": int,
+    "overrides": dict,
+}
+"""The fields of a reproduce run's ``run.json`` a submission reads (dotted: nested), with their JSON types."""
+RESULT_FIELDS = {"seed": int, "training": dict, "training.best_val_loss": (int, float)}
+"""The fields of a pair's ``result.json`` a submission reads."""
+
+
+def _read_record(path: Path, fields: dict) -> dict:
+    """A run's JSON record with the fields a submission reads; a problem is a SubmissionRunError naming the file
+    and every missing or mistyped field."""
+    record = read_json_file(path, what="run record", max_bytes=MAX_RECORD_BYTES, error=SubmissionRunError)
+    if not isinstance(record, dict):
+        raise SubmissionRunError(f"{path}: must be a JSON object, got {type(record).__name__}")
+    problems = field_problems(record, fields)
+    if problems:
+        raise SubmissionRunError(f"{path}: {'; '.join(problems)}")
+    return record
+
+
 def _read_run(run: Path, dataset) -> dict:
     path = run / "run.json"
     if not path.exists():
         raise SubmissionRunError(f"{run}: not a reproduce run folder (no run.json)")
-    record = json.loads(path.read_text())
+    record = _read_record(path, RUN_FIELDS)
     if record["dataset"]["content_hash"] != dataset.content_hash:
         raise SubmissionRunError(
             f"{path}: the run is for {record['dataset']['id']} with content hash "
@@ -188,7 +216,7 @@ def run_submission(
     seeds, validation, agent_model, config = [], {}, None, None
     for fold in FOLDS:
         pair = _pair_dir(run, model, fold)
-        result = json.loads((pair / "result.json").read_text())
+        result = _read_record(pair / "result.json", RESULT_FIELDS)
         net, meta = load_checkpoint(pair, dataset=dataset, model_name=model, fold=fold, map_location=device)
         cfg = ExperimentConfig.from_dict(meta["config"])
         val_keys = dataset.fold(fold).validation

@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 
 from bimanual_bench.errors import BimanualBenchError
+from bimanual_bench.leaderboard.meta import read_json_file
 
 from .config import ExperimentConfig
 from .training import build_model
@@ -74,16 +75,57 @@ def save_checkpoint(directory: str | Path, model: torch.nn.Module, meta: dict) -
     return directory
 
 
+MAX_META_BYTES = 1 << 20
+"""Upper bound of a ``checkpoint.json`` (a real one holds a few KB)."""
+
+REQUIRED_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "config": dict,
+    "dataset": dict,
+    "dataset.id": str,
+    "dataset.content_hash": str,
+    "fold": int,
+    "seed": int,
+    "weights_sha256": str,
+}
+"""The fields of ``checkpoint.json`` that loading needs (dotted: nested), with their JSON types."""
+
+
+_MISSING = object()
+_TYPE_NAMES = {dict: "an object", str: "a string", int: "an integer", list: "a list", (int, float): "a number"}
+
+
+def field_problems(record: dict, required: dict[str, type | tuple[type, ...]]) -> list[str]:
+    """``field 'a.b' missing`` or ``field 'a.b' must be <type>`` for each required (dotted) field of a JSON object
+    that is absent or of another JSON type; a field under a parent that is not an object is the parent's problem."""
+    out = []
+    for dotted in required:
+        *parents, last = dotted.split(".")
+        value = record
+        for part in parents:
+            value = value.get(part) if isinstance(value, dict) else None
+        if not isinstance(value, dict):
+            continue
+        value = value.get(last, _MISSING)
+        kind = required[dotted]
+        if value is _MISSING:
+            out.append(f"field {dotted!r} missing")
+        elif isinstance(value, bool) or not isinstance(value, kind):
+            out.append(f"field {dotted!r} must be {_TYPE_NAMES.get(kind, kind)}, got {type(value).__name__}")
+    return out
+
+
 def read_meta(directory: str | Path) -> dict:
+    """``checkpoint.json`` of a checkpoint folder, with the fields loading needs; any problem (missing, not UTF-8
+    JSON, another format, a missing or mistyped field) is a :class:`CheckpointError` naming the file and field."""
     path = Path(directory) / META
-    try:
-        meta = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CheckpointError(f"{path}: no checkpoint description (not a checkpoint folder?)") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path}: unreadable checkpoint description ({exc})") from None
+    if not path.exists():
+        raise CheckpointError(f"{path}: no checkpoint description (not a checkpoint folder?)")
+    meta = read_json_file(path, what="checkpoint description", max_bytes=MAX_META_BYTES, error=CheckpointError)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: not a {FORMAT} checkpoint of format version {FORMAT_VERSION}")
+    problems = field_problems(meta, REQUIRED_FIELDS)
+    if problems:
+        raise CheckpointError(f"{path}: {'; '.join(problems)}")
     return meta
 
 
@@ -139,7 +181,10 @@ def load_checkpoint(
         raise CheckpointError(f"{weights}: missing weights file")
     if sha256_file(weights) != meta.get("weights_sha256"):
         raise CheckpointError(f"{weights}: does not match its checkpoint.json (hash differs: damaged or replaced)")
-    config = ExperimentConfig.from_dict(meta["config"])
+    try:
+        config = ExperimentConfig.from_dict(meta["config"])
+    except BimanualBenchError as exc:
+        raise CheckpointError(f"{directory / META}: field 'config': {exc}") from None
     if config.sequence is not None:  # the long-context model: a graph network under a sequence model
         from ..long_context import build_model as build_sequence_model
 
