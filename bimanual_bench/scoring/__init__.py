@@ -1,6 +1,8 @@
 """The official scorer: one implementation that every table, leaderboard entry and test uses."""
 
 from .framewise import (
+    MACRO_ALL_CLASSES,
+    MACRO_SUPPORTED_CLASSES,
     ScoringError,
     check_scores,
     classification_report,
@@ -23,6 +25,8 @@ from .segmental import CONVENTIONS, edit_score, segment_counts, segmental_f1, se
 
 __all__ = [
     "CONVENTIONS",
+    "MACRO_ALL_CLASSES",
+    "MACRO_SUPPORTED_CLASSES",
     "OVERLAPS",
     "PredictionsError",
     "Report",

@@ -1,7 +1,8 @@
 """``bimanual-bench score PREDICTIONS --dataset ID``: the official scorer on a predictions file.
 
-Prints Table I (per class, top-1 | top-3), the Table II row, the segmental table (F1@{10,25,50} under both named
-conventions, and the edit score) and the per-fold macro F1 with its mean ± std; writes ``report.json``
+Prints Table I (per class, top-1 | top-3, and which classes the macro averages cover), the Table II row, the
+segmental table (F1@{10,25,50} under both named conventions, and the edit score) and the per-fold macro F1 with
+its mean ± std; writes ``report.json``
 (:meth:`Report.to_dict`), ``confusion_top1.png``, ``confusion_top3.png`` and ``timeline.png`` (the first test
 recording) to ``--out`` (default: ``<predictions stem>_report/`` beside the predictions).
 
@@ -119,7 +120,7 @@ def run_score(
         [
             f"{name}: {dataset.id} (content hash {dataset.content_hash[:12]}), folds {list(report.folds)}, "
             f"{frames} labelled hand-frames",
-            "Table I (top prediction | top 3 predictions)\n" + report.table_i(),
+            "Table I (top prediction | top 3 predictions)\n" + report.table_i() + "\n" + report.macro_note(),
             "Table II\n" + table_ii({name: report}),
             "Segmental metrics (top-1 sequences per recording and hand)\n" + segmental_table(report),
             "Per fold\n" + fold_table(report, dataset),

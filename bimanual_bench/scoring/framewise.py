@@ -3,6 +3,12 @@
 Top-k: if the true class is among the ``k`` highest scores the frame counts as predicted correctly, otherwise as its
 top-1 class. Ranks break ties by the lower action id, so a constant score vector ranks ``idle`` first. Frames whose
 label is ``-1`` (no action associated) are skipped, as in the paper's protocol.
+
+Macro averages: the paper's mean over the 14 classes when every class has support (``"all-classes"``); on frames
+where some classes never occur (a subset such as ``bimacs-sim-mini-v1``, or a small fold) the mean over the classes
+with support (``"supported-classes"``, scikit-learn's ``labels=`` the present classes), so that perfect predictions
+score 1 rather than a fraction set by the absent classes. Every report names the averaging it used
+(``macro_averaging``) and the classes without support (``classes_without_support``).
 """
 
 from __future__ import annotations
@@ -13,6 +19,12 @@ from .. import vocab
 from ..errors import BimanualBenchError
 
 NUM_ACTIONS = len(vocab.ACTIONS)
+
+
+MACRO_ALL_CLASSES = "all-classes"
+"""Macro averages over all 14 classes (every class has support, or ``all_classes=True``): the paper's."""
+MACRO_SUPPORTED_CLASSES = "supported-classes"
+"""Macro averages over the classes with support only (some class never occurs in the scored frames)."""
 
 
 class ScoringError(BimanualBenchError, ValueError):
@@ -76,7 +88,9 @@ def _prf(tp: np.ndarray, n_pred: np.ndarray, n_true: np.ndarray):
     return precision, recall, f1
 
 
-def classification_report(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int = 1) -> dict:
+def classification_report(
+    y_true: np.ndarray, y_score: np.ndarray, *, top_k: int = 1, all_classes: bool = False
+) -> dict:
     """Per-class and averaged precision, recall and F1 of scored frames under the top-k rule.
 
     Parameters
@@ -87,13 +101,17 @@ def classification_report(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int
         Higher = more likely. Must be finite.
     top_k : int
         1 for the paper's "top prediction", 3 for its "top 3 predictions".
+    all_classes : bool
+        Macro averages over all 14 classes even when some have no support (absent classes count 0).
 
     Returns
     -------
     dict
         ``{"per_class": {action: {"precision", "recall", "f1", "support"}}, "micro": {...}, "macro": {...},
-        "weighted": {...}, "top_k": k, "frames": n_scored}``; values are fractions in [0, 1]. A class with no
-        prediction (or no support) gets precision (or recall) 0, like scikit-learn's ``zero_division=0``.
+        "weighted": {...}, "top_k": k, "frames": n_scored, "macro_averaging": "all-classes" or
+        "supported-classes", "classes_without_support": [action, ...]}``; values are fractions in [0, 1]. A class
+        with no prediction (or no support) gets precision (or recall) 0, like scikit-learn's ``zero_division=0``;
+        the macro average leaves out the classes without support unless ``all_classes`` (see the module doc).
 
     Examples
     --------
@@ -107,10 +125,10 @@ def classification_report(y_true: np.ndarray, y_score: np.ndarray, *, top_k: int
     y_true, y_score = check_scores(y_true, y_score)
     keep = y_true >= 0
     y_true, y_score = y_true[keep], y_score[keep]
-    return report_from_predictions(y_true, resolve_top_k(y_true, y_score, top_k), top_k=top_k)
+    return report_from_predictions(y_true, resolve_top_k(y_true, y_score, top_k), top_k=top_k, all_classes=all_classes)
 
 
-def report_from_predictions(y_true: np.ndarray, pred: np.ndarray, *, top_k: int = 1) -> dict:
+def report_from_predictions(y_true: np.ndarray, pred: np.ndarray, *, top_k: int = 1, all_classes: bool = False) -> dict:
     """:func:`classification_report` of labelled frames whose top-k rule is already resolved.
 
     ``y_true`` holds action ids only (no −1) and ``pred`` the predictions under the top-k rule
@@ -126,6 +144,9 @@ def report_from_predictions(y_true: np.ndarray, pred: np.ndarray, *, top_k: int 
     micro_p, micro_r, micro_f = _prf(tp.sum(), n_pred.sum(), n_true.sum())
     total = n_true.sum()
     weights = n_true / total if total else np.zeros(NUM_ACTIONS)
+    supported = n_true > 0
+    # the classes the macro average runs over: all 14 unless some (not all) have no support
+    over = supported if supported.any() and not supported.all() and not all_classes else np.ones(NUM_ACTIONS, bool)
 
     def avg(w: np.ndarray) -> dict:
         return {"precision": float(precision @ w), "recall": float(recall @ w), "f1": float(f1 @ w)}
@@ -141,10 +162,16 @@ def report_from_predictions(y_true: np.ndarray, pred: np.ndarray, *, top_k: int 
             for i, name in enumerate(vocab.ACTIONS)
         },
         "micro": {"precision": float(micro_p), "recall": float(micro_r), "f1": float(micro_f)},
-        "macro": {"precision": float(precision.mean()), "recall": float(recall.mean()), "f1": float(f1.mean())},
+        "macro": {
+            "precision": float(precision[over].mean()),
+            "recall": float(recall[over].mean()),
+            "f1": float(f1[over].mean()),
+        },
         "weighted": avg(weights),
         "top_k": int(top_k),
         "frames": int(len(y_true)),
+        "macro_averaging": MACRO_ALL_CLASSES if over.all() else MACRO_SUPPORTED_CLASSES,
+        "classes_without_support": [vocab.ACTIONS[i] for i in np.flatnonzero(~supported)],
     }
 
 

@@ -3,7 +3,9 @@
 Scoring pools every test frame of the chosen folds and both hands (frames with no label are skipped), as the paper
 does, and also gives the per-fold mean ± standard deviation (population std over folds). Segmental F1@{10,25,50}
 is reported under both conventions (see :mod:`bimanual_bench.scoring.segmental`), computed on the top-1
-predictions of each (recording, hand) sequence.
+predictions of each (recording, hand) sequence. Macro F1 averages over every class with support in the frames it
+covers (all 14 on the full datasets; see :mod:`bimanual_bench.scoring.framewise`), and the report names the
+classes without support and the averaging used.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from .. import vocab
 from ..errors import BimanualBenchError
 from ..splits import FOLDS, check_fold
 from .framewise import (
+    MACRO_ALL_CLASSES,
     NUM_ACTIONS,
     check_scores,
     classification_report,
@@ -79,7 +82,7 @@ class Report:
     folds: tuple[int, ...]
     top1: dict
     top3: dict
-    per_fold: dict[int, dict[str, float]]
+    per_fold: dict[int, dict]  # fold -> top1_macro_f1, top3_macro_f1 and that fold's classes_without_support
     segmental: dict
     confusion_top1: np.ndarray = field(repr=False)
     confusion_top3: np.ndarray = field(repr=False)
@@ -107,10 +110,23 @@ class Report:
             out[f"{metric}_fold_mean"], out[f"{metric}_fold_std"] = mean, std
         return out
 
+    def macro_note(self) -> str:
+        """One line: which classes the macro averages run over, and which classes had no support."""
+        absent = self.top1["classes_without_support"]
+        if self.top1["macro_averaging"] == MACRO_ALL_CLASSES:
+            tail = f" ({len(absent)} without support count 0)" if absent else " (every class has support)"
+            return f"macro averages over all {NUM_ACTIONS} classes{tail}"
+        return (
+            f"macro averages over the {NUM_ACTIONS - len(absent)} classes with support; no support: "
+            f"{', '.join(absent)} (averaging: {self.top1['macro_averaging']})"
+        )
+
     def to_dict(self) -> dict:
         """JSON-able full report (headline numbers at the top level)."""
         return {
             **self.summary(),
+            "macro_averaging": self.top1["macro_averaging"],
+            "classes_without_support": self.top1["classes_without_support"],
             "dataset": self.dataset_id,
             "content_hash": self.content_hash,
             "folds": list(self.folds),
@@ -248,9 +264,11 @@ def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] =
     np.cumsum(labelled, out=labelled_before[1:])
     per_fold = {}
     for f, a, b in zip(folds, labelled_before[bounds[:-1]], labelled_before[bounds[1:]]):
+        r1 = report_from_predictions(t[a:b], p1[a:b], top_k=1)
         per_fold[f] = {
-            "top1_macro_f1": report_from_predictions(t[a:b], p1[a:b], top_k=1)["macro"]["f1"],
+            "top1_macro_f1": r1["macro"]["f1"],
             "top3_macro_f1": report_from_predictions(t[a:b], p3[a:b], top_k=3)["macro"]["f1"],
+            "classes_without_support": r1["classes_without_support"],
         }
 
     true_seqs, pred_seqs = _hand_sequences(dataset, keys, best)

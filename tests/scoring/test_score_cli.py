@@ -47,6 +47,7 @@ def random_predictions(tiny, keys, seed=0):
 
 
 def sklearn_macro_f1(tiny, predictions, keys):
+    """Top-1 macro F1 with scikit-learn over the classes with support (all 14 when every class occurs)."""
     y_true, y_pred = [], []
     for k in keys:
         labels = tiny[k].labels.T.reshape(-1)
@@ -54,7 +55,7 @@ def sklearn_macro_f1(tiny, predictions, keys):
         keep = labels >= 0
         y_true.extend(labels[keep])
         y_pred.extend(pred[keep])
-    return f1_score(y_true, y_pred, labels=list(range(14)), average="macro", zero_division=0)
+    return f1_score(y_true, y_pred, labels=sorted(set(y_true)), average="macro", zero_division=0)
 
 
 def run(argv, capsys):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from sklearn.metrics import precision_recall_fscore_support
 
+from bimanual_bench import vocab
 from bimanual_bench.scoring import (
     ScoringError,
     classification_report,
@@ -37,7 +38,7 @@ TRUE = np.array([0, 1, 2, -1])
 
 
 def test_hand_computed_top1_and_top3():
-    r1 = classification_report(TRUE, HAND, top_k=1)
+    r1 = classification_report(TRUE, HAND, top_k=1, all_classes=True)  # the paper's 14-class macro average
     assert r1["frames"] == 3
     assert r1["per_class"]["idle"] == {"precision": 1.0, "recall": 1.0, "f1": 1.0, "support": 1}
     assert r1["per_class"]["approach"] == {"precision": 0.0, "recall": 0.0, "f1": 0.0, "support": 1}
@@ -45,12 +46,34 @@ def test_hand_computed_top1_and_top3():
     assert r1["micro"]["f1"] == pytest.approx(1 / 3)
     assert r1["macro"]["f1"] == pytest.approx(1 / 14)
     assert r1["weighted"]["f1"] == pytest.approx(1 / 3)
-    r3 = classification_report(TRUE, HAND, top_k=3)
+    r3 = classification_report(TRUE, HAND, top_k=3, all_classes=True)
     assert r3["per_class"]["approach"]["f1"] == 1.0
     assert r3["per_class"]["retreat"]["recall"] == 0.0
     assert r3["micro"]["f1"] == pytest.approx(2 / 3)
     assert r3["macro"]["f1"] == pytest.approx(2 / 14)
     assert resolve_top_k(TRUE[:3], HAND[:3], 3).tolist() == [0, 1, 4]
+    # by default the macro average runs over the three classes with support (idle, approach, retreat), and says so
+    d1, d3 = classification_report(TRUE, HAND, top_k=1), classification_report(TRUE, HAND, top_k=3)
+    assert d1["macro"]["f1"] == pytest.approx(1 / 3) and d3["macro"]["f1"] == pytest.approx(2 / 3)
+    assert d1["macro"]["precision"] == pytest.approx(1 / 3) and d3["macro"]["recall"] == pytest.approx(2 / 3)
+    assert d1["micro"] == r1["micro"] and d1["weighted"] == r1["weighted"] and d1["per_class"] == r1["per_class"]
+    assert d1["macro_averaging"] == "supported-classes" and r1["macro_averaging"] == "all-classes"
+    assert d1["classes_without_support"] == [a for a in vocab.ACTIONS if a not in ("idle", "approach", "retreat")]
+
+
+def test_macro_average_over_absent_classes():
+    """Perfect predictions on frames where some classes never occur score 1 (not the share of present classes)."""
+    y_true = np.repeat(np.arange(11), 5)  # screw, drink and wipe never occur
+    perfect = np.eye(14)[y_true]
+    report = classification_report(y_true, perfect)
+    assert report["macro"] == {"precision": 1.0, "recall": 1.0, "f1": 1.0}
+    assert report["classes_without_support"] == list(vocab.ACTIONS[11:])
+    assert report["macro_averaging"] == "supported-classes"
+    assert classification_report(y_true, perfect, all_classes=True)["macro"]["f1"] == pytest.approx(11 / 14)
+    every = np.arange(14 * 3) % 14  # all classes present: the paper's average, named as such
+    full = classification_report(every, np.eye(14)[every])
+    assert full["macro_averaging"] == "all-classes" and full["classes_without_support"] == []
+    assert full["macro"]["f1"] == 1.0
 
 
 def test_ties_break_by_lower_action_id():
@@ -71,9 +94,19 @@ def test_parity_with_scikit_learn(top_k, seed):
     report = classification_report(y_true, y_score, top_k=top_k)
     keep = y_true >= 0
     pred = resolve_top_k(y_true[keep], y_score[keep], top_k)
+    report_all = classification_report(y_true, y_score, top_k=top_k, all_classes=True)
+    present = sorted(set(y_true[keep].tolist()))  # the classes with support: 12 never occurs
+    assert len(present) == 13 and report["classes_without_support"] == [vocab.ACTIONS[12]]
     for average in ("micro", "macro", "weighted"):
         p, r, f, _ = precision_recall_fscore_support(
             y_true[keep], pred, labels=list(range(14)), average=average, zero_division=0
+        )
+        assert report_all[average]["precision"] == pytest.approx(p, abs=1e-12)
+        assert report_all[average]["recall"] == pytest.approx(r, abs=1e-12)
+        assert report_all[average]["f1"] == pytest.approx(f, abs=1e-12)
+        labels = present if average == "macro" else list(range(14))  # micro and weighted: the same either way
+        p, r, f, _ = precision_recall_fscore_support(
+            y_true[keep], pred, labels=labels, average=average, zero_division=0
         )
         assert report[average]["precision"] == pytest.approx(p, abs=1e-12)
         assert report[average]["recall"] == pytest.approx(r, abs=1e-12)
