@@ -27,8 +27,8 @@ from .framewise import (
     classification_report,
     confusion_from_predictions,
     report_from_predictions,
+    resolve_top_k,
     top1,
-    true_class_rank,
 )
 from .segmental import segmental_report
 
@@ -254,7 +254,7 @@ def score(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int] =
     labelled = y_true >= 0
     t = y_true[labelled]
     p1 = best[labelled]
-    p3 = np.where(true_class_rank(t, y_score[labelled]) < 3, t, p1)
+    p3 = resolve_top_k(t, y_score[labelled], 3)  # the one top-k rule (framewise), as classification_report uses
 
     # per fold: its keys are a contiguous run of the pooled rows
     rows_per_fold = [2 * sum(dataset[k].num_frames for k in dataset.fold(f).test) for f in folds]

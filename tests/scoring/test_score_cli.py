@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import reference_scoring as reference
 from builders import tiny_dataset
 from sklearn.metrics import f1_score
 
@@ -87,27 +88,40 @@ def test_score_prints_tables_and_writes_report(tmp_path, tiny, capsys):
         data = (out_dir / name).read_bytes()
         assert data[:8] == PNG and len(data) > 5000, name
 
+    # the printed numbers against the plain computation (reference_scoring), not against score() itself
+    y_true, y_score = reference.labelled_pairs(tiny, preds, tiny.keys)
+    ref1 = reference.framewise(y_true, reference.resolve(y_true, y_score, 1))
+    ref3 = reference.framewise(y_true, reference.resolve(y_true, y_score, 3))
+    assert ref1["macro"]["f1"] == pytest.approx(macro, abs=1e-12)
+
     # Table I: one row per action and the three averages, top-1 | top-3 columns
     lines = out.splitlines()
-    idle = next(line for line in lines if line.startswith("| idle"))
-    cells = [c.strip() for c in idle.strip("|").split("|")]
-    idle1, idle3 = expected.top1["per_class"]["idle"], expected.top3["per_class"]["idle"]
-    assert cells == [
-        "idle",
-        *(f"{idle1[m]:.2f}" for m in ("precision", "recall", "f1")),
-        *(f"{idle3[m]:.2f}" for m in ("precision", "recall", "f1")),
-    ]
+    for action in ("idle", "hold"):
+        row = next(line for line in lines if line.startswith(f"| {action} "))
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        i = vocab.ACTIONS.index(action)
+        assert cells == [
+            action,
+            *(f"{ref1['per_class'][m][i]:.2f}" for m in ("precision", "recall", "f1")),
+            *(f"{ref3['per_class'][m][i]:.2f}" for m in ("precision", "recall", "f1")),
+        ]
     assert all(any(line.startswith(f"| {a} ") for line in lines) for a in vocab.ACTIONS)
-    assert any(line.startswith("| macro avg") for line in lines)
+    for avg in ("micro", "macro", "weighted"):
+        row = next(line for line in lines if line.startswith(f"| {avg} avg"))
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[1:] == [f"{ref[avg][m]:.2f}" for ref in (ref1, ref3) for m in ("precision", "recall", "f1")]
+    assert "macro averages over all 14 classes (every class has support)" in out
 
     # Table II row
     row = next(line for line in lines if line.startswith("| model_a"))
-    mean, std = expected.fold_mean_std("top1_macro_f1")
-    assert f"{macro:.2f}" in row and f"{mean:.2f} ± {std:.2f}" in row
+    mean, std, _ = reference.fold_mean_std(tiny, preds, range(1, 7), 1)
+    assert (mean, std) == pytest.approx(expected.fold_mean_std("top1_macro_f1"), abs=1e-12)
+    assert f"{macro:.2f}" in row and f"{ref3['macro']['f1']:.2f}" in row and f"{mean:.2f} ± {std:.2f}" in row
 
     # segmental table: both conventions, named
-    seq = expected.segmental["per-sequence"]
-    pooled = expected.segmental["pooled"]
+    segmental = reference.segmental(tiny, preds, tiny.keys)
+    seq = segmental["per-sequence"]
+    pooled = segmental["pooled"]
     seq_row = next(line for line in lines if "per-sequence (every class)" in line)
     pooled_row = next(line for line in lines if "pooled (idle excluded)" in line)
     assert [c.strip() for c in seq_row.strip("|").split("|")[1:]] == [
@@ -118,10 +132,13 @@ def test_score_prints_tables_and_writes_report(tmp_path, tiny, capsys):
     ]
 
     # per fold, then mean ± std
+    _, _, folds1 = reference.fold_mean_std(tiny, preds, range(1, 7), 1)
+    mean3, std3, folds3 = reference.fold_mean_std(tiny, preds, range(1, 7), 3)
     for fold in range(1, 7):
         fold_row = next(line for line in lines if line.startswith(f"| fold {fold} "))
-        assert f"{expected.per_fold[fold]['top1_macro_f1']:.3f}" in fold_row
-    assert f"macro F1 {mean:.3f} ± {std:.3f}" in out
+        cells = [c.strip() for c in fold_row.strip("|").split("|")]
+        assert cells == [f"fold {fold}", "4", f"{folds1[fold - 1]:.3f}", f"{folds3[fold - 1]:.3f}"]
+    assert f"macro F1 {mean:.3f} ± {std:.3f}, macro F1@3 {mean3:.3f} ± {std3:.3f}" in out
     assert str(out_dir) in out
 
 

@@ -1,12 +1,16 @@
-"""The official scorer on subsets where some classes never occur (issue 18, item 13): macro F1 over the classes
-with support, named in the report."""
+"""The official scorer against the plain computation (issue 18, items 13 and 14): macro F1 over the classes with
+support, named in the report; score()'s top-3 resolution (with ties), per-fold mean ± std and both segmental
+conventions checked against ``reference_scoring`` (argsort, scikit-learn, sequence-by-sequence loops)."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
+import pytest
+import reference_scoring as reference
 
+from bimanual_bench import vocab
 from bimanual_bench.scoring import score
 
 
@@ -33,3 +37,63 @@ def test_perfect_predictions_on_a_subset_without_some_classes_score_one(sim_mini
     assert report.macro_note() == (
         "macro averages over the 11 classes with support; no support: cut, hammer, wipe (averaging: supported-classes)"
     )
+
+
+def _tied_scores(dataset, seed: int) -> dict[str, np.ndarray]:
+    """Integer scores 0..3: most frames have ties, many of them at the top-3 boundary."""
+    rng = np.random.default_rng(seed)
+    return {k: rng.integers(0, 4, size=(dataset[k].num_frames, 2, 14)).astype(np.float32) for k in dataset.keys}
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_score_matches_the_plain_computation(tiny, seed):
+    preds = _tied_scores(tiny, seed)
+    report = score(preds, tiny)
+    y_true, y_score = reference.labelled_pairs(tiny, preds, tiny.keys)
+    for k, ours in ((1, report.top1), (3, report.top3)):
+        ref = reference.framewise(y_true, reference.resolve(y_true, y_score, k))
+        for m in ("precision", "recall", "f1", "support"):
+            assert [ours["per_class"][a][m] for a in vocab.ACTIONS] == pytest.approx(ref["per_class"][m], abs=1e-12)
+        for avg in ("micro", "macro", "weighted"):
+            assert [ours[avg][m] for m in ("precision", "recall", "f1")] == pytest.approx(
+                [ref[avg][m] for m in ("precision", "recall", "f1")], abs=1e-12
+            )
+        assert ours["classes_without_support"] == [vocab.ACTIONS[c] for c in ref["absent"]]
+        # per fold, and the population std over the folds
+        mean, std, values = reference.fold_mean_std(tiny, preds, range(1, 7), k)
+        metric = f"top{k}_macro_f1"
+        assert [report.per_fold[f][metric] for f in range(1, 7)] == pytest.approx(values, abs=1e-12)
+        summary = report.summary()
+        assert summary[f"{metric}_fold_mean"] == pytest.approx(mean, abs=1e-12)
+        assert summary[f"{metric}_fold_std"] == pytest.approx(std, abs=1e-12)
+        assert std > 0
+    segmental = reference.segmental(tiny, preds, tiny.keys)
+    for convention in ("per-sequence", "pooled"):
+        assert report.segmental[convention] == pytest.approx(segmental[convention], abs=1e-12), convention
+    assert report.segmental["per-sequence"]["f1@10"] != pytest.approx(report.segmental["pooled"]["f1@10"])
+
+
+def test_top3_of_constant_scores_is_idle_approach_retreat(tiny):
+    """Every score tied: the ranking is the action ids in order, so top-3 hits exactly idle, approach and retreat."""
+    report = score({k: np.zeros((tiny[k].num_frames, 2, 14), np.float32) for k in tiny.keys}, tiny)
+    recall = {a: v["recall"] for a, v in report.top3["per_class"].items()}
+    assert recall == {a: 1.0 if a in ("idle", "approach", "retreat") else 0.0 for a in vocab.ACTIONS}
+    assert {a: v["recall"] for a, v in report.top1["per_class"].items()} == {
+        a: 1.0 if a == "idle" else 0.0 for a in vocab.ACTIONS
+    }
+
+
+def test_the_per_sequence_convention_averages_sequences_not_segments(tiny):
+    """Two perfect sequences (the first recording's hands) among 46 wrong ones: per-sequence F1@k is the mean of
+    the sequences' F1 (2 / 48), whatever their number of segments; the pooled figure sums segments instead."""
+    preds = _perfect(tiny)
+    keys = list(tiny.keys)
+    for k in keys[1:]:
+        preds[k] = np.roll(preds[k], 1, axis=-1)  # every frame wrong (shifted class), every sequence F1 0
+    seg = score(preds, tiny).segmental
+    ref = reference.segmental(tiny, preds, keys)
+    n_sequences = 2 * len(keys)
+    assert seg["per-sequence"]["f1@50"] == pytest.approx(ref["per-sequence"]["f1@50"], abs=1e-12)
+    assert seg["per-sequence"]["f1@50"] == pytest.approx(2 / n_sequences, abs=1e-12)
+    assert seg["pooled"]["f1@50"] == pytest.approx(ref["pooled"]["f1@50"], abs=1e-12)
+    assert seg["pooled"]["f1@50"] != pytest.approx(seg["per-sequence"]["f1@50"])
