@@ -27,6 +27,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import reprlib
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -67,14 +68,20 @@ OPTIONAL: dict[str, str] = {
     "preset": "str",
 }
 
-_URL = re.compile(r"^https?://\S+$")
-_HASH = re.compile(r"^[0-9a-f]{64}$")
-_REPO_PATH = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*(/[A-Za-z0-9_][A-Za-z0-9_.\-]*)*/?$")
+# whole-string patterns, always applied with ``fullmatch`` (``$`` would also match before a final newline)
+_URL = re.compile(r"https?://\S+")
+_HASH = re.compile(r"[0-9a-f]{64}")
+_REPO_PATH = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*(/[A-Za-z0-9_][A-Za-z0-9_.\-]*)*/?")
+
+
+def is_url(value) -> bool:
+    """An http(s) link: the whole string, no whitespace anywhere (a trailing newline included)."""
+    return isinstance(value, str) and _URL.fullmatch(value) is not None
 
 
 def is_repository_path(value: str) -> bool:
     """A relative path inside this repository (no ``..``, no leading ``/``): code kept next to the leaderboard."""
-    return bool(_REPO_PATH.match(value)) and ".." not in value.split("/")
+    return _REPO_PATH.fullmatch(value) is not None and ".." not in value.split("/")
 
 
 class MetadataError(SubmissionError):
@@ -85,21 +92,26 @@ def _number(value) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+_SHOWN = reprlib.Repr()  # a value in a message: long strings, lists and objects shortened with "..."
+_SHOWN.maxstring = _SHOWN.maxother = 80
+_SHOWN.maxlevel = 2
+
+
 def _check_field(name: str, kind: str, value, where: str) -> None:
     def bad(expected: str):
-        raise MetadataError(f"{where}: field {name!r} must be {expected}, got {value!r}")
+        raise MetadataError(f"{where}: field {name!r} must be {expected}, got {_SHOWN.repr(value)}")
 
     if kind == "str":
         if not isinstance(value, str) or not value.strip():
             bad("a non-empty string")
     elif kind == "url":
-        if not isinstance(value, str) or not _URL.match(value):
+        if not is_url(value):
             bad("an http(s):// link")
     elif kind == "code":
-        if not isinstance(value, str) or not (_URL.match(value) or is_repository_path(value)):
+        if not isinstance(value, str) or not (is_url(value) or is_repository_path(value)):
             bad("an http(s):// link or a path inside this repository such as 'baselines/graph_network'")
     elif kind == "url-or-null":
-        if value is not None and (not isinstance(value, str) or not _URL.match(value)):
+        if value is not None and not is_url(value):
             bad("an http(s):// link or null")
     elif kind == "bool":
         if not isinstance(value, bool):
@@ -111,7 +123,7 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
         if not _number(value) or value <= 0:
             bad("a positive number of milliseconds")
     elif kind == "hash":
-        if not isinstance(value, str) or not _HASH.match(value):
+        if not isinstance(value, str) or not _HASH.fullmatch(value):
             bad("a content hash of 64 lowercase hex digits")
     elif kind == "seeds":
         if not isinstance(value, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in value):
@@ -151,52 +163,105 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
         raise AssertionError(kind)
 
 
-def validate_meta(meta: Mapping, *, dataset=None, where: str = "meta") -> dict:
-    """A copy of ``meta`` after checking every field (and, given ``dataset``, its id and content hash)."""
+def meta_problems(meta, *, dataset=None, where: str = "meta") -> list[str]:
+    """Every problem of ``meta``, one message per field, each starting with ``where``; empty when it is valid.
+
+    Given ``dataset``, the dataset id and content hash must be its own. ``leaderboard verify`` reports them all.
+    """
     if not isinstance(meta, Mapping):
-        raise MetadataError(f"{where}: metadata must be a JSON object, got {type(meta).__name__}")
+        return [f"{where}: metadata must be a JSON object, got {type(meta).__name__}"]
+    problems = []
     missing = [k for k in REQUIRED if k not in meta]
     if missing:
-        raise MetadataError(f"{where}: missing metadata field(s) {missing}")
-    unknown = sorted(set(meta) - set(REQUIRED) - set(OPTIONAL))
+        problems.append(f"{where}: missing metadata field(s) {missing}")
+    unknown = sorted(str(k) for k in set(meta) - set(REQUIRED) - set(OPTIONAL))
     if unknown:
-        raise MetadataError(
+        problems.append(
             f"{where}: unknown metadata field(s) {unknown}; fields are {list(REQUIRED)} and optionally {list(OPTIONAL)}"
         )
+    valid = set()
     for name, kind in {**REQUIRED, **OPTIONAL}.items():
         if name in meta:
-            _check_field(name, kind, meta[name], where)
-    if meta["latency_ms_p95"] < meta["latency_ms_median"]:
-        raise MetadataError(
+            try:
+                _check_field(name, kind, meta[name], where)
+                valid.add(name)
+            except MetadataError as exc:
+                problems.append(str(exc))
+    if {"latency_ms_median", "latency_ms_p95"} <= valid and meta["latency_ms_p95"] < meta["latency_ms_median"]:
+        problems.append(
             f"{where}: latency_ms_p95 ({meta['latency_ms_p95']}) is below "
             f"latency_ms_median ({meta['latency_ms_median']})"
         )
     if dataset is not None:
-        if meta["dataset"] != dataset.id:
-            raise MetadataError(
-                f"{where}: field 'dataset' is {meta['dataset']!r}, the predictions are for {dataset.id!r}"
-            )
-        if meta["content_hash"] != dataset.content_hash:
-            raise MetadataError(
+        if "dataset" in valid and meta["dataset"] != dataset.id:
+            problems.append(f"{where}: field 'dataset' is {meta['dataset']!r}, the predictions are for {dataset.id!r}")
+        if "content_hash" in valid and meta["content_hash"] != dataset.content_hash:
+            problems.append(
                 f"{where}: foreign dataset hash {meta['content_hash'][:16]}…: {dataset.id} has content hash "
                 f"{dataset.content_hash[:16]}… (results on another version of the data cannot be compared)"
             )
+    return problems
+
+
+def validate_meta(meta: Mapping, *, dataset=None, where: str = "meta") -> dict:
+    """A copy of ``meta`` after checking every field (and, given ``dataset``, its id and content hash); every
+    problem found (:func:`meta_problems`) is in the :class:`MetadataError`'s message."""
+    problems = meta_problems(meta, dataset=dataset, where=where)
+    if problems:
+        raise MetadataError("; ".join(problems))
     return json.loads(json.dumps(dict(meta)))
 
 
-def read_meta(path: str | Path) -> dict:
-    """Parse a ``meta.json`` (not yet validated); a missing or malformed file raises :class:`MetadataError`."""
+MAX_META_BYTES = 1 << 20
+"""Upper bound of a ``meta.json`` (a real one holds a few KB)."""
+
+
+def read_json_file(path: str | Path, *, what: str, max_bytes: int, error: type[Exception] = MetadataError):
+    """The JSON document in ``path``, read as at most ``max_bytes`` of UTF-8; any problem raises ``error``.
+
+    Valid-looking JSON that Python cannot hold (an integer of thousands of digits, nesting deep enough to exhaust
+    the recursion limit) is refused like malformed JSON, naming the file.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            data = fh.read(max_bytes + 1)
     except FileNotFoundError:
-        raise MetadataError(f"{path}: no such metadata file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MetadataError(f"{path}: cannot read the metadata ({exc})") from None
+        raise error(f"{path}: no such {what} file") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    if len(data) > max_bytes:
+        raise error(f"{path}: larger than the {max_bytes / 1e6:.2f} MB a {what} may hold")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start}); a {what} is UTF-8 JSON") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise MetadataError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise error(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except ValueError as exc:  # e.g. an integer beyond Python's 4300-digit conversion limit
+        raise error(f"{path}: not a valid {what} ({exc})") from None
+    except RecursionError:
+        raise error(f"{path}: not a valid {what} (nested too deeply)") from None
 
 
-__all__ = ["INPUTS", "INPUT_LABELS", "OPTIONAL", "REQUIRED", "MetadataError", "read_meta", "validate_meta"]
+def read_meta(path: str | Path) -> dict:
+    """Parse a ``meta.json`` (not yet validated); a missing, oversized or malformed file raises
+    :class:`MetadataError`."""
+    return read_json_file(path, what="meta.json", max_bytes=MAX_META_BYTES)
+
+
+__all__ = [
+    "INPUTS",
+    "INPUT_LABELS",
+    "MAX_META_BYTES",
+    "OPTIONAL",
+    "REQUIRED",
+    "MetadataError",
+    "is_url",
+    "meta_problems",
+    "read_json_file",
+    "read_meta",
+    "validate_meta",
+]
