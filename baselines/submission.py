@@ -27,8 +27,9 @@ from bimanual_bench.leaderboard.meta import read_json_file
 from bimanual_bench.scoring import recording_scores
 from bimanual_bench.splits import FOLDS
 
+from .checkpoints import load_checkpoint
 from .graph_network.agent import GraphNetworkAgent
-from .graph_network.checkpoint import field_problems, load_checkpoint
+from .graph_network.checkpoint import field_problems
 from .graph_network.config import ExperimentConfig
 from .graph_network.model import count_parameters
 from .reproduce import model_family, pair_seed

@@ -30,12 +30,13 @@ KIT_MAY_IMPORT = (
     "bimanual_bench.recording",
     "bimanual_bench.perception",
     "bimanual_bench.perception.relations",
+    "bimanual_bench.atomic",
 )
 """The low-level modules of ``bimanual_bench`` that ``kit/`` builds on (besides itself): the vocabulary, the errors,
-the in-memory :class:`~bimanual_bench.recording.Recording` it reads into, and the spatial relations' rules and JSON
-form (what a ``spatial_relations`` file encodes; with its package's ``__init__``, which imports nothing). They import
-nothing of the package but each other, so ``kit/``
-stays a format library that the dataset layer (``data``: the cache, ``bimanual-bench prepare``) is built on."""
+atomic file writes (the downloader's state file), the in-memory :class:`~bimanual_bench.recording.Recording` it reads
+into, and the spatial relations' rules and JSON form (what a ``spatial_relations`` file encodes; with its package's
+``__init__``, which imports nothing). They import nothing of the package but each other, so ``kit/`` stays a format
+library that the dataset layer (``data``: the cache, ``bimanual-bench prepare``) is built on."""
 
 
 def module_files() -> dict[str, Path]:
@@ -176,26 +177,11 @@ def _describe(component: list[str], cycle: list[str], graph: dict[str, dict[str,
     return f"{path}\n  (modules in this cycle: {', '.join(component)})"
 
 
-PENDING: dict[tuple[str, str], str] = {
-    ("baselines.graph_network.checkpoint", "baselines.long_context"): (
-        "load_checkpoint builds a long-context model (a function-level import) while baselines.long_context builds "
-        "on baselines.graph_network (whose __init__ imports checkpoint); breaking it moves the model-family "
-        "dispatch out of graph_network (with issue 17's SequenceConfig move)"
-    ),
-}
-"""The one known cycle, by the import that closes it: left out of the graph until it is broken. Any other cycle
-fails the test, and so does this entry once its import no longer closes a cycle (then delete it)."""
-
-
 def test_no_import_cycle():
     graph = import_graph()
     assert len(graph) > 50, "the module walk found too few modules"
-    pruned = {a: {b: line for b, line in edges.items() if (a, b) not in PENDING} for a, edges in graph.items()}
-    cycles = import_cycles(pruned)
-    assert not cycles, "import cycles:\n" + "\n".join(_describe(*c, pruned) for c in cycles)
-    for (a, b), why in PENDING.items():
-        closing = [c for c, _ in import_cycles({**pruned, a: {**pruned[a], b: 0}}) if a in c and b in c]
-        assert closing, f"the import of {b} in {a} closes no cycle any more: delete its PENDING entry ({why})"
+    cycles = import_cycles(graph)
+    assert not cycles, "import cycles:\n" + "\n".join(_describe(*c, graph) for c in cycles)
 
 
 def test_import_cycles_names_a_cycle():

@@ -66,7 +66,7 @@ def cmd_reproduce(args) -> int:
 def cmd_predict(args) -> int:
     from bimanual_bench.evaluation import save_predictions
 
-    from ..graph_network.checkpoint import load_checkpoint
+    from ..checkpoints import load_checkpoint
     from ..graph_network.config import ExperimentConfig
     from ..graph_network.training import predict
 

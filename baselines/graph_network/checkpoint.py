@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import io
-import json
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -137,10 +137,13 @@ def load_checkpoint(
     model_name: str | None = None,
     fold: int | None = None,
     map_location: str | torch.device = "cpu",
+    build: Callable[[ExperimentConfig], torch.nn.Module] | None = None,
 ):
     """Load ``(model, meta)`` from a checkpoint folder, checking it against the expectations given.
 
-    ``dataset`` (a :class:`bimanual_bench.Dataset`) checks the dataset id and content hash.
+    ``dataset`` (a :class:`bimanual_bench.Dataset`) checks the dataset id and content hash. ``build`` makes the model
+    the weights go into (default: the graph network); a long-context checkpoint needs the sequence model's builder,
+    which :func:`baselines.checkpoints.load_checkpoint` picks (this package does not import the models built on it).
     """
     directory = Path(directory)
     meta = read_meta(directory)
@@ -162,12 +165,12 @@ def load_checkpoint(
         config = ExperimentConfig.from_dict(meta["config"])
     except BimanualBenchError as exc:
         raise CheckpointError(f"{directory / META}: field 'config': {exc}") from None
-    if config.sequence is not None:  # the long-context model: a graph network under a sequence model
-        from ..long_context import build_model as build_sequence_model
-
-        model = build_sequence_model(config)
-    else:
-        model = build_model(config)
+    if build is None and config.sequence is not None:
+        raise CheckpointError(
+            f"{directory}: a long-context checkpoint ({config.model_name}); load it with "
+            "baselines.checkpoints.load_checkpoint, which builds the sequence model"
+        )
+    model = (build or build_model)(config)
     try:
         state = torch.load(weights, map_location=map_location, weights_only=True)
         model.load_state_dict(state, strict=True)

@@ -15,8 +15,8 @@ The reader and writer follow the dataset's *Data Formats Manual* to the letter (
 - :mod:`.cli` / :mod:`.download_cli` — ``bimanual-bench kit inspect`` and ``download``.
 
 ``kit/`` is a format library: it imports nothing of the package but itself and the low-level modules
-:mod:`bimanual_bench.vocab`, :mod:`bimanual_bench.errors`, :mod:`bimanual_bench.recording` and
-:mod:`bimanual_bench.perception.relations` (``tests/test_imports.py`` checks it). Filling the dataset cache
+:mod:`bimanual_bench.vocab`, :mod:`bimanual_bench.errors`, :mod:`bimanual_bench.atomic`, :mod:`bimanual_bench.recording`
+and :mod:`bimanual_bench.perception.relations` (``tests/test_imports.py`` checks it). Filling the dataset cache
 (``bimanual-bench prepare``) is the dataset layer's: :func:`bimanual_bench.data.prepare`.
 
 Every bad input raises :class:`bimanual_bench.errors.KitFormatError` naming the file, the frame and the field.

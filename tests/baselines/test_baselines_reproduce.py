@@ -9,9 +9,10 @@ import pytest
 from builders import tiny_dataset
 
 import bimanual_bench
+from baselines import checkpoints
 from baselines import reproduce as reproduce_module
 from baselines.cli import main
-from baselines.graph_network import MODELS, load_checkpoint
+from baselines.graph_network import MODELS, CheckpointError, load_checkpoint
 from baselines.reproduce import ReproduceError, parse_models, reproduce
 from bimanual_bench.data import Dataset
 from bimanual_bench.evaluation import load_predictions
@@ -198,7 +199,9 @@ def test_extended_models_run_through_the_same_command(tiny, tmp_path):
     assert result.ran == [("long-context", 1)]
     preds = load_predictions(out / "predictions" / "long-context.npz")
     assert set(preds) == set(tiny.fold(1).test)
-    model, meta = load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
+    model, meta = checkpoints.load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
+    with pytest.raises(CheckpointError, match="a long-context checkpoint .* baselines.checkpoints.load_checkpoint"):
+        load_checkpoint(out / "models/long-context/fold_1")  # the graph network's loader builds graph networks only
     assert isinstance(model, LongContextModel) and meta["config"]["sequence"]["seq_hidden"] == 8
     assert parse_models("table-node,head-node") == ("table-node", "head-node")
 
