@@ -25,6 +25,9 @@ ACTIONS: tuple[str, ...] = (
 )
 """The 14 action names in ground-truth id order (the paper's listing order is *not* the id order)."""
 
+NUM_ACTIONS: int = len(ACTIONS)
+"""14: the width of an agent's scores per hand and of every per-action table."""
+
 OBJECTS: tuple[str, ...] = (
     "bowl",
     "knife",
@@ -70,11 +73,26 @@ RELATIONS: tuple[str, ...] = (
 )
 """The 15 ``relation_name`` strings exactly as written in ``spatial_relations`` files, in relation id order."""
 
+NUM_RELATIONS: int = len(RELATIONS)
+"""15: the relations of the files (the model-side temporal bit is not one of them)."""
+
 TEMPORAL: int = 15
 """The model-side temporal edge bit (links an instance to itself one frame earlier; never in the files)."""
 
 NUM_EDGE_FEATURES: int = len(RELATIONS) + 1
 """Width of an edge's multi-hot feature: the 15 relations plus the temporal bit."""
+
+# The edge bit layout, the one table of it: an edge's relations are one uint16 mask whose bit ``r`` is relation
+# ``r`` (``RELATIONS``) for ``r < 15`` and bit 15 is ``TEMPORAL``; column ``r`` of the dense multi-hot edge feature
+# is bit ``r``.
+EDGE_BIT: tuple[int, ...] = tuple(1 << b for b in range(NUM_EDGE_FEATURES))
+"""``EDGE_BIT[r]``: the mask bit of edge feature ``r`` (relation ``r``, or the temporal bit for ``r = 15``)."""
+
+RELATION_BITS: int = (1 << NUM_RELATIONS) - 1
+"""The mask of all 15 relation bits (every bit but the temporal one)."""
+
+TEMPORAL_BIT: int = 1 << TEMPORAL
+"""The mask bit of a temporal edge."""
 
 TASKS: tuple[str, ...] = (
     "task_1_k_cooking",
@@ -124,6 +142,24 @@ CONVERSE: tuple[int, ...] = tuple(
     )
 )
 """``CONVERSE[r]`` is the relation that holds from object to subject when ``r`` holds from subject to object."""
+
+# Mirroring (the left hand's view, :func:`bimanual_bench.graphs.mirror_classes` and ``mirror_bits``): the one table
+# of what swaps. Everything not listed here is unchanged.
+MIRROR_OBJECT: tuple[int, ...] = tuple(
+    RIGHT_HAND if c == LEFT_HAND else LEFT_HAND if c == RIGHT_HAND else c for c in range(len(OBJECTS))
+)
+"""``MIRROR_OBJECT[c]``: the class an instance of class ``c`` has in the mirror image (LeftHand and RightHand swap)."""
+
+MIRROR_EDGE: tuple[int, ...] = tuple(
+    RELATION_ID["right of"]
+    if r == RELATION_ID["left of"]
+    else RELATION_ID["left of"]
+    if r == RELATION_ID["right of"]
+    else r
+    for r in range(NUM_EDGE_FEATURES)
+)
+"""``MIRROR_EDGE[r]``: the edge feature that feature ``r`` becomes in the mirror image (*left of* and *right of*
+swap; the other relations and the temporal bit stay)."""
 
 
 def action_id(name: str) -> int:

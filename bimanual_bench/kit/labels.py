@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import vocab
+from ..vocab import NUM_ACTIONS
 from .jsonfiles import KIND_BAD_VALUE, KIND_MISSING_FIELD, KIND_WRONG_TYPE, kit_error, load_json, write_text
 
-NUM_ACTIONS = len(vocab.ACTIONS)
 UNLABELLED = -1
 """The per-frame label of a frame whose segment carries ``null``."""
 

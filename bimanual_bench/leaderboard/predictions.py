@@ -36,9 +36,9 @@ import numpy as np
 from ..errors import BimanualBenchError
 from ..scoring import PredictionsError, check_predictions
 from ..splits import FOLDS
+from ..vocab import NUM_ACTIONS
 
 FORMAT = "bimanual-bench-submission/1"
-NUM_ACTIONS = 14
 TOP_K = 3
 REQUIRED_ARRAYS = ("format", "dataset", "content_hash", "keys", "recording", "frame")
 

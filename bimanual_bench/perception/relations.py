@@ -61,7 +61,7 @@ import numpy as np
 from .. import vocab
 from ..errors import KitFormatError
 
-NUM_RELATIONS: int = len(vocab.RELATIONS)
+NUM_RELATIONS: int = vocab.NUM_RELATIONS
 """15: the relations of the files (the model-side temporal bit is not one of them)."""
 
 ZETA: float = 30.0
@@ -70,7 +70,7 @@ ZETA: float = 30.0
 MODES: tuple[str, ...] = ("kit", "corrected")
 """Modes of :func:`compute_relations`: ``"kit"`` reproduces the released files, ``"corrected"`` fixes quirks 1–3."""
 
-_BIT = (np.uint16(1) << np.arange(NUM_RELATIONS, dtype=np.uint16)).astype(np.uint16)
+_BIT = np.array(vocab.EDGE_BIT[:NUM_RELATIONS], dtype=np.uint16)  # the bit of each relation (vocab's layout)
 
 # Relation ids, by name, so the rules below read like the table.
 _CONTACT = vocab.RELATION_ID["contact"]
@@ -94,7 +94,7 @@ _FIRST_DYNAMIC = _MOVING
 _X0, _X1, _Y0, _Y1, _Z0, _Z1 = range(6)
 
 # Bit groups of packed relations.
-_ALL_BITS = np.uint16((1 << NUM_RELATIONS) - 1)
+_ALL_BITS = np.uint16(vocab.RELATION_BITS)
 _STATIC_BITS = np.uint16((1 << _FIRST_DYNAMIC) - 1)  # contact and the static relations, 0..8
 # Converse pairs are adjacent ids (above/below, left/right of, behind of/in front of, inside/surround), so taking
 # the converse of packed relations swaps bit r with r + 1 for the lower id r of each pair.
@@ -338,7 +338,7 @@ def relations_to_json(relations: np.ndarray) -> list[dict]:
     bits = relations if relations.dtype == np.uint16 else pack_relations(relations)
     if bits.ndim != 2 or bits.shape[0] != bits.shape[1]:
         raise ValueError(f"expected one frame's [N, N] relations, got shape {bits.shape}")
-    self_related = np.flatnonzero(np.diagonal(bits) & ((1 << NUM_RELATIONS) - 1))
+    self_related = np.flatnonzero(np.diagonal(bits) & _ALL_BITS)
     if self_related.size:
         raise ValueError(f"object {int(self_related[0])} has a relation to itself")
     subj, obj, rel = np.nonzero(unpack_relations(bits))

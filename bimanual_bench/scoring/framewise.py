@@ -11,8 +11,7 @@ import numpy as np
 
 from .. import vocab
 from ..errors import BimanualBenchError
-
-NUM_ACTIONS = len(vocab.ACTIONS)
+from ..vocab import NUM_ACTIONS
 
 
 class ScoringError(BimanualBenchError, ValueError):

@@ -165,7 +165,7 @@ def compare(
     renderer = Renderer(scene)
     lag = scene.past_lag()
     t0 = frames[0]
-    nrel = len(vocab.RELATIONS)
+    nrel = vocab.NUM_RELATIONS
     tally.recordings += 1
     # Besides the entities, what a cluster can merge with: the torso, and for hands (uncropped cloud) the table.
     solids = np.stack([scene.body.torso, table_box(scene)])
@@ -206,7 +206,7 @@ def compare(
         ks = [k for _, k in pairs]
         bt = compute_relation_bits(true[es][None], true_past[es][None], mode="kit")[0]
         bx = compute_relation_bits(ext_box[ks][None], ext_past[ks][None], mode="kit")[0]
-        bits = (1 << np.arange(nrel)).astype(np.uint16)
+        bits = np.array(vocab.EDGE_BIT[:nrel], dtype=np.uint16)
         at = (bt[..., None] & bits) > 0  # [m, m, R]
         ax = (bx[..., None] & bits) > 0
         off = ~np.eye(len(es), dtype=bool)
