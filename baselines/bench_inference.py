@@ -39,11 +39,8 @@ def online_observations(dataset, fold: int, frames: int, window: int, *, stride:
     """``frames`` observations (with edges) of fold ``fold``'s test recordings, as the evaluation runner's environment
     produces them: every ``stride``-th frame from the first full window on, of recordings spread over the list."""
     from bimanual_bench.env import BimanualActionsEnv
-    from bimanual_bench.wrappers import TemporalWindow
 
-    env = BimanualActionsEnv(dataset, fold=fold, split="test")
-    if window > 1:
-        env = TemporalWindow(env, frames=window)
+    env = BimanualActionsEnv(dataset, fold=fold, split="test", window=window)
     keys = list(env.unwrapped.keys)
     spread = keys[:: max(1, len(keys) // 8)]
     per_recording = -(-frames // len(spread))

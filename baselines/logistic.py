@@ -19,7 +19,7 @@ import numpy as np
 from bimanual_bench import vocab
 from bimanual_bench.errors import BimanualBenchError
 
-from .template import FEATURES, hand_features, observation_features, recording_frames
+from .template import FEATURES, hand_features, observation_features, observations_features, recording_frames
 
 
 class LogisticAgent:
@@ -82,5 +82,5 @@ class LogisticAgent:
     def act_batch(self, observations, infos) -> np.ndarray:
         if not observations:
             return np.zeros((0, 2, len(vocab.ACTIONS)), dtype=np.float32)
-        x = np.stack([observation_features(o) for o in observations]).reshape(-1, FEATURES)
+        x = observations_features(observations).reshape(-1, FEATURES)
         return self._scores(x).reshape(len(observations), 2, -1)

@@ -31,6 +31,7 @@ from torch import nn
 
 from bimanual_bench import vocab
 from bimanual_bench.env import mirror_observation
+from bimanual_bench.graphs import GraphBatch, edge_multi_hot
 
 HAND = vocab.RIGHT_HAND  # the hand whose view a (possibly mirrored) graph shows
 FEATURES = len(vocab.OBJECTS) * vocab.NUM_EDGE_FEATURES
@@ -47,22 +48,23 @@ def bag_of_relations(node_class, edges, senders, receivers, edge_graph, num_grap
     return (counts > 0).astype(np.float32).reshape(num_graphs, FEATURES)
 
 
+def batch_features(b: GraphBatch) -> np.ndarray:
+    """Bag-of-relations features ``[B, 256]`` of every graph of a batch (dense features of the hand's edges only)."""
+    hand = b.node_class[b.senders] == HAND
+    edges = edge_multi_hot(b.edge_bits[hand])
+    return bag_of_relations(b.node_class, edges, b.senders[hand], b.receivers[hand], b.edge_graph()[hand], b.num_graphs)
+
+
+def observations_features(observations) -> np.ndarray:
+    """Features ``[T, 2, 256]`` of observations: per observation the right hand's, then the left hand's (on the
+    mirrored graph), all as one batch (:meth:`~bimanual_bench.graphs.GraphBatch.from_instances`)."""
+    views = [v for obs in observations for v in (obs, mirror_observation(obs))]
+    return batch_features(GraphBatch.from_instances(views)).reshape(-1, 2, FEATURES)
+
+
 def observation_features(obs) -> np.ndarray:
     """Features ``[2, 256]`` of one observation: the right hand's, then the left hand's (on the mirrored graph)."""
-    rows = []
-    for view in (obs, mirror_observation(obs)):
-        links = np.asarray(view.edge_links, dtype=np.int64).reshape(-1, 2)
-        rows.append(
-            bag_of_relations(
-                view.nodes[:, : len(vocab.OBJECTS)].argmax(1),
-                view.edges,
-                links[:, 0],
-                links[:, 1],
-                np.zeros(len(links), dtype=np.int64),
-                1,
-            )[0]
-        )
-    return np.stack(rows)
+    return observations_features([obs])[0]
 
 
 def recording_frames(dataset, keys) -> np.ndarray:
@@ -72,13 +74,8 @@ def recording_frames(dataset, keys) -> np.ndarray:
 
 def hand_features(dataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bag-of-relations features of ``frames`` for the right hand (the graph) and the left (the mirrored graph)."""
-    out = []
-    for hand in (0, 1):
-        b = dataset.scene_graphs.batch(frames, window=1, mirror=hand == 1)
-        out.append(
-            bag_of_relations(b.node_class, b.edge_features(), b.senders, b.receivers, b.edge_graph(), b.num_graphs)
-        )
-    return out[0], out[1]
+    right, left = (batch_features(dataset.scene_graphs.batch(frames, window=1, mirror=hand == 1)) for hand in (0, 1))
+    return right, left
 
 
 class TemplateAgent:
@@ -124,5 +121,5 @@ class TemplateAgent:
 
     @torch.no_grad()
     def act_batch(self, observations, infos) -> np.ndarray:
-        x = torch.from_numpy(np.stack([observation_features(o) for o in observations]))  # [T, 2, 256]
+        x = torch.from_numpy(observations_features(observations))  # [T, 2, 256]
         return torch.softmax(self.net(x), -1).numpy()

@@ -2,7 +2,7 @@
 
 - (a) loading ``bimacs-sim-v1`` from a warm cache (target ≤ 2 s) vs. reading the same recordings from a KIT tree
   with the JSON reader (a few recordings, extrapolated per frame to the whole dataset);
-- (b) environment steps/s, raw (target ≥ 20 000) and under ``TemporalWindow(10)`` (≥ 5 000), vs. building every
+- (b) environment steps/s, raw (target ≥ 20 000) and with ``window=10`` (≥ 5 000), vs. building every
   observation from scratch with ``scene_graph(recording, t)``;
 - (c) scoring every frame of ``bimacs-sim-v1`` with ``scoring.score`` (≤ 1 s) vs. scikit-learn's
   ``precision_recall_fscore_support`` on the same frames (the framewise figures), its segmental table checked
@@ -33,7 +33,6 @@ from bimanual_bench.data import load_dataset
 from bimanual_bench.env import BimanualActionsEnv
 from bimanual_bench.graphs import scene_graph
 from bimanual_bench.scoring import score, segment_counts, segments
-from bimanual_bench.wrappers import TemporalWindow
 
 DATASET = "bimacs-sim-v1"
 TARGET_LOAD_S = 2.0
@@ -209,8 +208,7 @@ def test_bench_env_steps(benchmark, dataset, full, window):
     ds = dataset[0]
 
     def make():
-        env = BimanualActionsEnv(ds, fold=1, split="train")
-        return TemporalWindow(env, frames=window) if window > 1 else env
+        return BimanualActionsEnv(ds, fold=1, split="train", window=window)
 
     n = (40_000 if window == 1 else 20_000) if full else 1_000
     timed = Timer(lambda: _run_steps(make(), n))

@@ -10,8 +10,10 @@ import gymnasium as _gym
 
 __version__ = "0.1.0"
 
+from .agents import Agent, BatchAgent  # noqa: E402
 from .data import DATASETS, Dataset, load_dataset  # noqa: E402
 from .evaluation import evaluate  # noqa: E402
+from .graphs import GraphBatch, GraphInstance  # noqa: E402
 
 ENV_IDS: dict[str, str] = {
     "BimanualBench/BimacsSim-v1": "bimacs-sim-v1",
@@ -24,4 +26,15 @@ for _env_id, _dataset in ENV_IDS.items():
     if _env_id not in _gym.registry:
         _gym.register(id=_env_id, entry_point="bimanual_bench.env:BimanualActionsEnv", kwargs={"dataset": _dataset})
 
-__all__ = ["DATASETS", "ENV_IDS", "Dataset", "evaluate", "load_dataset", "__version__"]
+__all__ = [
+    "DATASETS",
+    "ENV_IDS",
+    "Agent",
+    "BatchAgent",
+    "Dataset",
+    "GraphBatch",
+    "GraphInstance",
+    "evaluate",
+    "load_dataset",
+    "__version__",
+]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 import gymnasium as gym
@@ -11,13 +12,12 @@ from gymnasium import spaces
 
 from . import vocab
 from .data import Dataset, load_dataset
-from .graphs import GraphBatch, SceneGraphs, check_context, class_count
+from .graphs import INSTANCE_BOX_FEATURES, GraphInstance, GraphInstances, SceneGraphs, check_context, class_count
 from .splits import SPLITS, SplitError, check_fold
+from .vocab import NUM_ACTIONS
 
-NUM_ACTIONS = len(vocab.ACTIONS)
 NUM_CLASSES = len(vocab.OBJECTS)
-BOX_FEATURES = 7  # x0, x1, y0, y1, z0, z1 in metres, then 1 where the box is finite (else the six are 0)
-_EDGE_BIT = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
+BOX_FEATURES = INSTANCE_BOX_FEATURES  # x0, x1, y0, y1, z0, z1 in metres, then 1 where the box is finite (else 0)
 
 
 def _graph_space(include_boxes: bool, num_classes: int = NUM_CLASSES) -> spaces.Graph:
@@ -32,37 +32,15 @@ def _graph_space(include_boxes: bool, num_classes: int = NUM_CLASSES) -> spaces.
     )
 
 
-class _EpisodeGraphs:
-    """Every observation of one recording, precomputed as one flat batch and sliced per step.
-
-    Node features are dense float32 from the start; edge features are kept as 0/1 bytes (a quarter of the memory
-    traffic) and widened to float32 by each step, which also gives the step its own array.
-    """
-
-    def __init__(self, graphs: GraphBatch, boxes: np.ndarray | None) -> None:
-        self.batch = graphs
-        nodes = graphs.node_features()
-        if boxes is not None:
-            valid = np.isfinite(boxes).all(axis=1)
-            extra = np.zeros((len(boxes), BOX_FEATURES), np.float32)
-            extra[valid, :6] = boxes[valid] / 1000.0
-            extra[valid, 6] = 1.0
-            nodes = np.concatenate([nodes, extra], axis=1)
-        self.nodes = nodes
-        # bit r of an edge's mask -> column r (little-endian bytes, least significant bit first)
-        masks = np.ascontiguousarray(graphs.edge_bits, dtype="<u2").view(np.uint8).reshape(-1, 2)
-        self.edge_flags = np.unpackbits(masks, axis=1, bitorder="little")[:, : vocab.NUM_EDGE_FEATURES]
-        self.links = np.stack([graphs.senders, graphs.receivers], axis=1)
-        self._node_offsets = graphs.node_offsets.tolist()  # Python ints: the per-step slicing is the hot path
-        self._edge_offsets = graphs.edge_offsets.tolist()
-
-    def observation(self, t: int) -> spaces.GraphInstance:
-        n0, n1 = self._node_offsets[t], self._node_offsets[t + 1]
-        e0, e1 = self._edge_offsets[t], self._edge_offsets[t + 1]
-        # fresh arrays every call: users keep observations, so they must not share memory
-        return spaces.GraphInstance(
-            self.nodes[n0:n1].copy(), self.edge_flags[e0:e1].astype(np.float32), self.links[e0:e1] - n0
-        )
+def check_window(window: int) -> int:
+    """``window`` as an int of at least 1 frame; ``TypeError``/``ValueError`` saying what was expected."""
+    try:
+        frames = operator.index(window)
+    except TypeError:
+        raise TypeError(f"window must be a whole number of frames, got {window!r}") from None
+    if frames < 1:
+        raise ValueError(f"window must be at least 1 frame, got {frames}")
+    return frames
 
 
 class _Episode:
@@ -107,8 +85,10 @@ class BimanualActionsEnv(gym.Env):
     with ``context`` (``("table",)``, ``("head",)`` or both; off by default) every frame also has those context
     nodes after its instances, and the class one-hot is 18 wide (``graphs.NODE_CLASSES``: table 16, head 17);
     one edge subject → object per ordered pair with at least one relation, multi-hot over the 15 relations and the
-    temporal bit (``vocab.RELATIONS``, ``vocab.TEMPORAL``); ``edge_links`` hold (subject, object) node indices. Use
-    the :class:`~bimanual_bench.wrappers.TemporalWindow` wrapper for the paper's 10-frame window and
+    temporal bit (``vocab.RELATIONS``, ``vocab.TEMPORAL``); ``edge_links`` hold (subject, object) node indices
+    (:data:`bimanual_bench.graphs.GraphInstance`). With ``window=k`` (the paper's is 10; default 1, the current frame
+    alone) the observation is the frames ``t - k + 1 .. t`` (fewer at the start) as one disjoint-union graph, oldest
+    first, with temporal edges linking each instance to itself one frame earlier (current → past). Use
     :class:`~bimanual_bench.wrappers.Mirror` for the left hand's view. ``info`` holds the recording key, the frame
     index, the fps and the node instance names.
 
@@ -131,10 +111,12 @@ class BimanualActionsEnv(gym.Env):
 
     ## Arguments
 
-    ``gymnasium.make("BimanualBench/BimacsSim-v1", fold=1, split="test", include_boxes=False)``; the real dataset
-    ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>`` (also for its context nodes). ``dataset`` may also
-    be a loaded :class:`~bimanual_bench.data.Dataset`. ``context=("table", "head")`` adds the context nodes
-    (:mod:`bimanual_bench.graphs`; the paper's future work).
+    ``gymnasium.make("BimanualBench/BimacsSim-v1", fold=1, split="test", window=10, include_boxes=False)``; the
+    real dataset ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>`` (also for its context nodes).
+    ``dataset`` may also be a loaded :class:`~bimanual_bench.data.Dataset`. ``window`` is the temporal window in
+    frames (default 1). ``context=("table", "head")`` adds the context nodes (:mod:`bimanual_bench.graphs`; the
+    paper's future work). All are fixed for the environment's life: each recording's observations are built once,
+    as one flat batch (:meth:`~bimanual_bench.graphs.GraphBatch.instances`).
 
     ## Version History
 
@@ -153,12 +135,15 @@ class BimanualActionsEnv(gym.Env):
         root: str | None = None,
         include_boxes: bool = False,
         context: tuple[str, ...] | list[str] = (),
+        window: int = 1,
     ) -> None:
         if split not in SPLITS:
             raise SplitError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
+        self._window = check_window(window)
         self.dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset, root=root)
         self.fold = check_fold(fold)
         self.split = split
+        self.root = root
         self.include_boxes = include_boxes
         self.context = check_context(context)
         self._context_boxes = None
@@ -171,28 +156,30 @@ class BimanualActionsEnv(gym.Env):
             raise SplitError(f"{self.dataset.id}: fold {fold} has no {split} recordings")
         self.observation_space = _graph_space(include_boxes, class_count(self.context))
         self.action_space = spaces.Box(-np.inf, np.inf, (2, NUM_ACTIONS), dtype=np.float32)
-        self.window = 1
         self._episode = 0
         self._key: str | None = None
         self._t = 0
-        self._cache: dict[tuple[str, int], _EpisodeGraphs] = {}
+        self._cache: dict[str, GraphInstances] = {}
         self._ep: _Episode | None = None
-        self._graphs: _EpisodeGraphs | None = None  # the current episode's, for self._graphs_window
-        self._graphs_window = 0
+        self._graphs: GraphInstances | None = None  # the current episode's
+
+    @property
+    def window(self) -> int:
+        """The temporal window in frames (the ``window`` argument; 1 = the current frame only)."""
+        return self._window
 
     # -- the episode's data ---------------------------------------------------------------------------------------
-    def episode_graphs(self, window: int) -> _EpisodeGraphs:
-        """The current recording's observations for a window length (built once per recording and window)."""
-        assert self._key is not None, "call reset() first"
-        cache_key = (self._key, window)
-        if cache_key not in self._cache:
-            self._cache = {k: v for k, v in self._cache.items() if k[0] == self._key}
+    def episode_graphs(self) -> GraphInstances:
+        """The current recording's observations, frame by frame (built once per recording, as one flat batch)."""
+        if self._key is None:
+            raise RuntimeError("call reset() first")
+        if self._key not in self._cache:
+            self._cache = {}  # one recording at a time
             rec = self.dataset[self._key]
             graphs = SceneGraphs([rec], context=self.context, context_boxes=self._context_boxes)
-            batch = graphs.batch(np.arange(rec.num_frames), window=window)
-            boxes = graphs.boxes[batch.node_source] if self.include_boxes else None
-            self._cache[cache_key] = _EpisodeGraphs(batch, boxes)
-        return self._cache[cache_key]
+            batch = graphs.batch(np.arange(rec.num_frames), window=self._window, boxes=self.include_boxes)
+            self._cache[self._key] = batch.instances(include_boxes=self.include_boxes)
+        return self._cache[self._key]
 
     def _info(self) -> dict[str, Any]:
         ep = self._ep
@@ -203,10 +190,10 @@ class BimanualActionsEnv(gym.Env):
             "instance_ids": ep.frame_names(self._t),
         }
 
-    def current_observation(self) -> spaces.GraphInstance:
-        if self._graphs is None or self._graphs_window != self.window:
-            self._graphs, self._graphs_window = self.episode_graphs(self.window), self.window
-        return self._graphs.observation(self._t)
+    def current_observation(self) -> GraphInstance:
+        if self._graphs is None:
+            self._graphs = self.episode_graphs()
+        return self._graphs[self._t]
 
     # -- Gymnasium API ----------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -263,14 +250,21 @@ class BimanualActionsEnv(gym.Env):
         return obs, reward, terminated, False, info
 
 
-def mirror_observation(obs: spaces.GraphInstance) -> spaces.GraphInstance:
-    """The left hand's view of an observation: hand one-hots and the *left of*/*right of* bits swap."""
+# the columns that move under mirroring: column c's values go to column MIRROR[c]
+_NODE_FROM = [c for c, m in enumerate(vocab.MIRROR_OBJECT) if c != m]
+_NODE_TO = [vocab.MIRROR_OBJECT[c] for c in _NODE_FROM]
+_EDGE_FROM = [r for r, m in enumerate(vocab.MIRROR_EDGE) if r != m]
+_EDGE_TO = [vocab.MIRROR_EDGE[r] for r in _EDGE_FROM]
+
+
+def mirror_observation(obs: GraphInstance) -> GraphInstance:
+    """The left hand's view of an observation: hand one-hots and the *left of*/*right of* bits swap
+    (:data:`vocab.MIRROR_OBJECT`, :data:`vocab.MIRROR_EDGE`)."""
     nodes = obs.nodes.copy()
-    nodes[:, [vocab.LEFT_HAND, vocab.RIGHT_HAND]] = nodes[:, [vocab.RIGHT_HAND, vocab.LEFT_HAND]]
+    nodes[:, _NODE_TO] = obs.nodes[:, _NODE_FROM]
     edges = obs.edges.copy()
-    left, right = vocab.RELATION_ID["left of"], vocab.RELATION_ID["right of"]
-    edges[:, [left, right]] = edges[:, [right, left]]
-    return spaces.GraphInstance(nodes, edges, obs.edge_links)
+    edges[:, _EDGE_TO] = obs.edges[:, _EDGE_FROM]
+    return GraphInstance(nodes, edges, obs.edge_links)
 
 
-__all__ = ["BimanualActionsEnv", "mirror_observation"]
+__all__ = ["BimanualActionsEnv", "check_window", "mirror_observation"]

@@ -1,11 +1,12 @@
 """The evaluation runner: an agent through every test episode of the chosen folds, with per-frame latency.
 
 An *agent* is any object with ``act(observation, info) -> scores [2, 14]`` (row 0 = right hand, row 1 = left
-hand). Optional attributes: ``window`` (frames of temporal context the agent wants, default 1: the runner then
-wraps the environment in :class:`~bimanual_bench.wrappers.TemporalWindow`), ``include_boxes`` (default False),
-``context`` (the context nodes its graphs need, e.g. ``("table",)``; default none: the paper's graphs),
-``reset(recording_key)`` (called at every episode start) and ``act_batch(observations, infos) -> [B, 2, 14]``
-(a whole episode at once; used with ``batched=True``, it must give the same scores as ``act``).
+hand): the protocol :class:`~bimanual_bench.agents.Agent`. Optional attributes: ``window`` (frames of temporal
+context the agent wants, default 1: the runner makes the environment with that ``window``), ``include_boxes``
+(default False), ``context`` (the context nodes its graphs need, e.g. ``("table",)``; default none: the paper's
+graphs), ``reset(recording_key)`` (called at every episode start) and ``act_batch(observations, infos) -> [B, 2,
+14]`` (a whole episode at once, :class:`~bimanual_bench.agents.BatchAgent`; used with ``batched=True``, it must give
+the same scores as ``act``). :func:`evaluate` checks the agent first (:func:`~bimanual_bench.agents.check_agent`).
 
 Latency is the wall time of the agent's call per frame (the environment's own time is not counted); in the batched
 path it is the episode's call time divided by its frames. The leaderboard records the online median and p95.
@@ -21,13 +22,12 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from .agents import Agent, check_agent
 from .data import Dataset, load_dataset
 from .env import BimanualActionsEnv
 from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
-from .wrappers import TemporalWindow
-
-NUM_ACTIONS = 14
+from .vocab import NUM_ACTIONS
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,7 @@ def _folds(folds: Iterable[int]) -> tuple[int, ...]:
 
 
 def evaluate(
-    agent,
+    agent: Agent,
     dataset: str | Dataset = "bimacs-sim-v1",
     *,
     folds: Iterable[int] = FOLDS,
@@ -91,19 +91,16 @@ def evaluate(
 ) -> EvaluationResult:
     """Run ``agent`` through the test episodes of ``folds`` and collect its scores and latency.
 
-    ``batched=True`` hands each whole episode to ``agent.act_batch`` instead of stepping frame by frame.
+    ``batched=True`` hands each whole episode to ``agent.act_batch`` instead of stepping frame by frame. The agent
+    is checked against :class:`~bimanual_bench.agents.Agent` (``BatchAgent`` if batched) before anything runs: a
+    ``TypeError`` names what is missing.
     ``recordings`` restricts the run to these test recordings of ``folds`` (e.g. to measure the online latency on a
     few episodes); the predictions then cover only them, so score or submit a run over all of them.
     """
+    settings = check_agent(agent, batched=batched)
     if not isinstance(dataset, Dataset):
         dataset = load_dataset(dataset, root=root)
-    if not callable(getattr(agent, "act", None)):
-        raise TypeError("an agent needs an act(observation, info) -> scores[2, 14] method")
-    if batched and not callable(getattr(agent, "act_batch", None)):
-        raise TypeError("batched=True needs an agent with act_batch(observations, infos) -> scores[B, 2, 14]")
-    window = int(getattr(agent, "window", 1))
-    include_boxes = bool(getattr(agent, "include_boxes", False))
-    context = tuple(getattr(agent, "context", ()))
+    reset = getattr(agent, "reset", None)
     predictions: dict[str, np.ndarray] = {}
     latencies: list[float] = []
     folds = _folds(folds)
@@ -125,15 +122,19 @@ def evaluate(
         if not episodes[fold]:
             continue
         env = BimanualActionsEnv(
-            dataset, fold=fold, split="test", include_boxes=include_boxes, context=context, root=root
+            dataset,
+            fold=fold,
+            split="test",
+            include_boxes=settings.include_boxes,
+            context=settings.context,
+            window=settings.window,
+            root=root,
         )
-        if window > 1:
-            env = TemporalWindow(env, frames=window)
         for key in episodes[fold]:
             n = dataset[key].num_frames
             scores = np.empty((n, 2, NUM_ACTIONS), dtype=np.float32)
-            if hasattr(agent, "reset"):
-                agent.reset(key)
+            if reset is not None:
+                reset(key)
             obs, info = env.reset(options={"recording": key})
             if batched:
                 observations, infos = [obs], [info]

@@ -36,15 +36,23 @@ edge exists iff it keeps at least one bit (as in the full graph, where an edge e
 
 A batch is one flat structure like Graph Nets' ``GraphsTuple`` or PyG's ``Batch``: concatenated nodes and edges,
 ``senders``/``receivers`` indexing the batch's nodes, and per-graph offsets. :class:`SceneGraphs` precomputes the
-per-frame edge tables of whole recordings once, so cutting a batch of windows is a few vectorised gathers.
+per-frame edge tables of whole recordings once, so cutting a batch of windows is a few vectorised gathers. Like PyG's
+``Batch``, :class:`GraphBatch` owns its conversions: :meth:`~GraphBatch.select` (a sub-batch),
+:meth:`~GraphBatch.instance` (one graph as the environment's observation, :data:`GraphInstance`) and
+:meth:`~GraphBatch.from_instances` (observations stacked back into one batch), so the environment, the agents and the
+models share one encoding. The bit layout of edges and the mirror table are :mod:`bimanual_bench.vocab`'s.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import operator
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
+from itertools import accumulate
 
 import numpy as np
+from gymnasium import spaces
 
 from . import vocab
 from .recording import Recording
@@ -53,17 +61,16 @@ FEATURE_MODES: tuple[str, ...] = ("all", "contact", "centroids", "sizes")
 BOX_FEATURE_MODES: tuple[str, ...] = ("centroids", "sizes")
 """The modes whose nodes carry three box coordinates after the class one-hot (:func:`box_features`)."""
 
-TEMPORAL_BIT = np.uint16(1 << vocab.TEMPORAL)
-_CONTACT_BIT = np.uint16(1 << vocab.RELATION_ID["contact"])
-_LEFT_OF = vocab.RELATION_ID["left of"]
-_RIGHT_OF = vocab.RELATION_ID["right of"]
+TEMPORAL_BIT = np.uint16(vocab.TEMPORAL_BIT)
+_CONTACT_BIT = np.uint16(vocab.EDGE_BIT[vocab.RELATION_ID["contact"]])
 _KEEP_BITS = {
     "all": np.uint16(0xFFFF),
     "contact": np.uint16(_CONTACT_BIT | TEMPORAL_BIT),
     "centroids": TEMPORAL_BIT,
     "sizes": TEMPORAL_BIT,
 }
-_EDGE_BIT = (np.uint16(1) << np.arange(vocab.NUM_EDGE_FEATURES, dtype=np.uint16)).astype(np.uint16)
+_MIRROR_EDGE_MOVES = tuple((r, m) for r, m in enumerate(vocab.MIRROR_EDGE) if r != m)  # (bit, bit it becomes)
+_MIRROR_EDGE_KEEP = np.uint16(0xFFFF & ~sum(vocab.EDGE_BIT[r] for r, _ in _MIRROR_EDGE_MOVES))
 NUM_NODE_CLASSES: int = len(vocab.OBJECTS)
 """16: the dataset's classes, the width of the paper's node one-hot."""
 
@@ -72,15 +79,28 @@ CONTEXT_NODES: tuple[str, ...] = ("table", "head")
 NODE_CLASSES: tuple[str, ...] = (*vocab.OBJECTS, *CONTEXT_NODES)
 """The extended class vocabulary of graphs with context nodes: the 16 dataset classes, then table (16), head (17)."""
 CONTEXT_CLASS: dict[str, int] = {name: NUM_NODE_CLASSES + i for i, name in enumerate(CONTEXT_NODES)}
+_MIRROR_CLASS = np.array([*vocab.MIRROR_OBJECT, *CONTEXT_CLASS.values()], dtype=np.int8)  # context classes stay
 ContextBoxes = Callable[[Recording], Mapping[str, np.ndarray]]
 """Gives a recording's static context boxes by name (``(x0, x1, y0, y1, z0, z1)`` mm; NaN = unknown)."""
 
+GraphInstance = spaces.GraphInstance
+"""One graph as the environment yields it (Gymnasium's ``GraphInstance`` named tuple), :meth:`GraphBatch.instance`:
+
+- ``nodes`` float32 ``[n, C]``: the class one-hot (``C = num_classes``: 16, or 18 with context nodes); with boxes
+  (``include_boxes``) :data:`INSTANCE_BOX_FEATURES` more columns: the box ``(x0, x1, y0, y1, z0, z1)`` in metres,
+  then 1 where it is finite (all seven 0 where it is not);
+- ``edges`` float32 ``[e, 16]``: the multi-hot of the edge's bit mask (:func:`edge_multi_hot`);
+- ``edge_links`` int64 ``[e, 2]``: (subject, object) node indices within the graph.
+"""
+INSTANCE_BOX_FEATURES: int = 7
+"""Box columns of an observation's nodes with ``include_boxes``: the six coordinates in metres and a validity flag."""
+
 
 def mirror_classes(class_ids: np.ndarray) -> np.ndarray:
-    """Swap the LeftHand and RightHand class ids; every other class (context classes included) is unchanged."""
+    """Swap the LeftHand and RightHand class ids (:data:`vocab.MIRROR_OBJECT`); every other class (context classes
+    included) is unchanged."""
     class_ids = np.asarray(class_ids)
-    hand = (class_ids == vocab.LEFT_HAND) | (class_ids == vocab.RIGHT_HAND)
-    return np.where(hand, vocab.LEFT_HAND + vocab.RIGHT_HAND - class_ids, class_ids).astype(class_ids.dtype)
+    return _MIRROR_CLASS.take(class_ids).astype(class_ids.dtype, copy=False)
 
 
 def class_count(context: Sequence[str]) -> int:
@@ -226,12 +246,56 @@ def filter_edges(
 
 
 def mirror_bits(bits: np.ndarray) -> np.ndarray:
-    """Swap the *left of* and *right of* bits of uint16 edge bit masks; every other bit is unchanged."""
+    """Swap the *left of* and *right of* bits of uint16 edge bit masks (:data:`vocab.MIRROR_EDGE`); every other bit
+    is unchanged."""
     bits = np.asarray(bits, dtype=np.uint16)
-    left = (bits >> _LEFT_OF) & 1
-    right = (bits >> _RIGHT_OF) & 1
-    cleared = bits & np.uint16(~((1 << _LEFT_OF) | (1 << _RIGHT_OF)) & 0xFFFF)
-    return (cleared | (left << _RIGHT_OF) | (right << _LEFT_OF)).astype(np.uint16)
+    out = bits & _MIRROR_EDGE_KEEP
+    for r, m in _MIRROR_EDGE_MOVES:
+        out |= ((bits >> np.uint16(r)) & np.uint16(1)) << np.uint16(m)
+    return out
+
+
+def edge_multi_hot(bits: np.ndarray, dtype: np.dtype = np.float32) -> np.ndarray:
+    """Dense edge features ``[E, 16]`` of uint16 bit masks: column ``r`` is bit ``r`` (:data:`vocab.EDGE_BIT`)."""
+    # 16 features = the mask's 2 bytes, low byte first: one flat unpacking (much faster than a per-row one)
+    masks = np.ascontiguousarray(bits, dtype="<u2").reshape(-1).view(np.uint8)
+    flags = np.unpackbits(masks, bitorder="little").reshape(-1, vocab.NUM_EDGE_FEATURES)
+    return flags if np.dtype(dtype) == np.uint8 else flags.astype(dtype)
+
+
+def edge_bits_of(edges: np.ndarray) -> np.ndarray:
+    """The uint16 bit masks of dense edge features ``[E, 16]`` (bit ``r`` set where column ``r`` is positive): the
+    inverse of :func:`edge_multi_hot`."""
+    edges = np.asarray(edges)
+    if edges.ndim != 2 or edges.shape[1] != vocab.NUM_EDGE_FEATURES:
+        raise ValueError(f"edge features must be [E, {vocab.NUM_EDGE_FEATURES}], got shape {edges.shape}")
+    return _as_bits(_pack_edges(edges))
+
+
+def _pack_edges(edges: np.ndarray) -> np.ndarray:
+    """The bytes of the bit masks of dense edge features ``[E, 16]``: packed flat, each row's 16 flags are its two
+    bytes, low byte first (much faster than packing row by row)."""
+    return np.packbits(edges > 0, bitorder="little")
+
+
+def _as_bits(packed: np.ndarray) -> np.ndarray:
+    return packed.view("<u2").astype(np.uint16, copy=False)
+
+
+def _instance_nodes(
+    node_class: np.ndarray, node_box: np.ndarray | None, num_classes: int, include_boxes: bool
+) -> np.ndarray:
+    """The observation's node features (:data:`GraphInstance`) of nodes of these classes and boxes (mm)."""
+    v = len(node_class)
+    out = np.zeros((v, num_classes + (INSTANCE_BOX_FEATURES if include_boxes else 0)), np.float32)
+    out[np.arange(v), node_class] = 1
+    if include_boxes:
+        if node_box is None:
+            raise ValueError("observations with boxes need the batch's node_box (SceneGraphs.batch(..., boxes=True))")
+        valid = np.isfinite(node_box).all(axis=1)
+        out[valid, num_classes : num_classes + 6] = node_box[valid] / 1000.0
+        out[valid, num_classes + 6] = 1.0
+    return out
 
 
 def _concat_ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -258,10 +322,14 @@ class GraphBatch:
     Graph ``g`` owns nodes ``node_offsets[g]:node_offsets[g+1]`` and edges ``edge_offsets[g]:edge_offsets[g+1]``;
     ``senders``/``receivers`` index the batch's nodes. Edge features are uint16 bit masks (bit ``r`` = relation
     ``r``, bit 15 = temporal); :meth:`edge_features` and :meth:`node_features` give the dense float inputs.
+
+    Conversions: :meth:`select` (a sub-batch), :meth:`instance` / :meth:`instances` (graphs as the environment's
+    observations) and :meth:`from_instances` (observations back into a batch). A batch made from observations
+    carries what they carry; its ``node_instance``, ``node_age`` and ``node_source`` are -1 (unknown).
     """
 
     node_class: np.ndarray  # int8 [V], dataset object ids (after mirroring)
-    node_centroid: np.ndarray  # float32 [V, 3], box centroid in mm (NaN where the box is NaN)
+    node_centroid: np.ndarray  # float32 [V, 3], box centroid in mm (NaN where the box is NaN or unknown)
     node_instance: np.ndarray  # int64 [V], global instance id (the same instance across a window's frames)
     node_age: np.ndarray  # int16 [V], 0 for the sample's current frame, k for k frames earlier
     node_source: np.ndarray  # int64 [V], row of the node in the source's per-instance arrays (SceneGraphs.boxes)
@@ -274,17 +342,18 @@ class GraphBatch:
     feature_mode: str = "all"
     num_classes: int = NUM_NODE_CLASSES  # width of the class one-hot: 16, or len(NODE_CLASSES) with context nodes
     node_box: np.ndarray | None = None  # float64 [V, 6], (x0, x1, y0, y1, z0, z1) mm; set in the box feature modes
+    # (and by SceneGraphs.batch(..., boxes=True) and from_instances(..., include_boxes=True))
 
     @property
     def num_graphs(self) -> int:
         return len(self.node_offsets) - 1
 
-    @property
+    @cached_property  # the offsets never change (a batch is frozen): read on every conversion, computed once
     def n_node(self) -> np.ndarray:
         """Nodes per graph, int64 ``[B]``."""
         return np.diff(self.node_offsets)
 
-    @property
+    @cached_property
     def n_edge(self) -> np.ndarray:
         """Edges per graph, int64 ``[B]`` (a graph with none gets no prediction in the paper's protocol)."""
         return np.diff(self.edge_offsets)
@@ -320,7 +389,219 @@ class GraphBatch:
 
     def edge_features(self, dtype: np.dtype = np.float32) -> np.ndarray:
         """Dense edge features: multi-hot ``[E, 16]`` over the 15 relations and the temporal bit."""
-        return ((self.edge_bits[:, None] & _EDGE_BIT) != 0).astype(dtype)
+        return edge_multi_hot(self.edge_bits, dtype)
+
+    # -- conversions ------------------------------------------------------------------------------------------------
+    def select(self, mask: np.ndarray | Sequence[bool] | Sequence[int]) -> GraphBatch:
+        """The sub-batch of the graphs where ``mask`` (bool ``[B]``) is true, or of the graphs it lists by index (in
+        that order), re-indexed: nodes and edges renumbered from 0, ``senders``/``receivers`` into the new nodes.
+
+        It equals the batch built from the selected samples directly (``SceneGraphs.batch`` of their frames), array
+        by array; like PyG's ``Batch.index_select``.
+        """
+        index = self._graph_index(mask)
+        if index.dtype == bool:  # a mask: boolean gathers (faster than index gathers), in the batch's order
+            node_src, edge_src = np.repeat(index, self.n_node), np.repeat(index, self.n_edge)
+            new_node = np.cumsum(node_src) - 1  # new index of each kept node
+            senders, receivers = new_node[self.senders[edge_src]], new_node[self.receivers[edge_src]]
+        else:
+            node_src = _concat_ranges(self.node_offsets[index], self.n_node[index])
+            edge_src = _concat_ranges(self.edge_offsets[index], self.n_edge[index])
+            shift = np.repeat(_offsets(self.n_node[index])[:-1] - self.node_offsets[index], self.n_edge[index])
+            senders, receivers = self.senders[edge_src] + shift, self.receivers[edge_src] + shift
+        return replace(
+            self,
+            node_class=self.node_class[node_src],
+            node_centroid=self.node_centroid[node_src],
+            node_instance=self.node_instance[node_src],
+            node_age=self.node_age[node_src],
+            node_source=self.node_source[node_src],
+            edge_bits=self.edge_bits[edge_src],
+            senders=senders,
+            receivers=receivers,
+            node_offsets=_offsets(self.n_node[index]),
+            edge_offsets=_offsets(self.n_edge[index]),
+            mirrored=self.mirrored[index],
+            node_box=None if self.node_box is None else self.node_box[node_src],
+        )
+
+    def _graph_index(self, mask) -> np.ndarray:
+        """A bool mask ``[B]`` as it is, or graph indices as int64; errors say what was expected."""
+        sel = np.asarray(mask)
+        if sel.dtype == bool:
+            if sel.shape != (self.num_graphs,):
+                raise ValueError(
+                    f"select: a bool mask needs one flag per graph ({self.num_graphs}), got shape {sel.shape}"
+                )
+            return sel
+        if sel.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        if sel.ndim != 1 or not np.issubdtype(sel.dtype, np.integer):
+            raise TypeError(f"select: expected a bool mask or 1-D graph indices, got {sel.dtype} of shape {sel.shape}")
+        if sel.min() < 0 or sel.max() >= self.num_graphs:
+            raise IndexError(f"select: graph index out of range 0..{self.num_graphs - 1}")
+        return sel.astype(np.int64, copy=False)
+
+    def instance(self, i: int, *, include_boxes: bool = False) -> GraphInstance:
+        """Graph ``i`` as the observation the environment yields for it (:data:`GraphInstance`: fresh arrays).
+
+        Nodes carry the class one-hot (with ``include_boxes`` also the box in metres and its validity flag: the
+        batch needs ``node_box``); edges are the batch's edges as they are (its feature mode's, mirrored if it is).
+        """
+        b = self.num_graphs
+        i = operator.index(i)
+        if not -b <= i < b:
+            raise IndexError(f"graph {i} out of range: the batch has {b} graphs")
+        i %= b
+        n0, n1 = int(self.node_offsets[i]), int(self.node_offsets[i + 1])
+        e0, e1 = int(self.edge_offsets[i]), int(self.edge_offsets[i + 1])
+        box = None if self.node_box is None else self.node_box[n0:n1]
+        return GraphInstance(
+            _instance_nodes(self.node_class[n0:n1], box, self.num_classes, include_boxes),
+            edge_multi_hot(self.edge_bits[e0:e1]),
+            np.stack([self.senders[e0:e1], self.receivers[e0:e1]], axis=1) - n0,
+        )
+
+    def instances(self, *, include_boxes: bool = False) -> GraphInstances:
+        """Every graph as :meth:`instance` gives it, encoded once for the whole batch (indexing then only slices)."""
+        return GraphInstances(self, include_boxes=include_boxes)
+
+    @classmethod
+    def from_instances(
+        cls,
+        observations: Iterable[GraphInstance],
+        *,
+        features: str = "all",
+        num_classes: int = NUM_NODE_CLASSES,
+        include_boxes: bool = False,
+        mirrored: bool | Sequence[bool] | np.ndarray = False,
+    ) -> GraphBatch:
+        """Stack observations (:data:`GraphInstance`, e.g. the environment's) into one flat batch.
+
+        ``num_classes`` and ``include_boxes`` say how the observations' nodes are laid out (as the environment was
+        made: ``class_count(context)``, ``include_boxes``); ``features`` applies that feature mode's edge rule
+        (:func:`filter_edges`; the box modes need the boxes); ``mirrored`` (one flag or one per observation) records
+        which observations are mirror images (the left hand's view); it changes nothing in them. Observations carry
+        classes, edges and boxes; the instance ids, ages and source rows are -1, the centroids NaN without boxes.
+        ``from_instances([b.instance(i) ...], ...)`` gives ``b`` back on everything an observation carries.
+        """
+        if features not in FEATURE_MODES:
+            raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
+        if features in BOX_FEATURE_MODES and not include_boxes:
+            raise ValueError(f"a {features!r} batch needs the observations' boxes: include_boxes=True")
+        obs = observations if isinstance(observations, list) else list(observations)
+        width = num_classes + (INSTANCE_BOX_FEATURES if include_boxes else 0)
+        # Edges observation by observation, keeping only their compact bit masks: concatenating the dense edge
+        # features of a whole batch first costs more in memory traffic than the per-observation calls.
+        bit_parts, n_node, n_edge = [], [], []
+        for i, o in enumerate(obs):
+            nodes, edges, links = o.nodes, o.edges, o.edge_links
+            if nodes.ndim != 2 or nodes.shape[1] != width:
+                raise ValueError(
+                    f"observation {i}: nodes of shape {nodes.shape}, expected [n, {width}] (the {num_classes}-class "
+                    f"one-hot{' and the box columns' if include_boxes else ''}; was the environment made with the "
+                    "same context nodes and include_boxes?)"
+                )
+            n, e = len(nodes), len(links)
+            if edges.shape != (e, vocab.NUM_EDGE_FEATURES) or links.shape != (e, 2):
+                raise ValueError(
+                    f"observation {i}: edges {edges.shape} and edge_links {links.shape}, expected "
+                    f"[e, {vocab.NUM_EDGE_FEATURES}] and [e, 2]"
+                )
+            if e and (links.min() < 0 or links.max() >= n):
+                k = int(np.flatnonzero(((links < 0) | (links >= n)).any(axis=1))[0])
+                raise ValueError(f"observation {i}: edge_links {links[k].tolist()} outside its {n} nodes")
+            bit_parts.append(_pack_edges(edges))
+            n_node.append(n)
+            n_edge.append(e)
+        node_offsets = np.array([0, *accumulate(n_node)], dtype=np.int64)
+        edge_offsets = np.array([0, *accumulate(n_edge)], dtype=np.int64)
+        v = int(node_offsets[-1])
+        n_node, n_edge = np.array(n_node, dtype=np.int64), np.array(n_edge, dtype=np.int64)
+        if obs:
+            nodes = np.concatenate([o.nodes for o in obs])
+            bits = _as_bits(np.concatenate(bit_parts))
+            links = np.concatenate([o.edge_links for o in obs]).astype(np.int64, copy=False)
+        else:
+            nodes = np.zeros((0, width), np.float32)
+            bits, links = np.zeros(0, np.uint16), np.zeros((0, 2), np.int64)
+        # a one-hot row: its largest entry is 1 and it is the row's only non-zero entry
+        onehot = nodes[:, :num_classes]
+        node_class = onehot.argmax(axis=1).astype(np.int8) if v else np.zeros(0, np.int8)
+        row_max_one = onehot.max(axis=1, initial=0) == 1
+        if np.count_nonzero(onehot) != v or np.count_nonzero(row_max_one) != v:
+            k = int(np.flatnonzero((np.count_nonzero(onehot, axis=1) != 1) | ~row_max_one)[0])
+            g = int(np.searchsorted(node_offsets, k, side="right") - 1)
+            raise ValueError(f"observation {g}, node {k - node_offsets[g]}: not a {num_classes}-class one-hot")
+        shift = np.repeat(node_offsets[:-1], n_edge)
+        senders, receivers = links[:, 0] + shift, links[:, 1] + shift
+        if features != "all":
+            senders, receivers, bits, n_edge = filter_edges(senders, receivers, bits, n_edge, features)
+            edge_offsets = _offsets(n_edge)
+        if isinstance(mirrored, bool | np.bool_):
+            mirrored = np.full(len(obs), mirrored, dtype=bool)
+        else:
+            mirrored = np.asarray(mirrored, dtype=bool)
+            if mirrored.shape != (len(obs),):
+                raise ValueError(f"mirrored: one flag, or one per observation ({len(obs)}); got shape {mirrored.shape}")
+
+        node_box = None
+        centroid = np.full((v, 3), np.nan, dtype=np.float32)
+        if include_boxes:
+            box = nodes[:, num_classes:]
+            valid = box[:, 6] > 0
+            node_box = np.full((v, 6), np.nan)
+            node_box[valid] = box[valid, :6].astype(np.float64) * 1000.0
+            centroid = ((node_box[:, 0::2] + node_box[:, 1::2]) / 2).astype(np.float32)
+        unknown = np.full(v, -1, dtype=np.int64)
+        return cls(
+            node_class=node_class,
+            node_centroid=centroid,
+            node_instance=unknown,
+            node_age=unknown.astype(np.int16),
+            node_source=unknown.copy(),
+            edge_bits=bits,
+            senders=senders,
+            receivers=receivers,
+            node_offsets=node_offsets,
+            edge_offsets=edge_offsets,
+            mirrored=mirrored,
+            feature_mode=features,
+            num_classes=num_classes,
+            node_box=node_box,
+        )
+
+
+class GraphInstances(Sequence):
+    """Every graph of a :class:`GraphBatch` as an observation (:meth:`GraphBatch.instance`), encoded once.
+
+    The environment's per-step path: node features are dense float32 from the start; edge features are kept as 0/1
+    bytes (a quarter of the memory traffic) and widened to float32 per item, which also gives the item its own array.
+    Every item is fresh arrays (users keep observations, so they must not share memory).
+    """
+
+    def __init__(self, batch: GraphBatch, *, include_boxes: bool = False) -> None:
+        self.batch = batch
+        self.nodes = _instance_nodes(batch.node_class, batch.node_box, batch.num_classes, include_boxes)
+        self.edge_flags = edge_multi_hot(batch.edge_bits, np.uint8)
+        self.links = np.stack([batch.senders, batch.receivers], axis=1)
+        self._node_offsets = batch.node_offsets.tolist()  # Python ints: the per-item slicing is the hot path
+        self._edge_offsets = batch.edge_offsets.tolist()
+
+    def __len__(self) -> int:
+        return len(self._node_offsets) - 1
+
+    def __getitem__(self, i: int) -> GraphInstance:
+        n = len(self._node_offsets) - 1
+        if not 0 <= i < n:
+            if not -n <= i < 0:
+                raise IndexError(f"graph {i} out of range: the batch has {n} graphs")
+            i += n
+        n0, n1 = self._node_offsets[i], self._node_offsets[i + 1]
+        e0, e1 = self._edge_offsets[i], self._edge_offsets[i + 1]
+        return GraphInstance(
+            self.nodes[n0:n1].copy(), self.edge_flags[e0:e1].astype(np.float32), self.links[e0:e1] - n0
+        )
 
 
 class SceneGraphs:
@@ -428,10 +709,13 @@ class SceneGraphs:
         window: int = 10,
         mirror: bool | Sequence[bool] | np.ndarray = False,
         features: str = "all",
+        boxes: bool = False,
     ) -> GraphBatch:
         """The windowed scene graphs of the given global frames, as one :class:`GraphBatch`.
 
-        ``mirror`` (one flag, or one per frame) gives the left hand's view of that sample.
+        ``mirror`` (one flag, or one per frame) gives the left hand's view of that sample. ``boxes`` sets the
+        nodes' boxes (``node_box``) in every feature mode (the box modes always have them), e.g. for observations
+        with boxes (:meth:`GraphBatch.instance`).
         """
         if features not in FEATURE_MODES:
             raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
@@ -497,7 +781,7 @@ class SceneGraphs:
             mirrored=mirrored,
             feature_mode=features,
             num_classes=self.num_classes,
-            node_box=self.boxes[node_src] if features in BOX_FEATURE_MODES else None,
+            node_box=self.boxes[node_src] if boxes or features in BOX_FEATURE_MODES else None,
         )
 
 

@@ -1,32 +1,53 @@
-"""Wrappers of :class:`~bimanual_bench.env.BimanualActionsEnv`: the paper's temporal window and the left-hand view."""
+"""Wrappers of :class:`~bimanual_bench.env.BimanualActionsEnv`: the left-hand view, and the old temporal-window alias.
+
+The temporal window is the environment's own argument (``gymnasium.make(id, window=10)``,
+``BimanualActionsEnv(..., window=10)``): each recording's observations are built once, for that window.
+"""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import gymnasium as gym
 
-from .env import BimanualActionsEnv, mirror_observation
+from .env import BimanualActionsEnv, check_window, mirror_observation
 
 
-class TemporalWindow(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Observe the paper's temporal concatenation: the current frame's graph plus up to ``frames - 1`` earlier ones.
+def TemporalWindow(env: gym.Env, frames: int = 10) -> gym.Env:  # noqa: N802 (the name of the wrapper it replaces)
+    """Old spelling of the environment's ``window`` argument: ``env`` remade with ``window=frames``.
 
-    The frames form one disjoint-union graph (oldest first) with temporal edges linking each instance to itself one
-    frame earlier (current → past). The wrapper configures the base environment's observation builder, so it
-    composes with :class:`Mirror` in either order.
+    Kept so that existing code runs; new code passes the window where it makes the environment
+    (``gymnasium.make(id, window=frames)``). It makes a *new* environment through that argument: a bare
+    :class:`~bimanual_bench.env.BimanualActionsEnv` from its settings, any other stack (``gymnasium.make``'s,
+    wrappers such as :class:`Mirror` included) from its spec. ``env`` must have no window yet (or this one).
     """
-
-    def __init__(self, env: gym.Env, frames: int = 10) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, frames=frames)  # so that ``env.spec.make()`` recreates it
-        gym.Wrapper.__init__(self, env)
-        base = env.unwrapped
-        if not isinstance(base, BimanualActionsEnv):
-            raise TypeError(f"TemporalWindow wraps a BimanualActionsEnv, got {type(base).__name__}")
-        if frames < 1:
-            raise ValueError(f"frames must be at least 1, got {frames}")
-        if base.window not in (1, frames):
-            raise ValueError(f"the environment already has a temporal window of {base.window} frames")
-        base.window = frames
-        self.frames = frames
+    base = env.unwrapped
+    if not isinstance(base, BimanualActionsEnv):
+        raise TypeError(f"TemporalWindow remakes a BimanualActionsEnv, got {type(base).__name__}")
+    frames = check_window(frames)
+    if base.window == frames:
+        return env
+    if base.window != 1:
+        raise ValueError(f"the environment already has a temporal window of {base.window} frames")
+    if env is base:
+        return BimanualActionsEnv(
+            base.dataset,
+            fold=base.fold,
+            split=base.split,
+            root=base.root,
+            include_boxes=base.include_boxes,
+            context=base.context,
+            window=frames,
+        )
+    spec = env.spec  # the stack's: make's options and the wrappers (a deep copy, arguments included)
+    if spec is None or base.spec is None:
+        raise TypeError(
+            f"TemporalWindow cannot remake this {type(env).__name__} stack (it has no spec): "
+            f"pass window={frames} where the environment is made"
+        )
+    # the base's own arguments, passed as make's (not in the spec, which make deep-copies): a given Dataset object
+    # stays the same object
+    return gym.make(replace(spec, kwargs={}), **{**base.spec.kwargs, "window": frames})
 
 
 class Mirror(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):

@@ -1,12 +1,12 @@
 """The trained graph network as an agent of :func:`bimanual_bench.evaluate` (frame by frame, with latency).
 
-The environment's observation (with the :class:`~bimanual_bench.wrappers.TemporalWindow` the agent asks for via
-``window``) is the windowed scene graph of the right hand; the left hand is scored on
-:func:`bimanual_bench.env.mirror_observation` of it, as in the paper. The ablations' feature modes are applied to
-the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids`` and ``sizes``
-ask the environment for the boxes (``include_boxes``) and put their centroids or side lengths, in metres, on the
-nodes (:func:`bimanual_bench.graphs.box_features`). A model trained
-with context nodes (``table-node``, ``head-node``) asks the environment for the same nodes (``context``).
+The environment's observation (made with the ``window`` the agent asks for) is the windowed scene graph of the right
+hand; the left hand is scored on :func:`bimanual_bench.env.mirror_observation` of it, as in the paper. Both views
+become one :class:`~bimanual_bench.graphs.GraphBatch` (``GraphBatch.from_instances``), so the ablations' feature modes
+are applied to the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids``
+and ``sizes`` ask the environment for the boxes (``include_boxes``) and put their centroids or side lengths, in
+metres, on the nodes (:func:`bimanual_bench.graphs.box_features`). A model trained with context nodes
+(``table-node``, ``head-node``) asks the environment for the same nodes (``context``).
 """
 
 from __future__ import annotations
@@ -15,64 +15,18 @@ import numpy as np
 import torch
 
 from bimanual_bench.env import mirror_observation
-from bimanual_bench.graphs import (
-    BOX_FEATURE_MODES,
-    NUM_NODE_CLASSES,
-    box_features,
-    class_count,
-    filter_edges,
-    node_feature_size,
-)
+from bimanual_bench.graphs import BOX_FEATURE_MODES, GraphBatch, class_count
 
 from .config import ExperimentConfig
 from .fast import resolve_precision
 from .model import NUM_ACTIONS, GraphInputs
 
-_BIT = 1 << np.arange(16, dtype=np.int64)
 
-
-class _ObservationBatch:
-    """Duck-types the parts of ``GraphBatch`` that :meth:`GraphInputs.from_batch` reads, for observations."""
-
-    def __init__(self, observations, features: str = "all", num_classes: int = NUM_NODE_CLASSES) -> None:
-        nodes, bits, senders, receivers, n_node, n_edge = [], [], [], [], [], []
-        offset = 0
-        width = node_feature_size(features, num_classes)
-        for obs in observations:
-            links = np.asarray(obs.edge_links, dtype=np.int64).reshape(-1, 2)
-            raw = np.asarray(obs.nodes, dtype=np.float32)
-            node = np.zeros((len(raw), width), np.float32)
-            if raw.shape[1] < num_classes:
-                raise ValueError(
-                    f"observation nodes are {raw.shape[1]} wide, the model needs a {num_classes}-class one-hot "
-                    "(was the environment built with the model's context nodes?)"
-                )
-            node[:, :num_classes] = raw[:, :num_classes]
-            if features in BOX_FEATURE_MODES:  # box (x0, x1, y0, y1, z0, z1) in metres, then its validity flag
-                box, valid = raw[:, num_classes : num_classes + 6], raw[:, num_classes + 6] > 0
-                node[valid, num_classes:] = box_features(box[valid], features, per_metre=1.0)
-            nodes.append(node)
-            bits.append((np.asarray(obs.edges) > 0).astype(np.int64) @ _BIT)
-            senders.append(links[:, 0] + offset)
-            receivers.append(links[:, 1] + offset)
-            n_node.append(len(obs.nodes))
-            n_edge.append(len(links))
-            offset += len(obs.nodes)
-        self._nodes = np.concatenate(nodes)
-        self.node_class = self._nodes[:, :num_classes].argmax(axis=1)
-        self.num_classes = num_classes
-        self.feature_mode = features
-        self.edge_bits = np.concatenate(bits)
-        self.senders, self.receivers = np.concatenate(senders), np.concatenate(receivers)
-        self.n_node, self.n_edge = np.array(n_node), np.array(n_edge)
-        if features != "all":
-            self.senders, self.receivers, self.edge_bits, self.n_edge = filter_edges(
-                self.senders, self.receivers, self.edge_bits, self.n_edge, features
-            )
-        self.num_graphs = len(n_node)
-
-    def node_features(self) -> np.ndarray:
-        return self._nodes
+def both_hands(observations, **layout) -> GraphBatch:
+    """The batch of both hands' views of each observation: the observation (right hand), then its mirror image
+    (left hand, ``mirrored``); ``layout`` is :meth:`~bimanual_bench.graphs.GraphBatch.from_instances`'s."""
+    views = [v for obs in observations for v in (obs, mirror_observation(obs))]
+    return GraphBatch.from_instances(views, mirrored=np.arange(len(views)) % 2 == 1, **layout)
 
 
 class GraphNetworkAgent:
@@ -111,9 +65,10 @@ class GraphNetworkAgent:
         return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
 
     def _scores(self, observations) -> np.ndarray:
-        views = [v for obs in observations for v in (obs, mirror_observation(obs))]
-        batch = _ObservationBatch(views, self.features, self.num_classes)
-        scores = np.zeros((len(views), NUM_ACTIONS), dtype=np.float32)
+        batch = both_hands(
+            observations, features=self.features, num_classes=self.num_classes, include_boxes=self.include_boxes
+        )
+        scores = np.zeros((batch.num_graphs, NUM_ACTIONS), dtype=np.float32)
         has_edges = batch.n_edge > 0
         if has_edges.any():
             inputs = GraphInputs.from_batch(batch, self.device, keep=has_edges)

@@ -38,14 +38,15 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from bimanual_bench.graphs import BOX_FEATURE_MODES
+from bimanual_bench import vocab
+from bimanual_bench.graphs import BOX_FEATURE_MODES, NUM_NODE_CLASSES, GraphBatch, edge_multi_hot
+from bimanual_bench.vocab import NUM_ACTIONS
 
 from . import fast
 
-NUM_ACTIONS = 14
-EDGE_FEATURES = 16
+EDGE_FEATURES = vocab.NUM_EDGE_FEATURES
 GLOBAL_FEATURES = NUM_ACTIONS
-NODE_CLASSES = 16
+NODE_CLASSES = NUM_NODE_CLASSES
 
 
 def mlp(in_size: int, latent_size: int, num_layers: int = 2) -> nn.Sequential:
@@ -69,7 +70,6 @@ def init_truncated_normal_(module: nn.Module) -> None:
             nn.init.zeros_(m.bias)
 
 
-_BIT = 1 << np.arange(EDGE_FEATURES, dtype=np.int64)
 _LOOKUP_LIMIT = 1 << 22
 
 
@@ -158,29 +158,25 @@ class GraphInputs:
         return self
 
     @classmethod
-    def from_batch(cls, batch, device: str | torch.device = "cpu", *, keep: np.ndarray | None = None) -> GraphInputs:
-        """Convert a ``GraphBatch`` (the benchmark's public batch type), optionally only the graphs where ``keep``.
+    def from_batch(
+        cls, batch: GraphBatch, device: str | torch.device = "cpu", *, keep: np.ndarray | None = None
+    ) -> GraphInputs:
+        """Convert a :class:`~bimanual_bench.graphs.GraphBatch` (the benchmark's public batch type; from observations:
+        ``GraphBatch.from_instances``), optionally only the graphs where ``keep`` (``batch.select(keep)``).
 
         Symbolic node types are one-hots of the batch's ``num_classes`` (the paper's 16 when it has none).
         """
+        if keep is not None and not np.all(keep):
+            batch = batch.select(np.asarray(keep, dtype=bool))
         symbolic = getattr(batch, "feature_mode", "all") not in BOX_FEATURE_MODES
         # symbolic nodes are their class one-hot, so the class id is the node's type
         nodes = np.asarray(batch.node_class, dtype=np.int64) if symbolic else batch.node_features()
         bits = np.asarray(batch.edge_bits, dtype=np.int64)
         senders, receivers = np.asarray(batch.senders), np.asarray(batch.receivers)
         n_node, n_edge = np.asarray(batch.n_node), np.asarray(batch.n_edge)
-        if keep is not None and not np.all(keep):
-            keep = np.asarray(keep, dtype=bool)
-            node_keep = np.repeat(keep, n_node)
-            edge_keep = np.repeat(keep, n_edge)
-            new_index = np.cumsum(node_keep) - 1
-            nodes = nodes[node_keep]
-            bits = bits[edge_keep]
-            senders, receivers = new_index[senders[edge_keep]], new_index[receivers[edge_keep]]
-            n_node, n_edge = n_node[keep], n_edge[keep]
         num_graphs = len(n_node)
         codes, edge_code = _dense_ids(bits)
-        code_features = ((codes[:, None] & _BIT) != 0).astype(np.float32)
+        code_features = edge_multi_hot(codes.astype(np.uint16))
         triples = edge_triple = None
         if symbolic:
             types, node_type = _dense_ids(nodes)

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from baselines.graph_network.agent import _ObservationBatch
+from baselines.graph_network.agent import both_hands
 from baselines.graph_network.config import ExperimentConfig
 from baselines.graph_network.model import GraphInputs
-from bimanual_bench.env import mirror_observation
+from bimanual_bench.vocab import NUM_ACTIONS
 
 from .model import LongContextModel
 
@@ -40,8 +40,7 @@ class LongContextAgent:
         self._state, self._key = None, recording_key
 
     def _embed(self, observations) -> torch.Tensor:
-        views = [v for obs in observations for v in (obs, mirror_observation(obs))]
-        inputs = GraphInputs.from_batch(_ObservationBatch(views), self.device)
+        inputs = GraphInputs.from_batch(both_hands(observations), self.device)
         return self.model.embed(inputs).reshape(len(observations), 2, -1)  # [T, 2 hands, E]
 
     @torch.no_grad()
@@ -55,7 +54,7 @@ class LongContextAgent:
     def act_batch(self, observations, infos) -> np.ndarray:
         """A whole episode from its first frame: ``[T, 2, 14]``."""
         if not observations:
-            return np.zeros((0, 2, 14), dtype=np.float32)
+            return np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
         parts = [self._embed(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
         logits, _ = self.model(torch.cat(parts))
         self.reset()

@@ -17,7 +17,6 @@ from bimanual_bench.env import BimanualActionsEnv
 from bimanual_bench.evaluation import evaluate
 from bimanual_bench.graphs import SceneGraphs
 from bimanual_bench.scoring import score
-from bimanual_bench.wrappers import TemporalWindow
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +84,7 @@ def test_context_node_agent_steps_online(sim_keyed):
     direct = predict(model, sim_keyed, [key], config, progress=False)
     np.testing.assert_allclose(stepped.predictions[key], direct[key], rtol=1e-4, atol=1e-5)
     assert stepped.latency_ms_median > 0
-    env = TemporalWindow(BimanualActionsEnv(sim_keyed, fold=3, split="test"), frames=config.model.window)
+    env = BimanualActionsEnv(sim_keyed, fold=3, split="test", window=config.model.window)
     obs, info = env.reset(options={"recording": key})
     with pytest.raises(ValueError, match="18-class one-hot"):
         agent.act(obs, info)

@@ -24,16 +24,15 @@ def _env(tiny, **kw):
 @pytest.mark.filterwarnings("ignore:.*Box action space (minimum|maximum) value is:UserWarning")
 @pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
 def test_check_env(tiny, split, wrap):
-    env = _env(tiny, fold=2, split=split, include_boxes=wrap == "boxes")
-    if wrap in ("window", "both"):
-        env = TemporalWindow(env, frames=10)
+    window = 10 if wrap in ("window", "both") else 1
+    env = _env(tiny, fold=2, split=split, include_boxes=wrap == "boxes", window=window)
     if wrap in ("mirror", "both"):
         env = Mirror(env)
     check_env(env, skip_render_check=True)
 
 
 def test_episode_walks_every_frame_and_observations_match_scene_graphs(tiny):
-    env = TemporalWindow(_env(tiny, fold=1, split="train"), frames=3)
+    env = _env(tiny, fold=1, split="train", window=3)
     obs, info = env.reset(options={"recording": "subject_2/task_8_w_hammering/take_0"})
     rec = tiny["subject_2/task_8_w_hammering/take_0"]
     frames, rewards = [info["frame"]], []
@@ -133,7 +132,7 @@ def test_context_nodes_in_observations(tiny):
     key = sim.fold(1).test[0]
     rec = sim[key]
     boxes = context_provider(sim, ("table", "head"))
-    env = TemporalWindow(_env(sim, fold=1, split="test", context=["table", "head"]), frames=4)
+    env = _env(sim, fold=1, split="test", context=["table", "head"], window=4)
     assert env.observation_space.node_space.shape == (18,)
     obs, info = env.reset(options={"recording": key})
     for t in range(min(rec.num_frames, 6)):
@@ -149,3 +148,77 @@ def test_context_nodes_in_observations(tiny):
         _env(sim, context=["floor"])
     with pytest.raises(ContextError, match="no context boxes are known"):
         _env(tiny, context=["table"])
+
+
+# --- the temporal window: an environment argument ------------------------------------------------------------------
+
+
+def _walk(env, key):
+    """Every observation of ``key``'s episode (the last step's repeats the last frame)."""
+    obs, _ = env.reset(options={"recording": key})
+    out, terminated = [obs], False
+    while not terminated:
+        obs, _, terminated, _, _ = env.step(np.zeros((2, 14), np.float32))
+        out.append(obs)
+    return out
+
+
+def _same(a, b):
+    return all(
+        np.array_equal(x.nodes, y.nodes)
+        and np.array_equal(x.edges, y.edges)
+        and np.array_equal(x.edge_links, y.edge_links)
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+@pytest.mark.filterwarnings("ignore:.*Box action space (minimum|maximum) value is:UserWarning")
+def test_window_is_a_make_argument_of_the_registered_ids(tiny):
+    """``gym.make(id, window=k)``: the observations are the k-frame windows of :func:`scene_graph`, the spec records
+    the window (``spec.make()`` remakes it), and the window is fixed for the environment's life."""
+    key = tiny.fold(1).train[0]
+    rec = tiny[key]
+    for env_id in ("BimanualBench/BimacsSim-v1", "BimanualBench/BimacsSimMini-v1"):
+        env = gym.make(env_id, dataset=tiny, fold=1, split="train", window=4)
+        assert env.unwrapped.window == 4 and env.spec.kwargs["window"] == 4
+        seen = _walk(env, key)
+        assert len(seen) == rec.num_frames + 1  # the last step's observation repeats the last frame
+        for t, obs in enumerate(seen[: rec.num_frames]):
+            g = scene_graph(rec, t, window=4)
+            assert np.array_equal(obs.nodes, g.node_features()) and np.array_equal(obs.edges, g.edge_features())
+            assert np.array_equal(obs.edge_links, np.stack([g.senders, g.receivers], 1))
+        remade = env.spec.make()
+        assert remade.unwrapped.window == 4 and _same(_walk(remade, key), seen)
+        with pytest.raises(AttributeError):
+            env.unwrapped.window = 2  # built into the episode's precomputed batch: not settable afterwards
+    assert gym.make("BimanualBench/BimacsSimMini-v1", dataset=tiny).unwrapped.window == 1  # default: one frame
+
+
+def test_window_argument_is_checked(tiny):
+    with pytest.raises(ValueError, match="window must be at least 1 frame, got 0"):
+        _env(tiny, window=0)
+    with pytest.raises(TypeError, match="window must be a whole number of frames, got 2.5"):
+        _env(tiny, window=2.5)
+    assert _env(tiny, window=np.int64(3)).window == 3
+
+
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version:UserWarning")
+def test_temporal_window_is_an_alias_of_the_argument(tiny):
+    """``TemporalWindow(env, frames)`` remakes ``env`` through ``window=``: a bare environment from its settings, a
+    ``gym.make`` stack (wrappers included) from its spec; the same observations as ``window=`` directly."""
+    key = tiny.fold(1).train[1]
+    direct = _walk(_env(tiny, fold=1, split="train", window=5), key)
+    bare = _env(tiny, fold=1, split="train")
+    aliased = TemporalWindow(bare, frames=5)
+    assert aliased is not bare and bare.window == 1 and aliased.window == 5  # env itself is unchanged
+    assert _same(_walk(aliased, key), direct)
+    assert TemporalWindow(aliased, frames=5) is aliased  # already this window: nothing to remake
+    stack = TemporalWindow(Mirror(gym.make("BimanualBench/BimacsSimMini-v1", dataset=tiny, fold=1, split="train")), 5)
+    assert isinstance(stack, Mirror) and stack.unwrapped.window == 5
+    assert _same(_walk(stack, key), [Mirror(_env(tiny)).observation(o) for o in direct])
+    with pytest.raises(TypeError, match="has no spec"):
+        TemporalWindow(Mirror(_env(tiny)), frames=5)
+    with pytest.raises(TypeError, match="remakes a BimanualActionsEnv"):
+        TemporalWindow(gym.make("CartPole-v1"), frames=5)
+    with pytest.raises(ValueError, match="at least 1 frame"):
+        TemporalWindow(_env(tiny), frames=0)

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from sklearn.metrics import f1_score
 
+from bimanual_bench.agents import Agent, AgentSettings, BatchAgent, check_agent
 from bimanual_bench.evaluation import evaluate, load_predictions, save_predictions
+from bimanual_bench.graphs import scene_graph
 from bimanual_bench.scoring import PredictionsError, plot_confusion, plot_timeline, score, table_ii
 
 
@@ -151,3 +153,74 @@ def test_figures_are_written(tmp_path, tiny):
     timeline = plot_timeline(tiny, preds, tiny.keys[0], tmp_path / "timeline.png")
     for p in (png, timeline):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+
+
+class OnlyAct:
+    """The smallest agent: ``act`` and nothing else (all settings default)."""
+
+    def act(self, obs, info):
+        return np.zeros((2, 14), np.float32)
+
+
+def test_agent_protocols():
+    assert isinstance(CountingAgent(), Agent) and isinstance(CountingAgent(), BatchAgent)
+    assert isinstance(OnlyAct(), Agent) and not isinstance(OnlyAct(), BatchAgent)
+    assert check_agent(OnlyAct()) == AgentSettings(window=1, include_boxes=False, context=())
+    assert check_agent(CountingAgent(), batched=True) == AgentSettings(window=3)
+
+
+def test_evaluate_checks_the_agent_and_names_what_is_missing(tiny):
+    class NoAct:
+        window = 3
+
+    class NotCallable:
+        act = 5
+
+    class BadReset(OnlyAct):
+        reset = 3
+
+    with pytest.raises(TypeError, match=r"NoAct does not implement the Agent protocol: it has no act\(\) method"):
+        evaluate(NoAct(), tiny, folds=(1,), progress=False)
+    with pytest.raises(TypeError, match=r"NotCallable does not implement the Agent protocol: it has no act\(\)"):
+        evaluate(NotCallable(), tiny, folds=(1,), progress=False)
+    with pytest.raises(TypeError, match=r"OnlyAct does not implement the BatchAgent protocol: it has no act_batch\(\)"):
+        evaluate(OnlyAct(), tiny, folds=(1,), batched=True, progress=False)
+    with pytest.raises(TypeError, match=r"NoAct does not .* no act\(\) and act_batch\(\) method"):
+        evaluate(NoAct(), tiny, folds=(1,), batched=True, progress=False)
+    with pytest.raises(TypeError, match="BadReset.reset must be a method"):
+        evaluate(BadReset(), tiny, folds=(1,), progress=False)
+    for attribute, value, error, message in [
+        ("window", 0, ValueError, "W.window: window must be at least 1 frame, got 0"),
+        ("window", 2.5, TypeError, "W.window: window must be a whole number of frames, got 2.5"),
+        ("include_boxes", "yes", TypeError, "W.include_boxes must be True or False, got 'yes'"),
+        ("context", ("floor",), ValueError, "W.context: unknown context node 'floor'"),
+        ("context", 7, TypeError, "W.context must be a sequence of context node names, got 7"),
+    ]:
+        agent = type("W", (OnlyAct,), {attribute: value})()
+        with pytest.raises(error, match=message):
+            evaluate(agent, tiny, folds=(1,), progress=False)
+
+
+def test_evaluate_makes_the_environment_the_agent_asks_for(tiny):
+    """The agent's ``window`` and ``include_boxes`` are the environment's arguments: its observations are the
+    windowed graphs of :func:`scene_graph` with the box columns."""
+
+    class Watcher(OnlyAct):
+        window = 4
+        include_boxes = True
+
+        def __init__(self):
+            self.seen = []
+
+        def act(self, obs, info):
+            self.seen.append((info["recording"], info["frame"], obs))
+            return super().act(obs, info)
+
+    agent = Watcher()
+    evaluate(agent, tiny, folds=(2,), progress=False)
+    assert len(agent.seen) == sum(tiny[k].num_frames for k in tiny.fold(2).test)
+    for key, t, obs in agent.seen[::7]:
+        g = scene_graph(tiny[key], t, window=4)
+        assert np.array_equal(obs.nodes[:, :16], g.node_features()) and obs.nodes.shape[1] == 16 + 7
+        assert np.array_equal(obs.edges, g.edge_features())
+        assert np.array_equal(obs.edge_links, np.stack([g.senders, g.receivers], 1))
