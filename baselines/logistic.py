@@ -63,7 +63,7 @@ class LogisticAgent:
 
     def _scores(self, x: np.ndarray) -> np.ndarray:
         """Class probabilities ``[n, 14]`` of feature rows ``[n, 256]``."""
-        out = np.zeros((len(x), len(vocab.ACTIONS)), dtype=np.float32)
+        out = np.zeros((len(x), vocab.NUM_ACTIONS), dtype=np.float32)
         if len(x):
             out[:, self._columns] = self.classifier.predict_proba(x)
         return out
@@ -81,6 +81,6 @@ class LogisticAgent:
 
     def act_batch(self, observations, infos) -> np.ndarray:
         if not observations:
-            return np.zeros((0, 2, len(vocab.ACTIONS)), dtype=np.float32)
+            return np.zeros((0, 2, vocab.NUM_ACTIONS), dtype=np.float32)
         x = observations_features(observations).reshape(-1, FEATURES)
         return self._scores(x).reshape(len(observations), 2, -1)

@@ -95,7 +95,7 @@ class TemplateAgent:
         y = np.concatenate([graphs.labels[hand, frames] for hand in (0, 1)]).astype(np.int64)
         x, y = torch.from_numpy(x[y >= 0]), torch.from_numpy(y[y >= 0])
         torch.manual_seed(seed)
-        net = nn.Sequential(nn.Linear(FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, len(vocab.ACTIONS)))
+        net = nn.Sequential(nn.Linear(FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, vocab.NUM_ACTIONS))
         opt = torch.optim.Adam(net.parameters(), lr=1e-3)
         gen = torch.Generator().manual_seed(seed)
         for _ in range(epochs):

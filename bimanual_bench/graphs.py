@@ -64,13 +64,13 @@ BOX_FEATURE_MODES: tuple[str, ...] = ("centroids", "sizes")
 TEMPORAL_BIT = np.uint16(vocab.TEMPORAL_BIT)
 _CONTACT_BIT = np.uint16(vocab.EDGE_BIT[vocab.RELATION_ID["contact"]])
 _KEEP_BITS = {
-    "all": np.uint16(0xFFFF),
+    "all": np.uint16(vocab.RELATION_BITS | vocab.TEMPORAL_BIT),
     "contact": np.uint16(_CONTACT_BIT | TEMPORAL_BIT),
     "centroids": TEMPORAL_BIT,
     "sizes": TEMPORAL_BIT,
 }
 _MIRROR_EDGE_MOVES = tuple((r, m) for r, m in enumerate(vocab.MIRROR_EDGE) if r != m)  # (bit, bit it becomes)
-_MIRROR_EDGE_KEEP = np.uint16(0xFFFF & ~sum(vocab.EDGE_BIT[r] for r, _ in _MIRROR_EDGE_MOVES))
+_MIRROR_EDGE_KEEP = np.uint16(sum(vocab.EDGE_BIT) & ~sum(vocab.EDGE_BIT[r] for r, _ in _MIRROR_EDGE_MOVES))
 NUM_NODE_CLASSES: int = len(vocab.OBJECTS)
 """16: the dataset's classes, the width of the paper's node one-hot."""
 
