@@ -10,12 +10,25 @@ import gymnasium as _gym
 
 __version__ = "0.1.0"
 
+from .agents import Agent, BatchAgent  # noqa: E402
 from .data import DATASETS, Dataset, load_dataset  # noqa: E402
 from .evaluation import evaluate  # noqa: E402
+from .graphs import GraphBatch, GraphInstance  # noqa: E402
 from .registry import ENV_IDS  # noqa: E402  (the Gymnasium ids of the datasets' specs)
 
 for _env_id, _dataset in ENV_IDS.items():
     if _env_id not in _gym.registry:
         _gym.register(id=_env_id, entry_point="bimanual_bench.env:BimanualActionsEnv", kwargs={"dataset": _dataset})
 
-__all__ = ["DATASETS", "ENV_IDS", "Dataset", "evaluate", "load_dataset", "__version__"]
+__all__ = [
+    "DATASETS",
+    "ENV_IDS",
+    "Agent",
+    "BatchAgent",
+    "Dataset",
+    "GraphBatch",
+    "GraphInstance",
+    "evaluate",
+    "load_dataset",
+    "__version__",
+]

@@ -17,9 +17,7 @@ import numpy as np
 
 from .. import vocab
 from ..errors import BimanualBenchError
-
-NUM_ACTIONS = len(vocab.ACTIONS)
-
+from ..vocab import NUM_ACTIONS
 
 MACRO_ALL_CLASSES = "all-classes"
 """Macro averages over all 14 classes (every class has support, or ``all_classes=True``): the paper's."""
