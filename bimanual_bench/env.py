@@ -273,10 +273,6 @@ def _reset_options(options: Any) -> dict:
     return dict(options)
 
 
-def mirror_observation(obs: spaces.GraphInstance) -> spaces.GraphInstance:
-    """The left hand's view of an observation: hand one-hots and the *left of*/*right of* bits swap."""
-
-
 # the columns that move under mirroring: column c's values go to column MIRROR[c]
 _NODE_FROM = [c for c, m in enumerate(vocab.MIRROR_OBJECT) if c != m]
 _NODE_TO = [vocab.MIRROR_OBJECT[c] for c in _NODE_FROM]

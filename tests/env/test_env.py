@@ -296,7 +296,7 @@ def _walk(env, key):
     return out
 
 
-def _same(a, b):
+def _same_graphs(a, b):
     return all(
         np.array_equal(x.nodes, y.nodes)
         and np.array_equal(x.edges, y.edges)
@@ -321,7 +321,7 @@ def test_window_is_a_make_argument_of_the_registered_ids(tiny):
             assert np.array_equal(obs.nodes, g.node_features()) and np.array_equal(obs.edges, g.edge_features())
             assert np.array_equal(obs.edge_links, np.stack([g.senders, g.receivers], 1))
         remade = env.spec.make()
-        assert remade.unwrapped.window == 4 and _same(_walk(remade, key), seen)
+        assert remade.unwrapped.window == 4 and _same_graphs(_walk(remade, key), seen)
         with pytest.raises(AttributeError):
             env.unwrapped.window = 2  # built into the episode's precomputed batch: not settable afterwards
     assert gym.make("BimanualBench/BimacsSimMini-v1", dataset=tiny).unwrapped.window == 1  # default: one frame
@@ -344,11 +344,11 @@ def test_temporal_window_is_an_alias_of_the_argument(tiny):
     bare = _env(tiny, fold=1, split="train")
     aliased = TemporalWindow(bare, frames=5)
     assert aliased is not bare and bare.window == 1 and aliased.window == 5  # env itself is unchanged
-    assert _same(_walk(aliased, key), direct)
+    assert _same_graphs(_walk(aliased, key), direct)
     assert TemporalWindow(aliased, frames=5) is aliased  # already this window: nothing to remake
     stack = TemporalWindow(Mirror(gym.make("BimanualBench/BimacsSimMini-v1", dataset=tiny, fold=1, split="train")), 5)
     assert isinstance(stack, Mirror) and stack.unwrapped.window == 5
-    assert _same(_walk(stack, key), [Mirror(_env(tiny)).observation(o) for o in direct])
+    assert _same_graphs(_walk(stack, key), [Mirror(_env(tiny)).observation(o) for o in direct])
     with pytest.raises(TypeError, match="has no spec"):
         TemporalWindow(Mirror(_env(tiny)), frames=5)
     with pytest.raises(TypeError, match="remakes a BimanualActionsEnv"):
