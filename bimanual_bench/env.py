@@ -14,6 +14,8 @@ from gymnasium import spaces
 from . import vocab
 from .data import Dataset, load_dataset
 from .graphs import INSTANCE_BOX_FEATURES, GraphInstance, GraphInstances, SceneGraphs, check_context, class_count
+from .registry import DEFAULT_DATASET
+from .scene_context import context_provider
 from .splits import SPLITS, SplitError, check_fold
 from .vocab import NUM_ACTIONS
 
@@ -130,7 +132,7 @@ class BimanualActionsEnv(gym.Env):
 
     def __init__(
         self,
-        dataset: str | Dataset = "bimacs-sim-v1",
+        dataset: str | Dataset = DEFAULT_DATASET,
         *,
         fold: int = 1,
         split: str = "test",
@@ -145,13 +147,11 @@ class BimanualActionsEnv(gym.Env):
         self.dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset, root=root)
         self.fold = check_fold(fold)
         self.split = split
-        self.root = root
+        self.root = root if root is not None else self.dataset.root  # the KIT folder, if any
         self.include_boxes = include_boxes
         self.context = check_context(context)
         self._context_boxes = None
         if self.context:
-            from .scene_context import context_provider
-
             self._context_boxes = context_provider(self.dataset, self.context, root=root)
         self.keys = self.dataset.fold(fold).split(split)
         if not self.keys:

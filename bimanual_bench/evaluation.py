@@ -26,6 +26,7 @@ from .agents import Agent, check_agent
 from .atomic import atomic_write
 from .data import Dataset, load_dataset
 from .env import BimanualActionsEnv
+from .registry import DEFAULT_DATASET
 from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
 from .vocab import NUM_ACTIONS
@@ -82,7 +83,7 @@ def _folds(folds: Iterable[int]) -> tuple[int, ...]:
 
 def evaluate(
     agent: Agent,
-    dataset: str | Dataset = "bimacs-sim-v1",
+    dataset: str | Dataset = DEFAULT_DATASET,
     *,
     folds: Iterable[int] = FOLDS,
     batched: bool = False,
@@ -129,7 +130,6 @@ def evaluate(
             include_boxes=settings.include_boxes,
             context=settings.context,
             window=settings.window,
-            root=root,
         )
         for key in episodes[fold]:
             n = dataset[key].num_frames

@@ -10,6 +10,7 @@ import argparse
 import json
 
 from bimanual_bench.errors import UsageError
+from bimanual_bench.registry import DEFAULT_DATASET
 
 DEVICES: tuple[str, ...] = ("cpu", "cuda")
 """The values of ``--device``."""
@@ -18,7 +19,7 @@ DEVICES: tuple[str, ...] = ("cpu", "cuda")
 def add_common(parser: argparse.ArgumentParser, *, dataset: bool = True) -> None:
     """``--dataset``/``--root`` (unless ``dataset=False``), ``--threads`` and ``--no-progress``."""
     if dataset:
-        parser.add_argument("--dataset", default="bimacs-sim-v1", help="dataset id (default: bimacs-sim-v1)")
+        parser.add_argument("--dataset", default=DEFAULT_DATASET, help=f"dataset id (default: {DEFAULT_DATASET})")
         parser.add_argument("--root", default=None, help="KIT folder (only for the real dataset bimacs-v1)")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -129,6 +129,6 @@ def test_submit_run_with_malformed_files_names_the_file_and_field(case, sim_mini
         submit_baselines(["reference"], sim_mini, run=run, leaderboard=lb, log=lambda s: None)
     rc = main(["submit", "--dataset", DATASET, "--run", str(run), "--models", "reference", "--leaderboard", str(lb)])
     err = capsys.readouterr().err
-    assert rc == 2 and "Traceback" not in err
+    assert rc == 1 and "Traceback" not in err  # the work failed on a bad file: exit 1 (bimanual_bench.cli)
     assert err.startswith("bimanual-bench-baselines: error: ") and f"{run}/{message}" in err, err
     assert not lb.exists()
