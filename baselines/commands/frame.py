@@ -27,6 +27,7 @@ def cmd_frame_baseline(args) -> int:
         predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
     report = score(predictions, dataset, folds)
     print(report.table_i())
+    print(report.macro_note())
     s = report.summary()
     print(f"\nmacro F1 {s['top1_macro_f1']:.3f} (top-1) / {s['top3_macro_f1']:.3f} (top-3), F1@50 {s['f1@50']:.3f}")
     if args.out:

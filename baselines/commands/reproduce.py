@@ -51,6 +51,7 @@ def cmd_reproduce(args) -> int:
     main = "reference" if "reference" in result.reports else next(iter(result.reports))
     print(f"\nTable I ({main}; {dataset.id}, preset {args.preset}, folds {args.folds})\n")
     print(result.reports[main].table_i())
+    print(result.reports[main].macro_note())  # which classes the macro averages run over
     from bimanual_bench.scoring import table_ii
 
     print("\nTable II (macro F1; F1@k per-sequence convention)\n")

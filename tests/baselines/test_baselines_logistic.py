@@ -76,4 +76,5 @@ def test_logistic_entry_is_verified_and_the_cli_scores_it(sim_mini, tmp_path, ca
     assert verify(lb).entries == [f"{DATASET}/logistic"]
     assert main(["logistic", "--dataset", DATASET, "--folds", "1", "--no-progress"]) == 0  # the same fold-1 model
     printed = capsys.readouterr().out
+    assert "classes with support; no support: cut, hammer, wipe" in printed
     assert f"macro F1 {entry.scores['per_fold']['1']['top1_macro_f1']:.3f} (top-1)" in printed

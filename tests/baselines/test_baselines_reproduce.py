@@ -35,6 +35,7 @@ def test_reproduce_on_mini_writes_every_promised_file(tmp_path, capsys):
     assert main([*args, "--device", "cpu", "--seed", "3", *FAST_ARGS]) == 0
     printed = capsys.readouterr().out
     assert "Table I (reference" in printed and "Table II" in printed
+    assert "macro averages over the 11 classes with support; no support: cut, hammer, wipe" in printed  # mini: 4 tasks
     assert all(f"| {m}" in printed for m in MODELS)
     expected = ["run.json", "table_i.md", "table_i.json", "table_ii.md", "table_ii.json", "figures/timeline.png"]
     for m in MODELS:
