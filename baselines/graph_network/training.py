@@ -39,6 +39,9 @@ from tqdm.auto import tqdm
 
 from bimanual_bench import vocab
 from bimanual_bench.graphs import BOX_FEATURE_MODES
+
+# the sample types and the idle/hold rule are the benchmark's (shared with bimanual_bench.torch); re-exported here
+from bimanual_bench.samples import LEFT, RIGHT, Samples, hand_samples, keep_one_in, recording_frames  # noqa: F401
 from bimanual_bench.splits import check_disjoint
 
 from ..early_stopping import EarlyStopping
@@ -47,56 +50,10 @@ from .context import scene_graphs
 from .fast import resolve_precision
 from .model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs, training_loss
 
-RIGHT, LEFT = 0, 1
-
 
 def build_model(config: ExperimentConfig) -> EncodeProcessDecode:
     m = config.model
     return EncodeProcessDecode(m.node_size, latent_size=m.latent_size, num_layers=m.num_layers, num_steps=m.num_steps)
-
-
-# -- samples ----------------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Samples:
-    """Samples as parallel arrays: global frame index, hand (0 right, 1 left = mirrored graph), action (−1 none)."""
-
-    frames: np.ndarray
-    hands: np.ndarray
-    labels: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.frames)
-
-    def take(self, index) -> Samples:
-        return Samples(self.frames[index], self.hands[index], self.labels[index])
-
-
-def recording_frames(dataset, keys) -> np.ndarray:
-    """Global frame indices (into ``dataset.scene_graphs``) of every frame of the recordings ``keys``."""
-    starts = dataset.scene_graphs.recording_starts
-    parts = [np.arange(starts[i], starts[i + 1]) for i in (dataset.index(k) for k in keys)]
-    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-
-
-def hand_samples(dataset, keys) -> Samples:
-    """Both hands' samples of every frame of ``keys`` (right hand first, then left)."""
-    frames = recording_frames(dataset, keys)
-    labels = dataset.scene_graphs.labels
-    return Samples(
-        np.concatenate([frames, frames]),
-        np.repeat(np.array([RIGHT, LEFT]), len(frames)),
-        np.concatenate([labels[RIGHT, frames], labels[LEFT, frames]]).astype(np.int64),
-    )
-
-
-def keep_one_in(labels: np.ndarray, actions: tuple[int, ...], every: int = 3) -> np.ndarray:
-    """Mask that keeps, for each action in ``actions``, its 1st, (1+every)th, … occurrence; all other samples."""
-    labels = np.asarray(labels)
-    keep = np.ones(len(labels), dtype=bool)
-    for a in actions:
-        where = np.flatnonzero(labels == a)
-        keep[where] = (np.arange(len(where)) % every) == 0
-    return keep
 
 
 def _filtered(graphs, samples: Samples, config: ExperimentConfig):

@@ -32,6 +32,7 @@ from baselines.graph_network.training import (
     piece_edges,
     validation_set,
 )
+from bimanual_bench import samples as samples_module  # the trainer's samples: the benchmark's rule
 from bimanual_bench import vocab
 from bimanual_bench.data import Dataset
 
@@ -127,8 +128,8 @@ def test_edgeless_graph_scores_zero():
 
 def test_train_reads_no_test_recording_and_keeps_best_state(tiny, monkeypatch):
     read = []
-    original = training_module.recording_frames
-    monkeypatch.setattr(training_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
+    original = samples_module.recording_frames
+    monkeypatch.setattr(samples_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
     fold = tiny.fold(3)
     config = experiment("reference", "quick", **TINY)
     result = train(tiny, fold, config, seed=5, progress=False)
