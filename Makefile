@@ -37,8 +37,8 @@ $(STAMP): pyproject.toml
 	else \
 	    $(BIN)/python -m pip install --quiet $(TORCH_SPEC); \
 	fi
-	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
-	$(BIN)/python -c "import torch, ray; print('torch', torch.__version__, '| ray', ray.__version__)"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray,pyg]"
+	$(BIN)/python -c "import torch, ray, torch_geometric as pyg; print('torch', torch.__version__, '| ray', ray.__version__, '| torch_geometric', pyg.__version__)"
 	touch $@
 
 test: $(STAMP)
