@@ -13,7 +13,15 @@ from gymnasium import spaces
 
 from . import vocab
 from .data import Dataset, load_dataset
-from .graphs import INSTANCE_BOX_FEATURES, GraphInstance, GraphInstances, SceneGraphs, check_context, class_count
+from .graphs import (
+    INSTANCE_BOX_FEATURES,
+    GraphBatch,
+    GraphInstance,
+    GraphInstances,
+    SceneGraphs,
+    check_context,
+    class_count,
+)
 from .registry import DEFAULT_DATASET
 from .scene_context import context_provider
 from .splits import SPLITS, SplitError, check_fold
@@ -290,4 +298,12 @@ def mirror_observation(obs: GraphInstance) -> GraphInstance:
     return GraphInstance(nodes, edges, obs.edge_links)
 
 
-__all__ = ["BimanualActionsEnv", "check_window", "mirror_observation"]
+def both_hands(observations, **layout) -> GraphBatch:
+    """The batch of both hands' views of each observation: the observation (right hand), then its mirror image
+    (left hand, ``mirrored``), so graph ``2 t + h`` is hand ``h`` of frame ``t``; ``layout`` is
+    :meth:`~bimanual_bench.graphs.GraphBatch.from_instances`'s (``features``, ``num_classes``, ``include_boxes``)."""
+    views = [v for obs in observations for v in (obs, mirror_observation(obs))]
+    return GraphBatch.from_instances(views, mirrored=np.arange(len(views)) % 2 == 1, **layout)
+
+
+__all__ = ["BimanualActionsEnv", "both_hands", "check_window", "mirror_observation"]

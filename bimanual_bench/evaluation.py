@@ -15,9 +15,10 @@ path it is the episode's call time divided by its frames. The leaderboard record
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -25,7 +26,8 @@ from tqdm.auto import tqdm
 from .agents import Agent, check_agent
 from .atomic import atomic_write
 from .data import Dataset, load_dataset
-from .env import BimanualActionsEnv
+from .env import BimanualActionsEnv, both_hands, check_window
+from .graphs import BOX_FEATURE_MODES, FEATURE_MODES, GraphBatch, check_context, class_count
 from .registry import DEFAULT_DATASET
 from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
@@ -163,3 +165,71 @@ def evaluate(
             bar.update(1)
     bar.close()
     return EvaluationResult(predictions, np.asarray(latencies), batched)
+
+
+class TorchAgent:
+    """Any ``torch.nn.Module`` that maps a batch of graphs to logits ``[num_graphs, 14]`` as an agent of
+    :func:`evaluate`, online (``act``) and batched (``act_batch``).
+
+    Both hands of a frame are one batch of two graphs, the observation (right hand) and its mirror image (left
+    hand, :func:`bimanual_bench.env.both_hands`), as in the paper and the training samples of
+    :class:`bimanual_bench.torch.HandSamples`; ``to_input`` turns that :class:`~bimanual_bench.graphs.GraphBatch`
+    into the model's input: :func:`bimanual_bench.torch.graph_tensors` by default (the tensors ``HandSamples``
+    batches carry), :func:`bimanual_bench.pyg.to_pyg` for a PyTorch Geometric model, or any callable. ``window``,
+    ``context`` and ``features`` say which graphs the model was trained on (the runner makes the environment with
+    them; a box feature mode asks it for the boxes). The scores are the softmax of the logits, computed without
+    autograd in evaluation mode on ``device``, at most ``chunk`` frames per forward pass (memory only). torch is
+    imported when the agent is used, not when this module is.
+    """
+
+    def __init__(
+        self,
+        model,
+        *,
+        window: int = 10,
+        context: Sequence[str] = (),
+        features: str = "all",
+        to_input: Callable[[GraphBatch], Any] | None = None,
+        device: str = "cpu",
+        chunk: int = 256,
+    ) -> None:
+        if features not in FEATURE_MODES:
+            raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
+        if chunk < 1:
+            raise ValueError(f"chunk must be at least 1 frame, got {chunk}")
+        self.window = check_window(window)
+        self.context = check_context(context)
+        self.features = features
+        self.include_boxes = features in BOX_FEATURE_MODES
+        self.num_classes = class_count(self.context)
+        if to_input is None:
+            from .torch import graph_tensors as to_input
+        self.to_input = to_input
+        self.device, self.chunk = device, chunk
+        self.model = model.to(device).eval()
+
+    def _scores(self, observations: Sequence) -> np.ndarray:
+        import torch
+
+        batch = both_hands(
+            observations, features=self.features, num_classes=self.num_classes, include_boxes=self.include_boxes
+        )
+        inputs = self.to_input(batch)
+        if hasattr(inputs, "to"):
+            inputs = inputs.to(self.device)
+        with torch.no_grad():
+            logits = self.model(inputs)
+        if tuple(logits.shape) != (batch.num_graphs, NUM_ACTIONS):
+            raise PredictionsError(
+                f"{type(self.model).__name__} returned logits of shape {tuple(logits.shape)}, expected "
+                f"[{batch.num_graphs}, {NUM_ACTIONS}] (one row per graph: both hands of {len(observations)} frames)"
+            )
+        scores = torch.softmax(logits.float(), dim=-1).cpu().numpy()
+        return scores.reshape(len(observations), 2, NUM_ACTIONS)
+
+    def act_batch(self, observations: Sequence, infos: Sequence[dict]) -> np.ndarray:
+        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
+        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
+
+    def act(self, observation, info: dict) -> np.ndarray:
+        return self._scores([observation])[0]

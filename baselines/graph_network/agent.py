@@ -14,19 +14,12 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from bimanual_bench.env import mirror_observation
-from bimanual_bench.graphs import BOX_FEATURE_MODES, GraphBatch, class_count
+from bimanual_bench.env import both_hands
+from bimanual_bench.graphs import BOX_FEATURE_MODES, class_count
 
 from .config import ExperimentConfig
 from .fast import resolve_precision
 from .model import NUM_ACTIONS, GraphInputs
-
-
-def both_hands(observations, **layout) -> GraphBatch:
-    """The batch of both hands' views of each observation: the observation (right hand), then its mirror image
-    (left hand, ``mirrored``); ``layout`` is :meth:`~bimanual_bench.graphs.GraphBatch.from_instances`'s."""
-    views = [v for obs in observations for v in (obs, mirror_observation(obs))]
-    return GraphBatch.from_instances(views, mirrored=np.arange(len(views)) % 2 == 1, **layout)
 
 
 class GraphNetworkAgent:

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from baselines.graph_network.agent import both_hands
 from baselines.graph_network.config import ExperimentConfig
 from baselines.graph_network.model import GraphInputs
+from bimanual_bench.env import both_hands
 from bimanual_bench.vocab import NUM_ACTIONS
 
 from .model import LongContextModel
