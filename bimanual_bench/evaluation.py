@@ -90,6 +90,7 @@ def evaluate(
     folds: Iterable[int] = FOLDS,
     batched: bool = False,
     recordings: Sequence[str] | None = None,
+    split: str = "test",
     root: str | None = None,
     progress: bool = True,
 ) -> EvaluationResult:
@@ -100,6 +101,9 @@ def evaluate(
     ``TypeError`` names what is missing.
     ``recordings`` restricts the run to these test recordings of ``folds`` (e.g. to measure the online latency on a
     few episodes); the predictions then cover only them, so score or submit a run over all of them.
+    ``split="validation"`` runs the folds' validation recordings instead (a submission's validation scores,
+    :func:`bimanual_bench.scoring.recording_scores`); those are no fold's test set, so they are not scored by
+    :func:`~bimanual_bench.scoring.score`.
     """
     settings = check_agent(agent, batched=batched)
     if not isinstance(dataset, Dataset):
@@ -108,14 +112,16 @@ def evaluate(
     predictions: dict[str, np.ndarray] = {}
     latencies: list[float] = []
     folds = _folds(folds)
-    episodes = {f: list(dataset.fold(f).test) for f in folds}
+    if split not in ("test", "validation"):
+        raise PredictionsError(f"split must be 'test' or 'validation', got {split!r}")
+    episodes = {f: list(dataset.fold(f).split(split)) for f in folds}
     if recordings is not None:
         wanted = list(dict.fromkeys(recordings))
         known = {k for keys in episodes.values() for k in keys}
         stray = [k for k in wanted if k not in known]
         if stray or not wanted:
             raise PredictionsError(
-                f"recordings must be test recordings of folds {list(folds)}; "
+                f"recordings must be {split} recordings of folds {list(folds)}; "
                 f"not among them: {stray[:3] or 'none given'}"
             )
         chosen = set(wanted)
@@ -128,7 +134,7 @@ def evaluate(
         env = BimanualActionsEnv(
             dataset,
             fold=fold,
-            split="test",
+            split=split,
             include_boxes=settings.include_boxes,
             context=settings.context,
             window=settings.window,

@@ -72,6 +72,15 @@ def test_evaluate_a_subset_of_recordings(tiny):
         evaluate(CountingAgent(), tiny, folds=(1,), recordings=[], progress=False)
 
 
+def test_evaluate_the_validation_recordings(tiny):
+    """``split="validation"`` runs each fold's validation take (for a submission's validation scores)."""
+    val = evaluate(CountingAgent(), tiny, folds=(1,), split="validation", batched=True, progress=False)
+    assert list(val.predictions) == list(tiny.fold(1).validation)
+    assert not set(val.predictions) & set(tiny.fold(1).test)
+    with pytest.raises(PredictionsError, match="split must be 'test' or 'validation'"):
+        evaluate(CountingAgent(), tiny, folds=(1,), split="train", progress=False)
+
+
 def test_score_pools_both_hands_and_all_folds(tiny):
     result = evaluate(CountingAgent(), tiny, progress=False)
     report = score(result.predictions, tiny)
