@@ -11,13 +11,18 @@ from pathlib import Path
 import torch
 
 from .graph_network import checkpoint as graph_network_checkpoint
-from .graph_network.config import ExperimentConfig
+from .graph_network.config import PYG_MODELS, ExperimentConfig
 from .graph_network.training import build_model
 from .long_context.model import build_model as build_sequence_model
 
 
 def build_any(config: ExperimentConfig) -> torch.nn.Module:
-    """The untrained model of ``config``: the long-context model if it has a sequence stage, else the graph network."""
+    """The untrained model of ``config``: the PyG model (``pyg-gine``), the long-context model if it has a sequence
+    stage, else the graph network."""
+    if config.model_name in PYG_MODELS:
+        from .pyg_gine import build_model as build_pyg_model
+
+        return build_pyg_model(config)
     return build_sequence_model(config) if config.sequence is not None else build_model(config)
 
 

@@ -72,6 +72,7 @@ from .graph_network.config import (
     ALL_MODELS,
     MODELS,
     PRESETS,
+    PYG_MODELS,
     SEQUENCE_MODELS,
     ConfigError,
     ExperimentConfig,
@@ -127,6 +128,10 @@ def model_family(name: str):
         from . import long_context
 
         return long_context
+    if name in PYG_MODELS:
+        from . import pyg_gine
+
+        return pyg_gine
     return graph_network
 
 

@@ -30,7 +30,7 @@ from bimanual_bench.splits import FOLDS
 from .checkpoints import load_checkpoint
 from .graph_network.agent import GraphNetworkAgent
 from .graph_network.checkpoint import field_problems
-from .graph_network.config import ExperimentConfig
+from .graph_network.config import PYG_MODELS, ExperimentConfig
 from .graph_network.model import count_parameters
 from .reproduce import model_family, pair_seed
 
@@ -88,6 +88,13 @@ METHODS: dict[str, dict] = {
         "far scores it (baselines/long_context): the paper's long-term sequence idea.",
         "inputs": RELATIONS_ONLY,
     },
+    "pyg-gine": {
+        "method": "PyTorch Geometric GINE network",
+        "description": "GINEConv layers with the edge relations as edge attributes, sum and mean pooling, on the "
+        "paper's 10-frame scene graphs, trained under the paper's protocol through the benchmark's PyTorch and PyG "
+        "adapters (baselines/pyg_gine.py: bimanual_bench.torch.HandSamples, bimanual_bench.pyg.to_pyg, TorchAgent).",
+        "inputs": RELATIONS_ONLY,
+    },
     "logistic": {
         "method": "Logistic regression on the current frame's hand relations",
         "description": "scikit-learn's multinomial logistic regression on the template's bag of hand relations of "
@@ -108,6 +115,7 @@ CODE = {
     "template": "baselines/template.py",
     "logistic": "baselines/logistic.py",
     "long-context": "baselines/long_context",
+    "pyg-gine": "baselines/pyg_gine.py",
 }
 """In-repository code paths; every graph-network model is ``baselines/graph_network``."""
 
@@ -143,6 +151,10 @@ def latency_keys(dataset, fold: int, n: int) -> list[str]:
 
 def _agent(model, config: ExperimentConfig, device: str):
     """The online agent of a trained model, as a user would run it through ``evaluate``."""
+    if config.model_name in PYG_MODELS:
+        from .pyg_gine import agent
+
+        return agent(model, config, device)
     if config.sequence is not None:
         from .long_context import LongContextAgent
 

@@ -32,7 +32,7 @@ from torch.utils.data import Dataset as TorchDataset
 from . import samples as _rule
 from .graphs import FEATURE_MODES, GraphBatch
 from .samples import KEEP_ONE_IN, LEFT, SUBSAMPLED_ACTIONS, Samples, action_ids, hand_samples
-from .splits import SPLITS, check_fold
+from .splits import SPLITS, Fold, check_fold
 
 EDGE_COUNT_CHUNK = 4096
 """Samples per batch when counting the edges of every sample (to drop edgeless graphs): memory only."""
@@ -90,8 +90,8 @@ def graph_tensors(batch: GraphBatch, labels: np.ndarray | Sequence[int] | None =
 
 
 class HandSamples(TorchDataset):
-    """The training samples of one fold and split: item ``i`` is ``(global frame, hand, label)``; batch them with
-    :meth:`collate` (or :meth:`loader`).
+    """The training samples of one fold (its number, or a :class:`~bimanual_bench.splits.Fold`) and split: item
+    ``i`` is ``(global frame, hand, label)``; batch them with :meth:`collate` (or :meth:`loader`).
 
     ``window``, ``features`` and ``context`` say which scene graphs (:meth:`SceneGraphs.batch`; ``context`` needs a
     dataset that can give its boxes, :meth:`~bimanual_bench.data.Dataset.context_scene_graphs`). The samples are the
@@ -103,7 +103,7 @@ class HandSamples(TorchDataset):
     def __init__(
         self,
         dataset,
-        fold: int,
+        fold: int | Fold,
         split: str = "train",
         *,
         window: int = 10,
@@ -118,10 +118,14 @@ class HandSamples(TorchDataset):
             raise ValueError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
         if features not in FEATURE_MODES:
             raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
-        self.fold, self.split = check_fold(fold), split
+        if isinstance(fold, Fold):  # a trainer's fold as it was given (its keys are read, nothing else)
+            self.fold, keys = fold.fold, fold.split(split)
+        else:
+            self.fold = check_fold(fold)
+            keys = dataset.fold(self.fold).split(split)
+        self.split = split
         self.window, self.features = int(window), features
         self.graphs = dataset.context_scene_graphs(context) if context else dataset.scene_graphs
-        keys = dataset.fold(self.fold).split(split)
         samples = hand_samples(dataset, keys)
         samples = samples.take(samples.labels >= 0)
         n_edge = np.zeros(len(samples), dtype=np.int64)

@@ -161,6 +161,7 @@ EXTENDED: dict[str, dict] = {
     "table-node": {"features": "all", "window": 10, "table_node": True},
     "head-node": {"features": "all", "window": 10, "head_node": True},
     "long-context": {"features": "all", "window": 10},
+    "pyg-gine": {"features": "all", "window": 10, "latent_size": 32, "num_layers": 2, "num_steps": 2},
 }
 """Beyond the paper: the reference with a context node, and the causal long-context model (its frame encoder's
 graphs: the reference's, so stage 1 of a fold is the reference model of that fold for the same seed)."""
@@ -169,6 +170,15 @@ EXTENDED_MODELS: tuple[str, ...] = tuple(EXTENDED)
 ALL_MODELS: tuple[str, ...] = MODELS + EXTENDED_MODELS
 SEQUENCE_MODELS: frozenset[str] = frozenset({"long-context"})
 """Models trained by :mod:`baselines.long_context` (the others by :mod:`baselines.graph_network.training`)."""
+EXTENDED_TRAIN: dict[str, dict] = {"pyg-gine": {"learning_rate": 3e-3}}
+"""Training-recipe fields an extended model sets for itself in every preset (before any override): the GINE model
+learns at 3x the graph network's rate (at 1e-3 its validation loss was still falling steadily after 250 iterations
+on fold 1 of bimacs-sim-v1, too slow for its 6 folds to fit in minutes); the protocol (folds, validation take,
+filters, stopping rule, batch size, checks) is the preset's."""
+PYG_MODELS: frozenset[str] = frozenset({"pyg-gine"})
+"""Models trained by :mod:`baselines.pyg_gine` (PyTorch Geometric, the ``[pyg]`` extra): its sizes are its own
+(``latent_size`` units, ``num_layers`` Linear layers per convolution, ``num_steps`` GINEConv layers) in every
+preset, sized so that its 6 folds train in minutes on 2 CPU cores."""
 
 
 @dataclass(frozen=True)
@@ -226,7 +236,8 @@ def experiment(model_name: str, preset: str = "quick", **overrides) -> Experimen
         raise ConfigError(f"unknown configuration fields {sorted(unknown)}")
     model = ModelConfig(**{**p.model, **ABLATIONS.get(model_name, EXTENDED.get(model_name))})
     model = dataclasses.replace(model, **{k: v for k, v in overrides.items() if k in model_fields})
-    train = dataclasses.replace(p.train, **{k: v for k, v in overrides.items() if k in train_fields})
+    train = dataclasses.replace(p.train, **EXTENDED_TRAIN.get(model_name, {}))
+    train = dataclasses.replace(train, **{k: v for k, v in overrides.items() if k in train_fields})
     sequence = None
     if model_name in SEQUENCE_MODELS:
         sequence = dataclasses.replace(p.sequence, **{k: v for k, v in overrides.items() if k in sequence_fields})

@@ -1,0 +1,73 @@
+"""The ``pyg-gine`` baseline: a PyG model under the paper's protocol, through reproduce, checkpoints and the agent."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch_geometric")
+
+from baselines import checkpoints, pyg_gine  # noqa: E402
+from baselines.graph_network.config import ALL_MODELS, experiment  # noqa: E402
+from baselines.reproduce import model_family, parse_models, reproduce  # noqa: E402
+from bimanual_bench import evaluate  # noqa: E402
+from bimanual_bench import samples as samples_module  # noqa: E402
+from bimanual_bench.evaluation import TorchAgent, load_predictions  # noqa: E402
+
+TINY = {"latent_size": 8, "num_steps": 1, "max_iterations": 6, "eval_every": 2, "patience": 2, "val_samples": 64}
+
+
+def test_pyg_gine_is_a_model_of_reproduce():
+    assert "pyg-gine" in ALL_MODELS and parse_models("pyg-gine") == ("pyg-gine",)
+    assert model_family("pyg-gine") is pyg_gine
+    config = experiment("pyg-gine", "quick")
+    assert (config.model.window, config.model.features) == (10, "all")  # the reference's graphs
+    reference = experiment("reference", "quick").train
+    assert replace(config.train, learning_rate=reference.learning_rate) == reference  # the same protocol and recipe
+    assert config.train.learning_rate == 3e-3  # its own rate (config.EXTENDED_TRAIN)
+
+
+def test_train_reads_no_test_recording_and_keeps_best_state(tiny, monkeypatch):
+    read = []
+    original = samples_module.recording_frames
+    monkeypatch.setattr(samples_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
+    fold = tiny.fold(3)
+    config = experiment("pyg-gine", "quick", **TINY)
+    result = pyg_gine.train(tiny, fold, config, seed=5, progress=False)
+    assert read and not set(read) & set(fold.test)
+    assert set(read) <= set(fold.train) | set(fold.validation)
+    vals = [h["val_loss"] for h in result.history]
+    assert result.best_val_loss == min(vals) and result.iterations == 6
+    assert result.best_iteration == result.history[int(np.argmin(vals))]["iteration"]
+    again = pyg_gine.train(tiny, fold, config, seed=5, progress=False)
+    assert [h["val_loss"] for h in again.history] == vals  # deterministic for a seed (one thread)
+
+
+def test_predict_is_what_the_online_agent_scores(tiny):
+    config = experiment("pyg-gine", "quick", **TINY)
+    model = pyg_gine.build_model(config)
+    keys = list(tiny.fold(2).test)
+    preds = pyg_gine.predict(model, tiny, keys, config, progress=False)
+    agent = pyg_gine.agent(model, config)
+    assert isinstance(agent, TorchAgent) and agent.window == 10
+    online = evaluate(agent, tiny, folds=[2], recordings=keys[:1], progress=False)
+    np.testing.assert_allclose(online.predictions[keys[0]], preds[keys[0]], rtol=1e-5, atol=1e-6)
+    assert preds[keys[0]].shape == (tiny[keys[0]].num_frames, 2, 14)
+
+
+def test_reproduce_trains_saves_and_loads_it(tiny, tmp_path):
+    out = tmp_path / "run"
+    fast = {**TINY, "max_iterations": 3, "eval_every": 3, "predict_batch": 512}
+    result = reproduce(
+        tiny, out=out, models=("pyg-gine",), folds="1", overrides=fast, progress=False, log=lambda s: None, device="cpu"
+    )
+    assert result.ran == [("pyg-gine", 1)]
+    preds = load_predictions(out / "predictions" / "pyg-gine.npz")
+    assert set(preds) == set(tiny.fold(1).test)
+    model, meta = checkpoints.load_checkpoint(out / "models/pyg-gine/fold_1", dataset=tiny, fold=1)
+    assert isinstance(model, pyg_gine.GINEClassifier) and meta["config"]["model_name"] == "pyg-gine"
+    again = pyg_gine.predict(model, tiny, tiny.fold(1).test, experiment("pyg-gine", "quick", **fast), progress=False)
+    for key, scores in again.items():
+        np.testing.assert_allclose(scores, preds[key], rtol=1e-5, atol=1e-6)
