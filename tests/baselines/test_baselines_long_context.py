@@ -37,7 +37,8 @@ def trained(dataset):
 
 def test_paper_models_unchanged_and_extended_models_configured():
     assert MODELS == ("reference", "contact", "centroids", "sizes", "no-temporal")
-    assert EXTENDED_MODELS == ("table-node", "head-node", "long-context") and ALL_MODELS == MODELS + EXTENDED_MODELS
+    assert EXTENDED_MODELS == ("table-node", "head-node", "long-context", "pyg-gine")
+    assert ALL_MODELS == MODELS + EXTENDED_MODELS
     ref = experiment("reference", "quick").to_dict()
     assert ref["model"] == {"features": "all", "window": 10, "latent_size": 64, "num_layers": 2, "num_steps": 1}
     assert set(ref) == {"model_name", "preset", "model", "train"}  # the records of earlier runs still match
