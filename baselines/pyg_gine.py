@@ -176,16 +176,7 @@ def train(
                 break
         epoch += 1
     stop.finish()
-    return TrainResult(
-        model,
-        stop.best_iteration,
-        stop.best_loss,
-        stop.iteration,
-        stop.samples_seen,
-        time.perf_counter() - t0,
-        stop.stopped_early,
-        stop.history,
-    )
+    return TrainResult.from_stopping(model, stop, time.perf_counter() - t0)
 
 
 @torch.no_grad()

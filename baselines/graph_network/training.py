@@ -247,6 +247,20 @@ class TrainResult:
     stopped_early: bool
     history: list[dict] = field(default_factory=list)
 
+    @classmethod
+    def from_stopping(cls, model, stop: EarlyStopping, seconds: float) -> TrainResult:
+        """The result of a finished :class:`~baselines.early_stopping.EarlyStopping` run (every trainer's)."""
+        return cls(
+            model,
+            stop.best_iteration,
+            stop.best_loss,
+            stop.iteration,
+            stop.samples_seen,
+            seconds,
+            stop.stopped_early,
+            stop.history,
+        )
+
     def summary(self) -> dict:
         return {
             "best_iteration": self.best_iteration,
@@ -336,16 +350,7 @@ def train(
                 stop.check(validation_loss(model, val_batches))
         upcoming.cancel()
     stop.finish()
-    return TrainResult(
-        model,
-        stop.best_iteration,
-        stop.best_loss,
-        stop.iteration,
-        stop.samples_seen,
-        time.perf_counter() - t0,
-        stop.stopped_early,
-        stop.history,
-    )
+    return TrainResult.from_stopping(model, stop, time.perf_counter() - t0)
 
 
 # -- prediction -------------------------------------------------------------------------------------------------------
