@@ -18,8 +18,9 @@ import numpy as np
 
 from bimanual_bench import vocab
 from bimanual_bench.errors import BimanualBenchError
+from bimanual_bench.samples import recording_frames
 
-from .template import FEATURES, hand_features, observation_features, observations_features, recording_frames
+from .template import FEATURES, hand_features, observation_features, observations_features
 
 
 class LogisticAgent:

@@ -35,10 +35,9 @@ from bimanual_bench.samples import LEFT, hand_samples
 from bimanual_bench.splits import check_disjoint
 from bimanual_bench.torch import HandSamples, graph_tensors
 
-from .early_stopping import EarlyStopping
 from .graph_network.config import ExperimentConfig
 from .graph_network.model import NUM_ACTIONS
-from .graph_network.training import TrainResult
+from .graph_network.training import TrainResult, training_stopping
 
 
 def _pyg():
@@ -150,16 +149,7 @@ def train(
         to_pyg(val_set.collate(val.take(slice(s, s + tc.predict_batch)))).to(device)
         for s in range(0, len(val), tc.predict_batch)
     ]
-    stop = EarlyStopping(
-        model,
-        patience=tc.patience,
-        max_iterations=tc.max_iterations,
-        eval_every=tc.eval_every,
-        progress=progress,
-        desc=desc,
-        throughput=True,
-        postfix_every=5,
-    )
+    stop = training_stopping(model, tc, progress=progress, desc=desc)
     model.train()
     epoch = 0
     while not stop.done:

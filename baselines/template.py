@@ -32,6 +32,7 @@ from torch import nn
 from bimanual_bench import vocab
 from bimanual_bench.env import mirror_observation
 from bimanual_bench.graphs import GraphBatch, edge_multi_hot
+from bimanual_bench.samples import recording_frames
 
 HAND = vocab.RIGHT_HAND  # the hand whose view a (possibly mirrored) graph shows
 FEATURES = len(vocab.OBJECTS) * vocab.NUM_EDGE_FEATURES
@@ -65,11 +66,6 @@ def observations_features(observations) -> np.ndarray:
 def observation_features(obs) -> np.ndarray:
     """Features ``[2, 256]`` of one observation: the right hand's, then the left hand's (on the mirrored graph)."""
     return observations_features([obs])[0]
-
-
-def recording_frames(dataset, keys) -> np.ndarray:
-    starts = dataset.scene_graphs.recording_starts
-    return np.concatenate([np.arange(starts[i], starts[i + 1]) for i in map(dataset.index, keys)])
 
 
 def hand_features(dataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -49,7 +49,6 @@ import operator
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
-from itertools import accumulate
 
 import numpy as np
 from gymnasium import spaces
@@ -514,10 +513,9 @@ class GraphBatch:
             bit_parts.append(_pack_edges(edges))
             n_node.append(n)
             n_edge.append(e)
-        node_offsets = np.array([0, *accumulate(n_node)], dtype=np.int64)
-        edge_offsets = np.array([0, *accumulate(n_edge)], dtype=np.int64)
-        v = int(node_offsets[-1])
         n_node, n_edge = np.array(n_node, dtype=np.int64), np.array(n_edge, dtype=np.int64)
+        node_offsets, edge_offsets = _offsets(n_node), _offsets(n_edge)
+        v = int(node_offsets[-1])
         if obs:
             nodes = np.concatenate([o.nodes for o in obs])
             bits = _as_bits(np.concatenate(bit_parts))

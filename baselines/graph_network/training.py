@@ -273,6 +273,21 @@ class TrainResult:
         }
 
 
+def training_stopping(model: torch.nn.Module, tc, *, progress: bool, desc: str) -> EarlyStopping:
+    """The stopping rule of a per-sample trainer from its ``TrainConfig`` (patience, cap, check interval; samples/s
+    in the bar): the graph network's and pyg-gine's."""
+    return EarlyStopping(
+        model,
+        patience=tc.patience,
+        max_iterations=tc.max_iterations,
+        eval_every=tc.eval_every,
+        progress=progress,
+        desc=desc,
+        throughput=True,
+        postfix_every=5,
+    )
+
+
 def train(
     dataset,
     fold,
@@ -320,16 +335,7 @@ def train(
             if state["empty"] > len(pool) // tc.batch_size + 1:  # a whole epoch without a usable sample
                 raise ValueError(f"fold {fold.fold}: no training sample is labelled and has edges")
 
-    stop = EarlyStopping(
-        model,
-        patience=tc.patience,
-        max_iterations=tc.max_iterations,
-        eval_every=tc.eval_every,
-        progress=progress,
-        desc=desc,
-        throughput=True,
-        postfix_every=5,
-    )
+    stop = training_stopping(model, tc, progress=progress, desc=desc)
     model.train()
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches") as loader:
         upcoming = loader.submit(next_batch)
