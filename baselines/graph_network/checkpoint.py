@@ -17,7 +17,7 @@ import torch
 
 from bimanual_bench.atomic import write_bytes_atomic, write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.leaderboard.meta import read_json_file
+from bimanual_bench.jsonread import read_json_file
 
 from .config import ExperimentConfig
 from .training import build_model

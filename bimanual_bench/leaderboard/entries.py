@@ -34,10 +34,11 @@ from .. import __version__
 from ..atomic import fsync_dir, write_bytes_atomic, write_text_atomic
 from ..data import Dataset, load_dataset
 from ..errors import BimanualBenchError
+from ..jsonread import read_json_file
 from ..registry import DEFAULT_DATASET, LEADERBOARD_DATASETS, SPECS
 from ..scoring import score
 from ..splits import FOLDS
-from .meta import _SHOWN, MetadataError, _number, meta_problems, read_json_file, read_meta, validate_meta
+from .meta import _SHOWN, MetadataError, _number, meta_problems, read_meta, validate_meta
 from .predictions import (
     CompactPredictions,
     SubmissionError,

@@ -31,6 +31,7 @@ import reprlib
 from collections.abc import Mapping
 from pathlib import Path
 
+from ..jsonread import read_json_file
 from ..splits import FOLDS
 from .predictions import SubmissionError
 
@@ -216,40 +217,10 @@ MAX_META_BYTES = 1 << 20
 """Upper bound of a ``meta.json`` (a real one holds a few KB)."""
 
 
-def read_json_file(path: str | Path, *, what: str, max_bytes: int, error: type[Exception] = MetadataError):
-    """The JSON document in ``path``, read as at most ``max_bytes`` of UTF-8; any problem raises ``error``.
-
-    Valid-looking JSON that Python cannot hold (an integer of thousands of digits, nesting deep enough to exhaust
-    the recursion limit) is refused like malformed JSON, naming the file.
-    """
-    path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = fh.read(max_bytes + 1)
-    except FileNotFoundError:
-        raise error(f"{path}: no such {what} file") from None
-    except OSError as exc:
-        raise error(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
-    if len(data) > max_bytes:
-        raise error(f"{path}: larger than the {max_bytes / 1e6:.2f} MB a {what} may hold")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(f"{path}: not UTF-8 text (byte {exc.start}); a {what} is UTF-8 JSON") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise error(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    except ValueError as exc:  # e.g. an integer beyond Python's 4300-digit conversion limit
-        raise error(f"{path}: not a valid {what} ({exc})") from None
-    except RecursionError:
-        raise error(f"{path}: not a valid {what} (nested too deeply)") from None
-
-
 def read_meta(path: str | Path) -> dict:
     """Parse a ``meta.json`` (not yet validated); a missing, oversized or malformed file raises
     :class:`MetadataError`."""
-    return read_json_file(path, what="meta.json", max_bytes=MAX_META_BYTES)
+    return read_json_file(path, what="meta.json", max_bytes=MAX_META_BYTES, error=MetadataError)
 
 
 __all__ = [
@@ -261,7 +232,6 @@ __all__ = [
     "MetadataError",
     "is_url",
     "meta_problems",
-    "read_json_file",
     "read_meta",
     "validate_meta",
 ]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import re
 import shutil
 import time
@@ -388,3 +389,23 @@ def test_a_zero_dimensional_frame_array_is_a_clear_error(sub, sim_mini, board, t
     np.savez_compressed(path, **arrays)
     rc, text = run(submit_args(sub, board, None, path, "--entry", "scalar"), capsys)
     assert rc == 1 and f"{path}: 'recording' (" in text and "and 'frame' () must be equal 1-D" in text
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_a_record_that_is_not_a_regular_file_is_refused_without_reading_it(kind, tmp_path):
+    """``meta.json`` (and every record read back: scores, checkpoints, runs) must be a regular file: a FIFO there
+    blocked the reader forever (this runs in a subprocess with a timeout, so the old behaviour fails, not hangs)."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "meta.json"
+    os.mkfifo(path) if kind == "fifo" else path.mkdir()
+    code = (
+        "import sys\nfrom bimanual_bench.leaderboard.meta import read_meta\n"
+        "try:\n    read_meta(sys.argv[1])\nexcept Exception as exc:\n    print(type(exc).__name__, exc)\n"
+    )
+    try:
+        done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=20)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"reading a {kind} as meta.json blocked")
+    assert done.stdout.strip() == f"MetadataError {path}: not a regular file; a meta.json is a regular file"
