@@ -10,7 +10,7 @@ whether it has a leaderboard. Everything that tests a dataset id reads this tabl
 
 **Changing what an id produces (its simulator parameters, the generator, the label fixes) requires a new id
 version** (``bimacs-sim-v2``, ...); old ids must keep producing what they always did, or be retired. This module
-shapes the simulator's output, so it is part of ``bimanual_bench.sim.GENERATOR_VERSION``.
+shapes the simulator's output, so the simulated specs' values are part of ``bimanual_bench.sim.GENERATOR_VERSION``.
 
 It imports nothing of the package but :mod:`bimanual_bench.errors`, so every layer can read it.
 """

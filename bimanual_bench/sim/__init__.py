@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..registry import SPECS
 from .datasets import (
     SIM_DATASETS,
     SimDataset,
@@ -65,10 +66,12 @@ def _generator_version() -> str:
     h = hashlib.sha256(f"numpy {np.__version__.rsplit('.', 1)[0]}".encode())
     here = Path(__file__).parent
     shared = [here.parent / "perception" / f"{m}.py" for m in ("relations", "smoothing")]
-    shared.append(here.parent / "registry.py")  # the datasets' seeds, noise presets and subsets
     for path in [here / f"{m}.py" for m in _OUTPUT_MODULES] + shared:
         h.update(path.name.encode())
         h.update(path.read_bytes())
+    # the simulated datasets' seeds, noise presets and subsets: the registry's values, not its file (its text and
+    # its real-data specs do not shape the output)
+    h.update(repr(sorted((spec.id, spec.sim) for spec in SPECS.values() if spec.sim is not None)).encode())
     return f"1+{h.hexdigest()[:12]}"
 
 

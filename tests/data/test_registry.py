@@ -207,3 +207,20 @@ def test_the_clean_id_behaves_as_its_spec_says(few_keys, tmp_path):
     assert spec.leaderboard is False and CLEAN not in registry.LEADERBOARD_DATASETS
     with pytest.raises(MetadataError, match="'bimacs-sim-clean-v1' has no leaderboard"):
         make_submission({}, {}, tmp_path / "p.npz", dataset=CLEAN)
+
+
+def test_the_generator_version_follows_the_simulated_specs_values(monkeypatch):
+    """A simulated spec's seed, noise or subset shapes the output: changing one changes the caches' generator tag
+    (so stale caches are rebuilt); the registry's text and its real-data specs do not enter it."""
+    import dataclasses
+
+    from bimanual_bench import registry, sim
+
+    before = sim._generator_version()
+    spec = registry.SPECS["bimacs-sim-mini-v1"]
+    reseeded = dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, seed=spec.sim.seed + 1))
+    monkeypatch.setattr(sim, "SPECS", {**registry.SPECS, spec.id: reseeded})
+    assert sim._generator_version() != before
+    real = {k: v for k, v in registry.SPECS.items() if v.sim is None}
+    monkeypatch.setattr(sim, "SPECS", {k: v for k, v in registry.SPECS.items() if k not in real})
+    assert sim._generator_version() == before
