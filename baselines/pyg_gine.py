@@ -30,6 +30,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import TorchAgent
 from bimanual_bench.samples import LEFT, hand_samples
 from bimanual_bench.splits import check_disjoint
@@ -46,7 +47,7 @@ def _pyg():
 
         from bimanual_bench.pyg import to_pyg
     except ImportError:
-        raise ImportError('the pyg-gine baseline needs PyTorch Geometric: pip install -e ".[pyg]"') from None
+        raise BimanualBenchError('the pyg-gine baseline needs PyTorch Geometric: pip install -e ".[pyg]"') from None
     return pyg_nn, to_pyg
 
 

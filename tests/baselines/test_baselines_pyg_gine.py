@@ -71,3 +71,18 @@ def test_reproduce_trains_saves_and_loads_it(tiny, tmp_path):
     again = pyg_gine.predict(model, tiny, tiny.fold(1).test, experiment("pyg-gine", "quick", **fast), progress=False)
     for key, scores in again.items():
         np.testing.assert_allclose(scores, preds[key], rtol=1e-5, atol=1e-6)
+
+
+def test_without_pyg_the_commands_get_a_clear_error(monkeypatch):
+    """Without the pyg extra, the pyg-gine baseline says what to install (a BimanualBenchError: the CLIs print it as
+    one line and exit 1) instead of an ImportError traceback."""
+    import sys
+
+    from baselines import pyg_gine
+    from bimanual_bench.errors import BimanualBenchError
+
+    for name in [m for m in sys.modules if m == "torch_geometric" or m.startswith("torch_geometric.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "torch_geometric", None)  # as if not installed
+    with pytest.raises(BimanualBenchError, match=r'needs PyTorch Geometric: pip install -e "\.\[pyg\]"'):
+        pyg_gine._pyg()
