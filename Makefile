@@ -1,8 +1,8 @@
 # The project's commands on a fresh machine with Python >= 3.10 (docs/setup.md):
 #
-#   make reproduce    set up (once), then the main job: the paper's Tables I and II on bimacs-sim-v1
+#   make reproduce    set up (once), then the main job: the paper's Tables I and II on bimacs-sim-v2
 #   make test         set up (once), then what CI runs: ruff, the tests and benchmarks, leaderboard verify
-#   make first-run    set up (once), then a one-minute run on bimacs-sim-mini-v1
+#   make first-run    set up (once), then a one-minute run on bimacs-sim-mini-v2
 #
 # Setting up makes the virtual environment .venv (or VENV=DIR) and installs the project into it; it runs again only
 # when pyproject.toml is newer than the environment's stamp file (.venv/.installed).
@@ -51,9 +51,9 @@ test: $(STAMP)
 	$(BIN)/bimanual-bench leaderboard verify
 
 reproduce: $(STAMP)
-	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-v1 --preset quick --out $(OUT) --threads 1 \
+	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-v2 --preset quick --out $(OUT) --threads 1 \
 	    --executor ray
 
 first-run: $(STAMP)
-	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-mini-v1 --preset quick --folds 1 \
+	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-mini-v2 --preset quick --folds 1 \
 	    --models reference,no-temporal --out runs/first --threads 1

@@ -5,7 +5,7 @@ Subcommands:
 - ``reproduce``: train every model (reference and ablations) on every fold, predict, score, write the tables,
   figures and predictions (see :mod:`baselines.reproduce`). The README's main command::
 
-      bimanual-bench-baselines reproduce --dataset bimacs-sim-v1 --preset quick --out runs/quick
+      bimanual-bench-baselines reproduce --dataset bimacs-sim-v2 --preset quick --out runs/quick
 
   ``--executor ray [--address auto] [--cpus-per-task C] [--gpus-per-task G]`` runs each pair as a Ray task
   (:mod:`baselines.executors`); it exits 1, naming the failed pairs, if some failed after a retry.

@@ -8,7 +8,7 @@ frames are nearly identical, and a stride of 4 keeps the fit to seconds), never 
 
 It is here to say how much of the task a linear model of the current frame's relations already solves: a graph
 network with a temporal window has to beat it to justify its cost. ``bimanual-bench-baselines logistic --dataset
-bimacs-sim-v1`` trains one per fold and scores them with the official scorer; ``submit --models logistic`` makes
+bimacs-sim-v2`` trains one per fold and scores them with the official scorer; ``submit --models logistic`` makes
 the leaderboard entry.
 """
 

@@ -13,14 +13,14 @@ training recordings only, run it on the fold's test recordings, then score every
     from bimanual_bench.scoring import score
     from baselines.template import TemplateAgent
 
-    dataset = bimanual_bench.load_dataset("bimacs-sim-v1")
+    dataset = bimanual_bench.load_dataset("bimacs-sim-v2")
     predictions = {}
     for fold in range(1, 7):
         agent = TemplateAgent.fit(dataset, dataset.fold(fold).train, seed=fold)
         predictions.update(evaluate(agent, dataset, folds=[fold], batched=True).predictions)
     print(score(predictions, dataset).table_i())
 
-(``bimanual-bench-baselines template --dataset bimacs-sim-v1`` runs exactly this.)
+(``bimanual-bench-baselines template --dataset bimacs-sim-v2`` runs exactly this.)
 """
 
 from __future__ import annotations

@@ -123,7 +123,7 @@ class BimanualActionsEnv(gym.Env):
 
     ## Arguments
 
-    ``gymnasium.make("BimanualBench/BimacsSim-v1", fold=1, split="test", window=10, include_boxes=False)``; the
+    ``gymnasium.make("BimanualBench/BimacsSim-v2", fold=1, split="test", window=10, include_boxes=False)``; the
     real dataset ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>`` (also for its context nodes).
     ``dataset`` may also be a loaded :class:`~bimanual_bench.data.Dataset`. ``window`` is the temporal window in
     frames (default 1). ``context=("table", "head")`` adds the context nodes (:mod:`bimanual_bench.graphs`; the
@@ -132,8 +132,10 @@ class BimanualActionsEnv(gym.Env):
 
     ## Version History
 
+    * v2: ``BimacsSim-v2`` and ``BimacsSimMini-v2`` serve ``bimacs-sim-v2`` (the simulator's perception as the
+      real pipeline's: stage 2's geometry and noise calibrated to the paper's tables), the default.
     * v1: first release (datasets ``bimacs-sim-v1``, ``bimacs-sim-mini-v1``, ``bimacs-v1``; fixed
-      leave-one-subject-out folds).
+      leave-one-subject-out folds). The simulated v1 ids are superseded by v2 and keep working unchanged.
     """
 
     metadata = {"render_modes": []}

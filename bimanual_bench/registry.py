@@ -59,8 +59,13 @@ class DatasetSpec:
     sim: SimParameters | None = None
     label_fixes: bool = False
     leaderboard: bool = True
+    superseded_by: str | None = None
+    """A newer version of the same dataset, if any: the old id keeps loading and its leaderboard stays as it was
+    (Gymnasium's convention), but new results belong on the new one."""
 
     def __post_init__(self) -> None:
+        if self.superseded_by == self.id:
+            raise ValueError(f"{self.id}: superseded by itself")
         if self.kind not in (SIM, KIT):
             raise ValueError(f"{self.id}: kind {self.kind!r}; expected {SIM!r} or {KIT!r}")
         if (self.kind == SIM) != (self.sim is not None):
@@ -75,7 +80,7 @@ class DatasetSpec:
 
 
 DEFAULT_SEED = 20200
-"""Seed of every simulated v1 dataset unless one is given."""
+"""Seed of every simulated dataset unless one is given (v2 keeps v1's, so both have the same scripts and labels)."""
 MINI_TASKS: tuple[int, ...] = (1, 3, 6, 9)
 """Tasks of the mini dataset: stirring and pouring, drinking, screwing, sawing (a thin object)."""
 MINI_TAKES: tuple[int, ...] = (0, 1, 7)
@@ -85,11 +90,35 @@ SPECS: dict[str, DatasetSpec] = {
     s.id: s
     for s in (
         DatasetSpec(
+            id="bimacs-sim-v2",
+            kind=SIM,
+            env_id="BimanualBench/BimacsSim-v2",
+            sim=SimParameters(seed=DEFAULT_SEED, noise="v2"),
+            description=(
+                "The simulated KIT Bimanual Actions dataset: 6 subjects x 9 tasks x 10 takes (540 recordings), "
+                "its perception as the real pipeline's (stage 2's geometry, noise calibrated to the paper's tables)."
+            ),
+        ),
+        DatasetSpec(
+            id="bimacs-sim-mini-v2",
+            kind=SIM,
+            env_id="BimanualBench/BimacsSimMini-v2",
+            sim=SimParameters(seed=DEFAULT_SEED, noise="v2", tasks=MINI_TASKS, takes=MINI_TAKES),
+            description=(
+                "A 72-recording subset of bimacs-sim-v2 (all 6 subjects, tasks 1, 3, 6, 9, takes 0, 1, 7; "
+                "bit-identical to the same keys there) for tests and quick looks."
+            ),
+        ),
+        DatasetSpec(
             id="bimacs-sim-v1",
             kind=SIM,
             env_id="BimanualBench/BimacsSim-v1",
             sim=SimParameters(seed=DEFAULT_SEED, noise="default"),
-            description="The simulated KIT Bimanual Actions dataset: 6 subjects x 9 tasks x 10 takes (540 recordings).",
+            description=(
+                "The first simulated dataset (540 recordings; about half the real pipeline's perception noise, no "
+                "stage-2 geometry): superseded by bimacs-sim-v2, kept bit-identical for its leaderboard."
+            ),
+            superseded_by="bimacs-sim-v2",
         ),
         DatasetSpec(
             id="bimacs-sim-mini-v1",
@@ -98,8 +127,9 @@ SPECS: dict[str, DatasetSpec] = {
             sim=SimParameters(seed=DEFAULT_SEED, noise="default", tasks=MINI_TASKS, takes=MINI_TAKES),
             description=(
                 "A 72-recording subset of bimacs-sim-v1 (all 6 subjects, tasks 1, 3, 6, 9, takes 0, 1, 7; "
-                "bit-identical to the same keys there) for tests and quick looks."
+                "bit-identical to the same keys there): superseded by bimacs-sim-mini-v2."
             ),
+            superseded_by="bimacs-sim-mini-v2",
         ),
         DatasetSpec(
             id="bimacs-sim-clean-v1",
@@ -132,7 +162,7 @@ SPECS: dict[str, DatasetSpec] = {
 }
 """The datasets by id, in the order they are listed."""
 
-DEFAULT_DATASET: str = "bimacs-sim-v1"
+DEFAULT_DATASET: str = "bimacs-sim-v2"
 """The dataset of :func:`~bimanual_bench.data.load_dataset` without an id."""
 
 DATASETS: tuple[str, ...] = tuple(SPECS)

@@ -1,5 +1,5 @@
 """A PyTorch Geometric model on the benchmark: GINEConv layers over node and edge features, sum pooling, trained on
-fold 1 of bimacs-sim-mini-v1 (HandSamples batches through to_pyg), evaluated through TorchAgent and scored.
+fold 1 of bimacs-sim-mini-v2 (HandSamples batches through to_pyg), evaluated through TorchAgent and scored.
 Needs the [pyg] extra. Run: python examples/pyg_gine.py"""
 
 import torch
@@ -28,7 +28,7 @@ class GINE(nn.Module):
 
 
 torch.manual_seed(0)
-dataset, window = bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False), 4
+dataset, window = bimanual_bench.load_dataset("bimacs-sim-mini-v2", progress=False), 4
 model = GINE()
 optimizer = torch.optim.Adam(model.parameters(), lr=3e-3)
 for _, batch in zip(range(150), HandSamples(dataset, 1, window=window, seed=0).loader(128, seed=0)):

@@ -1,5 +1,5 @@
 """A scikit-learn classifier on the benchmark: logistic regression on the hand's relations to each object class,
-trained on fold 1 of bimacs-sim-mini-v1 (bimanual_bench.torch.HandSamples: the paper's training samples), evaluated
+trained on fold 1 of bimacs-sim-mini-v2 (bimanual_bench.torch.HandSamples: the paper's training samples), evaluated
 on fold 1's test subject and scored. Run: python examples/sklearn_classifier.py"""
 
 import numpy as np
@@ -37,7 +37,7 @@ class SklearnAgent:
 
 
 if __name__ == "__main__":
-    dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)
+    dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v2", progress=False)
     result = bimanual_bench.evaluate(SklearnAgent(dataset, 1), dataset, folds=[1], batched=True, progress=False)
     report = score(result.predictions, dataset, folds=[1])
     print(f"sklearn fold 1: top-1 macro F1 {report.top1['macro']['f1']:.3f}, top-3 {report.top3['macro']['f1']:.3f}")

@@ -1,5 +1,5 @@
 """A leaderboard submission: the scikit-learn classifier of sklearn_classifier.py trained on each fold of
-bimacs-sim-mini-v1, its test predictions of all 6 folds, its validation scores per fold, the runner's online latency,
+bimacs-sim-mini-v2, its test predictions of all 6 folds, its validation scores per fold, the runner's online latency,
 then make_submission and submit (here into a temporary leaderboard folder). Run: python examples/submission.py"""
 
 import tempfile
@@ -10,7 +10,7 @@ import bimanual_bench
 from bimanual_bench.leaderboard import make_submission, submit
 from bimanual_bench.scoring import recording_scores
 
-dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)
+dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v2", progress=False)
 predictions, validation = {}, {}
 for fold in range(1, 7):
     agent = SklearnAgent(dataset, fold)

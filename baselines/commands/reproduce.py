@@ -52,6 +52,14 @@ def cmd_reproduce(args) -> int:
     print(f"\nTable I ({main}; {dataset.id}, preset {args.preset}, folds {args.folds})\n")
     print(result.reports[main].table_i())
     print(result.reports[main].macro_note())  # which classes the macro averages run over
+    from bimanual_bench.scoring.report import table_i_agreement
+
+    agreement = table_i_agreement(result.reports[main])
+    print(
+        f"against the paper's Table I (per-class F1, {agreement['top1_classes']} classes): Pearson r "
+        f"{agreement['top1_pearson']:.3f} top-1, {agreement['top3_pearson']:.3f} top-3; mean absolute difference "
+        f"{agreement['top1_mad']:.3f} top-1, {agreement['top3_mad']:.3f} top-3"
+    )
     from bimanual_bench.scoring import table_ii
 
     print("\nTable II (macro F1; F1@k per-sequence convention)\n")

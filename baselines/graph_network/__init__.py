@@ -5,7 +5,7 @@ Typical use::
     import bimanual_bench
     from baselines.graph_network import experiment, train, predict
 
-    dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v1")
+    dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v2")
     config = experiment("reference", "quick")
     fold = dataset.fold(1)
     result = train(dataset, fold, config, seed=1)        # reads fold.train and fold.validation only

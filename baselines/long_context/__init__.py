@@ -7,7 +7,7 @@ use (the same calls as :mod:`baselines.graph_network`)::
     from baselines.graph_network import experiment
     from baselines.long_context import train, predict, LongContextAgent
 
-    dataset = bimanual_bench.load_dataset("bimacs-sim-v1")
+    dataset = bimanual_bench.load_dataset("bimacs-sim-v2")
     config = experiment("long-context", "quick")
     fold = dataset.fold(1)
     result = train(dataset, fold, config, seed=101)                 # reads fold.train and fold.validation only

@@ -5,7 +5,7 @@ with content hashes, validation-only model selection, and predictions kept so th
 
 From a classifier to an entry::
 
-    result = evaluate(agent, "bimacs-sim-v1")
+    result = evaluate(agent, "bimacs-sim-v2")
     make_submission(result, meta, "submission.npz")  # + submission.meta.json
     # bimanual-bench submit submission.npz --meta submission.meta.json
 """

@@ -52,7 +52,7 @@ from .render import render_files
 META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
 ENTRY_FILES: tuple[str, ...] = (META, PREDICTIONS, SCORES)
 MAX_ENTRY_BYTES = 5 * 1024 * 1024
-"""Upper bound of an entry's three files together (a full ``bimacs-sim-v1`` entry is about 1 MB)."""
+"""Upper bound of an entry's three files together (a full ``bimacs-sim-v2`` entry is about 1 MB)."""
 
 DEFAULT_LEADERBOARD = Path("leaderboards")
 HEADLINE = ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@25", "f1@50", "latency_ms_median")

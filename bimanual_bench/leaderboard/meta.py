@@ -13,7 +13,7 @@ Required fields (``validate_meta`` rejects a missing, mistyped or unknown field 
     latency_ms_p95     float  ... and 95th percentile, in milliseconds
     hardware           str    where the latency was measured, e.g. "1 core of a Xeon 8375C, no GPU"
     package_version    str    bimanual-bench version that ran the evaluation
-    dataset            str    dataset id, e.g. "bimacs-sim-v1"
+    dataset            str    dataset id, e.g. "bimacs-sim-v2"
     content_hash       str    that dataset's content hash (64 hex digits)
     validation         dict   per fold "1".."6": {metric name: number} on that fold's validation take
 

@@ -3,7 +3,7 @@
 Arrays of format ``bimanual-bench-submission/1`` (``N`` rows, one per labelled test frame)::
 
     format        str   "bimanual-bench-submission/1"
-    dataset       str   dataset id, e.g. "bimacs-sim-v1"
+    dataset       str   dataset id, e.g. "bimacs-sim-v2"
     content_hash  str   the dataset's content hash
     keys          str   [R]  recording keys
     recording     uint16 [N]  index into ``keys``

@@ -58,7 +58,7 @@ evaluate it on all 6 folds and write the submission, e.g. with `python make_subm
 from bimanual_bench import evaluate
 from bimanual_bench.leaderboard import make_submission
 
-result = evaluate(MyAgent(), "bimacs-sim-v1")  # every test recording of folds 1-6, with latency
+result = evaluate(MyAgent(), "bimacs-sim-v2")  # every test recording of folds 1-6, with latency
 make_submission(
     result,
     {
@@ -73,11 +73,11 @@ make_submission(
         "validation": {str(k): {"top1_macro_f1": 0.0} for k in range(1, 7)},  # your validation scores
     },
     "submission.npz",  # also writes submission.meta.json
-    dataset="bimacs-sim-v1",
+    dataset="bimacs-sim-v2",
 )
 ```
 
-then validate, score and add it (an entry holds about 1 MB for `bimacs-sim-v1`; the limit is 5 MB):
+then validate, score and add it (an entry holds about 1 MB for `bimacs-sim-v2`; the limit is 5 MB):
 
 ```sh
 bimanual-bench submit submission.npz --meta submission.meta.json --leaderboard leaderboards/ --entry my-method

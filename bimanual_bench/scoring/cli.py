@@ -123,7 +123,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "report.json and the figures.",
     )
     p.add_argument("predictions", type=Path, metavar="PREDICTIONS", help="predictions .npz (see evaluate().save)")
-    p.add_argument("--dataset", required=True, metavar="ID", help="dataset id, e.g. bimacs-sim-v1 or bimacs-v1")
+    p.add_argument("--dataset", required=True, metavar="ID", help="dataset id, e.g. bimacs-sim-v2 or bimacs-v1")
     p.add_argument("--root", type=Path, default=None, help="KIT dataset folder (bimacs-v1 only)")
     p.add_argument("--folds", default="1-6", help="test folds: '1-6' (default), '1,3', '2'")
     p.add_argument(

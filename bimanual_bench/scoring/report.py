@@ -180,6 +180,39 @@ own column name. Its *centroids* number came from the released code, which put t
 the benchmark's ``sizes`` model; ``centroids`` (the paper's definition) has no published number."""
 
 
+PAPER_TABLE_I_F1: dict[str, tuple[float, float]] = {
+    "idle": (0.78, 0.96),
+    "approach": (0.35, 0.86),
+    "retreat": (0.38, 0.81),
+    "lift": (0.39, 0.74),
+    "place": (0.38, 0.77),
+    "hold": (0.72, 0.90),
+    "pour": (0.66, 0.91),
+    "cut": (0.70, 0.83),
+    "hammer": (0.60, 0.79),
+    "saw": (0.63, 0.79),
+    "stir": (0.88, 0.98),
+    "screw": (0.77, 0.89),
+    "drink": (0.70, 0.94),
+    "wipe": (0.82, 0.93),
+}
+"""The paper's Table I on the real data: per class F1 of the reference model, top-1 and top-3."""
+
+
+def table_i_agreement(report: Report) -> dict[str, float]:
+    """How a report's per-class F1 (top-1) compares with the paper's Table I: Pearson correlation and mean absolute
+    difference over the classes with support, top-1 and top-3."""
+    out: dict[str, float] = {}
+    for k, (name, part) in enumerate((("top1", report.top1), ("top3", report.top3))):
+        classes = [c for c in PAPER_TABLE_I_F1 if part["per_class"][c]["support"] > 0]
+        ours = np.array([part["per_class"][c]["f1"] for c in classes])
+        paper = np.array([PAPER_TABLE_I_F1[c][k] for c in classes])
+        out[f"{name}_pearson"] = float(np.corrcoef(ours, paper)[0, 1]) if len(classes) > 1 else float("nan")
+        out[f"{name}_mad"] = float(np.abs(ours - paper).mean()) if classes else float("nan")
+        out[f"{name}_classes"] = len(classes)
+    return out
+
+
 def table_ii(reports: Mapping[str, Report], tablefmt: str = "github", *, paper: bool = False) -> str:
     """The paper's Table II (macro F1, top-1 / top-3) for several models, with segmental F1 (per-sequence).
 

@@ -8,9 +8,9 @@ relations, per-hand key-frame labels) and its label statistics, fitted to the re
 Quick use::
 
     from bimanual_bench import sim
-    rec = sim.generate_recording("bimacs-sim-v1", "subject_2/task_1_k_cooking/take_0")
-    recs = sim.generate_dataset("bimacs-sim-mini-v1")            # 72 recordings in memory
-    sim.write_kit_tree("/tmp/bimacs-sim-mini", recs, seed=sim.SIM_DATASETS["bimacs-sim-mini-v1"].seed)
+    rec = sim.generate_recording("bimacs-sim-v2", "subject_2/task_1_k_cooking/take_0")
+    recs = sim.generate_dataset("bimacs-sim-mini-v2")            # 72 recordings in memory
+    sim.write_kit_tree("/tmp/bimacs-sim-mini", recs, seed=sim.SIM_DATASETS["bimacs-sim-mini-v2"].seed)
 
 or ``bimanual-bench sim generate --out DIR`` for the full KIT tree and ``bimanual-bench sim stats`` for the realism
 table. ``python -m bimanual_bench.sim.bench`` measures generation time and memory.
@@ -58,14 +58,24 @@ from .noise import DEFAULT_NOISE, NOISE_FREE, NOISE_PRESETS, NoiseParams
 from .stats import LabelStatistics, dataset_label_statistics, label_statistics, realism_report
 from .writer import OutputFolderError, generate_kit_tree, write_kit_tree
 
-_OUTPUT_MODULES = ("calibration", "datasets", "subjects", "world", "scripts", "motion", "noise", "generate")
+_OUTPUT_MODULES = (
+    "calibration",
+    "datasets",
+    "subjects",
+    "world",
+    "scripts",
+    "motion",
+    "noise",
+    "perception_fit",
+    "generate",
+)
 
 
 def _generator_version() -> str:
     """``<major>+<hash>``: changes whenever a source file that shapes the output changes (for caches)."""
     h = hashlib.sha256(f"numpy {np.__version__.rsplit('.', 1)[0]}".encode())
     here = Path(__file__).parent
-    shared = [here.parent / "perception" / f"{m}.py" for m in ("relations", "smoothing")]
+    shared = [here.parent / "perception" / f"{m}.py" for m in ("relations", "smoothing", "clustering")]
     for path in [here / f"{m}.py" for m in _OUTPUT_MODULES] + shared:
         h.update(path.name.encode())
         h.update(path.read_bytes())

@@ -1,12 +1,14 @@
 """``bimanual-bench sim ...``: the simulated dataset on the command line.
 
-- ``bimanual-bench sim generate --out DIR [--dataset bimacs-sim-v1] [--seed N] [--force] [--processes N]
+- ``bimanual-bench sim generate --out DIR [--dataset bimacs-sim-v2] [--seed N] [--force] [--processes N]
   [--keys KEY ...] [--rgbd [--recordings KEY,KEY,...]]`` writes
   the dataset's KIT tree (progress bar; atomic: nothing is left half-written). With ``--rgbd`` the recordings
   (``--recordings``, or all written ones) also get rendered RGB-D frames, ``2d_objects``, ``hand_pose`` and
   ``true_3d_objects`` (:mod:`bimanual_bench.sim.render`), written into the tree once it is complete.
 - ``bimanual-bench sim stats [--dataset ID] [--seed N] [--json]`` prints each action's share of labelled frames and
   median segment length, overall and per task, beside the real figures the calibration used.
+- ``bimanual-bench sim box-stats [--dataset ID] [--recordings N] [--frames F]`` renders recordings, runs stage 2 on
+  them and prints its boxes beside the dataset's noise model's, by state (:mod:`bimanual_bench.sim.box_stats`).
 - ``bimanual-bench sim list`` lists the dataset ids.
 """
 
@@ -119,6 +121,23 @@ def _stats(args: argparse.Namespace) -> int:
     return 0
 
 
+def _box_stats(args: argparse.Namespace) -> int:
+    from .box_stats import default_recordings, format_box_stats, run_box_stats
+
+    ds = get_dataset(args.dataset)
+    if args.recordings < 1 or args.frames < 2:
+        raise BimanualBenchError(f"--recordings {args.recordings} --frames {args.frames}: expected >= 1 and >= 2")
+    start = time.perf_counter()
+    result = run_box_stats(default_recordings(args.recordings), noise=ds.noise, frames=args.frames,
+                           progress=not args.quiet)  # fmt: skip
+    table, agree, total = format_box_stats(result)
+    print(f"{ds.id} (noise preset {ds.noise!r}): {args.recordings} rendered recordings, {args.frames} frames each; "
+          "stage 2 on a perfect sensor and detector, the noise model with its chance terms off")  # fmt: skip
+    print(table)
+    print(f"\n{agree} of {total} statistics within 10 % of stage 2's ({time.perf_counter() - start:.0f} s)")
+    return 0
+
+
 def _list(args: argparse.Namespace) -> int:
     from tabulate import tabulate
 
@@ -154,6 +173,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     st.add_argument("--seed", type=int, default=None, help="seed (default: the dataset's own)")
     st.add_argument("--json", action="store_true", help="print the report as JSON")
     st.set_defaults(func=_stats)
+
+    bs = sub.add_parser("box-stats", help="the noise model's boxes beside stage 2's on rendered frames, by state")
+    bs.add_argument("--dataset", default=DEFAULT_DATASET, help="dataset id whose noise model (default: %(default)s)")
+    bs.add_argument("--recordings", type=int, default=24, help="rendered recordings (default: %(default)s)")
+    bs.add_argument("--frames", type=int, default=60, help="frames per recording (default: %(default)s)")
+    bs.add_argument("--quiet", action="store_true", help="no progress bar")
+    bs.set_defaults(func=_box_stats)
 
     ls = sub.add_parser("list", help="list the simulated dataset ids")
     ls.set_defaults(func=_list)

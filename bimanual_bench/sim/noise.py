@@ -25,6 +25,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from .. import vocab
+from ..perception.clustering import CLUSTER_TOLERANCE_MM
 from ..perception.smoothing import PAST_WINDOW_MS, frame_weights
 from .motion import Trajectories
 from .subjects import Subject
@@ -109,11 +110,40 @@ class NoiseParams:
     """Standard deviation of the shift between a labelled boundary and the motion's own boundary: annotators mark
     the start of a lift or an approach a few frames away from where the hand starts to move."""
 
+    # --- geometry: what stage 2 does to every box in a given state (no chance involved; 0 or 1 in v1) ---------------
+    table_crop_mm: float = 0.0
+    """The bottom slice an object standing on the table loses: stage 2 zeroes the object cloud's points inside the
+    table crop box (pipeline.md), whose top lies 10 mm above the table top; the voxel grid and the clusters leave
+    less of a loss on average (measured on rendered frames, :mod:`.box_stats`)."""
+    hold_merge: tuple[float, ...] = (0.0,) * 6
+    """How far each face of a held object's box (x0, x1, y0, y1, z0, z1) moves toward the face of its union with
+    the holding hand's box (0 = its own box, 1 = the union): hand and object touch, so they are one depth cluster
+    (25 mm), and the object's 2D patch holds the part of the hand above, in front of and behind it — stage 2's
+    largest-cluster rule."""
+    contact_merge: tuple[float, ...] = (0.0,) * 6
+    """The same for an object that touches other objects (within 25 mm) and is not held, toward the union with
+    them: a cup on a board, a spoon in a bowl, the second bowl poured into."""
+    hand_visible: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Share of a hand's true extent per axis (x, y, z) that its box covers: the camera sees the back of the hand
+    from above and in front, the palm and what the hand holds hide the rest, so the box keeps the faces the camera
+    sees (top, front) and loses the far ones (in x, both sides alike)."""
+
+    def __post_init__(self) -> None:
+        for name, n, lo in (("hold_merge", 6, 0.0), ("contact_merge", 6, 0.0), ("hand_visible", 3, 1e-9)):
+            v = getattr(self, name)
+            if len(v) != n or not all(lo <= float(x) <= 1.0 for x in v):
+                raise ValueError(f"NoiseParams.{name}: {v!r}; expected {n} fractions in [{lo:g}, 1]")
+        if not 0.0 <= float(self.table_crop_mm) <= 50.0:
+            raise ValueError(f"NoiseParams.table_crop_mm: {self.table_crop_mm!r}; expected 0..50 mm")
+
     def scaled(self, factor: float) -> NoiseParams:
-        """These parameters with every noise amplitude and rate multiplied by ``factor``."""
+        """These parameters with every noise amplitude and rate multiplied by ``factor`` (the geometry terms,
+        :data:`SYSTEMATIC_TERMS`, stay: they are what stage 2 does, not chance)."""
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name in SYSTEMATIC_TERMS:
+                continue
             if f.name in (
                 "drift_tau_s",
                 "miss_burst_s",
@@ -132,12 +162,60 @@ class NoiseParams:
                 out[f.name] = v * factor
         return replace(self, **out)
 
+    def merged(self, factor: float) -> NoiseParams:
+        """These parameters with the merge fractions (:attr:`hold_merge`, :attr:`contact_merge`) multiplied by
+        ``factor`` (clipped to 0..1): one knob for how much of what touches an object its cluster takes in."""
+
+        def f(v: tuple[float, ...]) -> tuple[float, ...]:
+            return tuple(float(min(1.0, max(0.0, x * factor))) for x in v)
+
+        return replace(self, hold_merge=f(self.hold_merge), contact_merge=f(self.contact_merge))
+
+    @property
+    def has_geometry(self) -> bool:
+        """Whether any geometry term changes a box (none does in v1)."""
+        return (
+            self.table_crop_mm != 0
+            or any(self.hold_merge)
+            or any(self.contact_merge)
+            or tuple(self.hand_visible) != (1.0, 1.0, 1.0)
+        )
+
+
+SYSTEMATIC_TERMS: tuple[str, ...] = ("table_crop_mm", "hold_merge", "contact_merge", "hand_visible")
+"""The terms of :class:`NoiseParams` that are geometry, not chance: what stage 2 does to every box in a state."""
 
 DEFAULT_NOISE = NoiseParams()
 """The noise of bimacs-sim-v1 and bimacs-sim-mini-v1."""
 NOISE_FREE = DEFAULT_NOISE.scaled(0.0)
 """No perception or annotation noise (smoothing, past boxes and naming still as the pipeline does them)."""
-NOISE_PRESETS: dict[str, NoiseParams] = {"default": DEFAULT_NOISE, "noise_free": NOISE_FREE}
+
+
+def v2_noise(perception: float | None = None, merge: float | None = None) -> NoiseParams:
+    """The noise of bimacs-sim-v2: v1's chance terms times ``perception``, stage 2's geometry with its merge
+    fractions times ``merge`` (both default to the fitted values of :mod:`.perception_fit`).
+
+    What is not perception stays v1's: the annotation noise (``label_jitter_s``) and the world's properties (the
+    chance that a recording's bottle is the green one, and that it then yields no depth).
+    """
+    from . import perception_fit as fit
+
+    perception = fit.PERCEPTION_FACTOR if perception is None else float(perception)
+    merge = fit.MERGE_FACTOR if merge is None else float(merge)
+    d = DEFAULT_NOISE
+    out = replace(
+        d.scaled(perception),
+        label_jitter_s=d.label_jitter_s,
+        green_bottle_prob=d.green_bottle_prob,
+        green_bottle_miss=d.green_bottle_miss,
+        **fit.GEOMETRY,
+    )
+    return out.merged(merge)
+
+
+V2_NOISE = v2_noise()
+"""The noise of bimacs-sim-v2 and bimacs-sim-mini-v2."""
+NOISE_PRESETS: dict[str, NoiseParams] = {"default": DEFAULT_NOISE, "noise_free": NOISE_FREE, "v2": V2_NOISE}
 
 
 @dataclass(frozen=True)
@@ -214,7 +292,7 @@ def observe(
 
     # --- which entity is seen when, and as what ------------------------------------------------------------------
     cols: list[dict] = []  # one per instance: entity, frames mask, class per frame, raw boxes, certainty
-    raw_all = traj.boxes.copy()
+    raw_all = stage2_geometry(traj, body, p)
     for e in range(E):
         cid = int(traj.class_ids[e])
         name = vocab.OBJECTS[cid]
@@ -331,6 +409,74 @@ def observe(
         detector_class=DETECTOR_CLASS[classes],
         colours=CLASS_COLOUR[classes],
     )
+
+
+def _gaps(boxes: np.ndarray) -> np.ndarray:
+    """``[E, E, T]`` Euclidean gaps between the boxes ``[E, T, 6]`` (0 where they touch; the diagonal infinite)."""
+    lo, hi = boxes[..., 0::2], boxes[..., 1::2]
+    d = np.maximum(0.0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
+    out = np.sqrt((d * d).sum(axis=-1))
+    out[np.arange(len(boxes)), np.arange(len(boxes))] = np.inf
+    return out
+
+
+def _toward(own: np.ndarray, other: np.ndarray, frac: tuple[float, ...]) -> np.ndarray:
+    """``own`` boxes ``[n, 6]`` with each face moved ``frac[face]`` of the way to their union with ``other``."""
+    union = np.empty_like(own)
+    union[:, 0::2] = np.minimum(own[:, 0::2], other[:, 0::2])
+    union[:, 1::2] = np.maximum(own[:, 1::2], other[:, 1::2])
+    return own + np.asarray(frac, dtype=np.float64) * (union - own)
+
+
+def stage2_geometry(traj: Trajectories, body: Body, p: NoiseParams) -> np.ndarray:
+    """The true boxes ``[E, T, 6]`` as stage 2's geometry makes them (the :data:`SYSTEMATIC_TERMS`), before chance.
+
+    A held object grows toward its nearer hand (:attr:`~NoiseParams.hold_merge`), an object touching others
+    toward their union (:attr:`~NoiseParams.contact_merge`), both from the true boxes; a hand keeps the visible
+    share of its extent (:attr:`~NoiseParams.hand_visible`); then every object loses what lies below the table
+    crop box's top (:attr:`~NoiseParams.table_crop_mm`). Without geometry terms (v1) the true boxes.
+    """
+    boxes = traj.boxes.copy()
+    if not p.has_geometry:
+        return boxes
+    true = traj.boxes
+    E, T = true.shape[:2]
+    is_hand = np.isin(traj.class_ids, (vocab.OBJECT_ID["RightHand"], vocab.OBJECT_ID["LeftHand"]))
+    hands, objects = np.flatnonzero(is_hand), np.flatnonzero(~is_hand)
+    gaps = _gaps(true)
+    frames = np.arange(T)
+    for o in objects:
+        held = traj.held[o]
+        if any(p.hold_merge) and held.any() and len(hands):
+            nearer = hands[np.argmin(gaps[o][hands], axis=0)]  # [T]
+            hand = true[nearer, frames]
+            boxes[o, held] = _toward(true[o, held], hand[held], p.hold_merge)
+        if any(p.contact_merge):
+            others = objects[objects != o]
+            touch = (gaps[o][others] <= CLUSTER_TOLERANCE_MM) & ~held[None]  # [n_others, T]
+            frames_touching = touch.any(axis=0)
+            if frames_touching.any():
+                inf = np.where(touch[..., None], true[others], np.nan)  # [n_others, T, 6]
+                other = np.empty((T, 6))
+                other[:, 0::2] = np.nanmin(np.where(touch[..., None], inf[..., 0::2], np.inf), axis=0)
+                other[:, 1::2] = np.nanmax(np.where(touch[..., None], inf[..., 1::2], -np.inf), axis=0)
+                m = frames_touching
+                boxes[o, m] = _toward(true[o, m], other[m], p.contact_merge)
+    if tuple(p.hand_visible) != (1.0, 1.0, 1.0):
+        sx, sy, sz = p.hand_visible
+        for h in hands:
+            b = true[h]
+            c, half = 0.5 * (b[:, 0] + b[:, 1]), 0.5 * sx * (b[:, 1] - b[:, 0])
+            boxes[h, :, 0], boxes[h, :, 1] = c - half, c + half
+            boxes[h, :, 2] = b[:, 3] - sy * (b[:, 3] - b[:, 2])  # the top stays
+            boxes[h, :, 4] = b[:, 5] - sz * (b[:, 5] - b[:, 4])  # the face nearest the camera (larger z) stays
+    if p.table_crop_mm:
+        top = body.table_y + p.table_crop_mm
+        ob = boxes[objects]
+        cut = (ob[..., 2] < top) & (ob[..., 3] > top)
+        ob[..., 2] = np.where(cut, top, ob[..., 2])
+        boxes[objects] = ob
+    return boxes
 
 
 def smooth_boxes(raw: np.ndarray, present: np.ndarray, fps: float) -> np.ndarray:
