@@ -15,12 +15,16 @@ from . import vocab
 from .data import Dataset, load_dataset
 from .graphs import (
     INSTANCE_BOX_FEATURES,
+    MIRRORING,
+    NODE_CLASSES,
     GraphBatch,
     GraphInstance,
     GraphInstances,
     SceneGraphs,
     check_context,
+    check_mirroring,
     class_count,
+    mirror_boxes,
 )
 from .registry import DEFAULT_DATASET
 from .scene_context import context_provider
@@ -288,21 +292,40 @@ _EDGE_FROM = [r for r, m in enumerate(vocab.MIRROR_EDGE) if r != m]
 _EDGE_TO = [vocab.MIRROR_EDGE[r] for r in _EDGE_FROM]
 
 
-def mirror_observation(obs: GraphInstance) -> GraphInstance:
-    """The left hand's view of an observation: hand one-hots and the *left of*/*right of* bits swap
-    (:data:`vocab.MIRROR_OBJECT`, :data:`vocab.MIRROR_EDGE`)."""
+_CLASS_WIDTHS = (NUM_CLASSES, len(NODE_CLASSES))  # the class one-hot without / with context nodes
+
+
+def mirror_observation(obs: GraphInstance, *, mirroring: str = MIRRORING) -> GraphInstance:
+    """The left hand's view of an observation, as :meth:`SceneGraphs.batch(..., mirror=True)
+    <bimanual_bench.graphs.SceneGraphs.batch>` gives it: hand one-hots and the *left of*/*right of* bits swap
+    (:data:`vocab.MIRROR_OBJECT`, :data:`vocab.MIRROR_EDGE`) and, under ``mirroring="mirror-image"`` (the default;
+    :data:`bimanual_bench.graphs.MIRRORINGS`), the boxes of an observation with boxes (``include_boxes``, told by
+    the node width: 16 or 18 class columns plus 7) are mirrored too (:func:`bimanual_bench.graphs.mirror_boxes`;
+    rows without a valid box stay zero). ``"lateral-bits"`` is v1's rule: boxes unchanged."""
+    check_mirroring(mirroring)
+    width = obs.nodes.shape[1] if obs.nodes.ndim == 2 else -1
+    if width not in _CLASS_WIDTHS and width - INSTANCE_BOX_FEATURES not in _CLASS_WIDTHS:
+        raise ValueError(
+            f"observation nodes: {width} columns, expected the {list(_CLASS_WIDTHS)}-class one-hot, optionally "
+            f"followed by the {INSTANCE_BOX_FEATURES} box columns"
+        )
     nodes = obs.nodes.copy()
     nodes[:, _NODE_TO] = obs.nodes[:, _NODE_FROM]
+    if mirroring == "mirror-image" and width not in _CLASS_WIDTHS:
+        c = width - INSTANCE_BOX_FEATURES
+        valid = obs.nodes[:, c + 6] > 0
+        nodes[valid, c : c + 6] = mirror_boxes(obs.nodes[valid, c : c + 6])
     edges = obs.edges.copy()
     edges[:, _EDGE_TO] = obs.edges[:, _EDGE_FROM]
     return GraphInstance(nodes, edges, obs.edge_links)
 
 
-def both_hands(observations, **layout) -> GraphBatch:
+def both_hands(observations, *, mirroring: str = MIRRORING, **layout) -> GraphBatch:
     """The batch of both hands' views of each observation: the observation (right hand), then its mirror image
-    (left hand, ``mirrored``), so graph ``2 t + h`` is hand ``h`` of frame ``t``; ``layout`` is
-    :meth:`~bimanual_bench.graphs.GraphBatch.from_instances`'s (``features``, ``num_classes``, ``include_boxes``)."""
-    views = [v for obs in observations for v in (obs, mirror_observation(obs))]
+    (left hand, ``mirrored``; :func:`mirror_observation` by ``mirroring``), so graph ``2 t + h`` is hand ``h`` of
+    frame ``t``; ``layout`` is :meth:`~bimanual_bench.graphs.GraphBatch.from_instances`'s (``features``,
+    ``num_classes``, ``include_boxes``)."""
+    views = [v for obs in observations for v in (obs, mirror_observation(obs, mirroring=mirroring))]
     return GraphBatch.from_instances(views, mirrored=np.arange(len(views)) % 2 == 1, **layout)
 
 

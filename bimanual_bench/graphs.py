@@ -7,8 +7,18 @@ multi-hot over 16: the 15 relations and the temporal bit). For a hand's sample a
 edges* link each node of frame ``k`` to the node of the same instance in frame ``k - 1`` (directed current → past,
 feature: the temporal bit only). Spatial and temporal edges are mutually exclusive.
 
-Mirroring gives the left hand's view: the LeftHand/RightHand one-hots and the *left of*/*right of* bits swap;
-nothing else changes.
+Mirroring gives the left hand's view as a true mirror image (:data:`MIRRORING`, ``"mirror-image"``): the scene is
+reflected in the plane ``x = 0`` of the frame the relations are computed in (the dataset's camera frame after the
+tilt correction: +x image-right, +y up, +z toward the camera; the tilt is a rotation about x, so x is the camera's own
+lateral axis and the plane ``x = 0`` holds the optical axis, in front of the subject's body). That reflection is what
+turns the subject's left hand into a right hand: the LeftHand/RightHand one-hots swap, every box's lateral interval
+``(x0, x1)`` becomes ``(-x1, -x0)`` (:func:`mirror_boxes`; y and z, hence the box's side lengths, unchanged), and
+the relation rules, whose only lateral asymmetry is *left of* ``s.x1 < o.x0`` / *right of* ``s.x0 > o.x1``, give
+exactly the relations with *left of*/*right of* swapped (:func:`mirror_bits`), so the stored relations are swapped
+rather than recomputed. ``mirroring="lateral-bits"`` is v1's rule, kept so v1's entries can be reproduced: one-hots
+and bits swap, boxes stay where they are (not a mirror image once boxes are on the nodes: the ``centroids`` mode,
+observations with boxes, context nodes' boxes). With symbolic features only (``all``, ``contact``) both rules give
+the same graphs.
 
 Context nodes (off by default; the paper's future work): ``SceneGraphs(..., context=("table", "head"))`` adds to
 every frame, after its tracked instances, one node per named context object — the *table* (class 16) and the
@@ -18,8 +28,8 @@ boxes, e.g. :func:`bimanual_bench.scene_context.context_provider`). Their edges 
 static box being its own past box), and they get temporal edges like any instance. Any context node switches the
 node one-hot to the extended 18-class vocabulary (the table-only graph has an all-zero head column), so class id
 and one-hot column stay the same thing; with no context the graphs, their arrays and their 16-wide features are
-exactly the paper's. Mirroring treats context nodes like objects: class and box unchanged, *left of*/*right of*
-bits of their edges swapped.
+exactly the paper's. Mirroring treats context nodes like objects: class unchanged, box mirrored (not under
+``"lateral-bits"``), *left of*/*right of* bits of their edges swapped.
 
 Feature modes (the paper's ablations), one rule for all of them: a mode keeps a subset of the 16 edge bits, and an
 edge exists iff it keeps at least one bit (as in the full graph, where an edge exists iff a relation holds).
@@ -93,6 +103,41 @@ GraphInstance = spaces.GraphInstance
 """
 INSTANCE_BOX_FEATURES: int = 7
 """Box columns of an observation's nodes with ``include_boxes``: the six coordinates in metres and a validity flag."""
+
+
+MIRRORINGS: tuple[str, ...] = ("mirror-image", "lateral-bits")
+"""The mirroring rules: ``"mirror-image"`` (the default: boxes reflected too) and ``"lateral-bits"`` (v1's: one-hots
+and *left of*/*right of* bits only); see the module docstring."""
+MIRRORING: str = "mirror-image"
+"""The default mirroring rule."""
+LEGACY_MIRRORING: str = "lateral-bits"
+"""v1's mirroring rule (what a record without a ``mirroring`` field used)."""
+LATERAL_AXIS: int = 0
+"""The axis the mirror negates: x, the camera's lateral axis (box columns ``x0, x1`` = 0, 1; centroid column 0)."""
+_LATERAL_FLIP = np.array([-1.0, 1.0, 1.0], dtype=np.float32)  # a centroid's (x, y, z) in the mirror image
+
+
+def check_mirroring(mirroring: str) -> str:
+    """``mirroring`` if it is one of :data:`MIRRORINGS`; ``ValueError`` naming the field otherwise."""
+    if mirroring not in MIRRORINGS:
+        raise ValueError(f"unknown mirroring {mirroring!r}; expected one of {list(MIRRORINGS)}")
+    return mirroring
+
+
+def mirror_boxes(boxes: np.ndarray) -> np.ndarray:
+    """Boxes ``[..., 6]`` ``(x0, x1, y0, y1, z0, z1)`` (any unit) in the mirror image: ``(-x1, -x0, y0, y1, z0, z1)``.
+
+    The reflection ``x -> -x`` of the relations' frame (:data:`LATERAL_AXIS`; see the module docstring): the lateral
+    interval flips and keeps ``x0 <= x1``, side lengths are unchanged, NaN stays NaN. Exact in floating point, and
+    its own inverse. The one rule every mirror of boxes uses (the graphs, the environment's observations).
+    """
+    boxes = np.asarray(boxes)
+    if boxes.shape[-1:] != (6,):
+        raise ValueError(f"boxes: expected [..., 6] (x0, x1, y0, y1, z0, z1), got shape {boxes.shape}")
+    out = boxes.copy()
+    out[..., 0] = -boxes[..., 1]
+    out[..., 1] = -boxes[..., 0]
+    return out
 
 
 def mirror_classes(class_ids: np.ndarray) -> np.ndarray:
@@ -328,7 +373,7 @@ class GraphBatch:
     """
 
     node_class: np.ndarray  # int8 [V], dataset object ids (after mirroring)
-    node_centroid: np.ndarray  # float32 [V, 3], box centroid in mm (NaN where the box is NaN or unknown)
+    node_centroid: np.ndarray  # float32 [V, 3], box centroid in mm (NaN where the box is NaN or unknown; mirrored)
     node_instance: np.ndarray  # int64 [V], global instance id (the same instance across a window's frames)
     node_age: np.ndarray  # int16 [V], 0 for the sample's current frame, k for k frames earlier
     node_source: np.ndarray  # int64 [V], row of the node in the source's per-instance arrays (SceneGraphs.boxes)
@@ -708,13 +753,17 @@ class SceneGraphs:
         mirror: bool | Sequence[bool] | np.ndarray = False,
         features: str = "all",
         boxes: bool = False,
+        mirroring: str = MIRRORING,
     ) -> GraphBatch:
         """The windowed scene graphs of the given global frames, as one :class:`GraphBatch`.
 
-        ``mirror`` (one flag, or one per frame) gives the left hand's view of that sample. ``boxes`` sets the
+        ``mirror`` (one flag, or one per frame) gives the left hand's view of that sample, by the rule
+        ``mirroring`` (:data:`MIRRORINGS`: the mirror image by default, ``"lateral-bits"`` for v1's graphs): its
+        classes and bits, and under ``"mirror-image"`` its ``node_box`` and ``node_centroid`` too. ``boxes`` sets the
         nodes' boxes (``node_box``) in every feature mode (the box modes always have them), e.g. for observations
         with boxes (:meth:`GraphBatch.instance`).
         """
+        check_mirroring(mirroring)
         if features not in FEATURE_MODES:
             raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
         if window < 1:
@@ -759,15 +808,21 @@ class SceneGraphs:
             senders, receivers, bits, per_graph = filter_edges(senders, receivers, bits, per_graph, features)
 
         node_class = self.class_ids[node_src]
+        node_centroid = self.centroids[node_src]
+        node_box = self.boxes[node_src] if boxes or features in BOX_FEATURE_MODES else None
         if mirrored.any():
             node_mirror = np.repeat(mirrored, np.diff(node_offsets))
             node_class = np.where(node_mirror, mirror_classes(node_class), node_class)
             edge_mirror = np.repeat(mirrored, per_graph)
             bits = np.where(edge_mirror, mirror_bits(bits), bits)
+            if mirroring == "mirror-image":  # negating x commutes with the centroid and the mm -> m scaling
+                node_centroid = np.where(node_mirror[:, None], node_centroid * _LATERAL_FLIP, node_centroid)
+                if node_box is not None:
+                    node_box = np.where(node_mirror[:, None], mirror_boxes(node_box), node_box)
 
         return GraphBatch(
             node_class=node_class.astype(np.int8, copy=False),
-            node_centroid=self.centroids[node_src],
+            node_centroid=node_centroid,
             node_instance=self.instance_ids[node_src],
             node_age=np.repeat(slot_age, slot_nodes).astype(np.int16),
             node_source=node_src,
@@ -779,7 +834,7 @@ class SceneGraphs:
             mirrored=mirrored,
             feature_mode=features,
             num_classes=self.num_classes,
-            node_box=self.boxes[node_src] if boxes or features in BOX_FEATURE_MODES else None,
+            node_box=node_box,
         )
 
 
@@ -792,7 +847,10 @@ def scene_graph(
     features: str = "all",
     context: Sequence[str] = (),
     context_boxes: ContextBoxes | None = None,
+    mirroring: str = MIRRORING,
 ) -> GraphBatch:
-    """The windowed scene graph of one frame of one recording (a batch of one graph)."""
+    """The windowed scene graph of one frame of one recording (a batch of one graph; ``mirror`` by ``mirroring``)."""
     graphs = SceneGraphs([recording], context=context, context_boxes=context_boxes)
-    return graphs.batch(graphs.frame_index(0, frame), window=window, mirror=mirror, features=features)
+    return graphs.batch(
+        graphs.frame_index(0, frame), window=window, mirror=mirror, features=features, mirroring=mirroring
+    )

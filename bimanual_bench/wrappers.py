@@ -11,6 +11,7 @@ from dataclasses import replace
 import gymnasium as gym
 
 from .env import BimanualActionsEnv, check_window, mirror_observation
+from .graphs import MIRRORING, check_mirroring
 
 
 def TemporalWindow(env: gym.Env, frames: int = 10) -> gym.Env:  # noqa: N802 (the name of the wrapper it replaces)
@@ -51,15 +52,18 @@ def TemporalWindow(env: gym.Env, frames: int = 10) -> gym.Env:  # noqa: N802 (th
 
 
 class Mirror(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """The left hand's view: LeftHand/RightHand one-hots and the *left of*/*right of* bits swap.
+    """The left hand's view (:func:`~bimanual_bench.env.mirror_observation`): the mirror image by default
+    (LeftHand/RightHand one-hots and the *left of*/*right of* bits swap, boxes of ``include_boxes`` observations
+    reflected in x); ``mirroring="lateral-bits"`` is v1's rule (boxes unchanged).
 
     The paper's classifier is trained for the right hand and scores the left hand on the mirrored graph. The
     action's row order is unchanged (row 0 = right hand, row 1 = left hand).
     """
 
-    def __init__(self, env: gym.Env) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self)
+    def __init__(self, env: gym.Env, mirroring: str = MIRRORING) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, mirroring=check_mirroring(mirroring))
         gym.ObservationWrapper.__init__(self, env)
+        self.mirroring = mirroring
 
     def observation(self, observation):
-        return mirror_observation(observation)
+        return mirror_observation(observation, mirroring=self.mirroring)

@@ -109,13 +109,27 @@ def test_off_is_byte_identical_to_the_code_before_the_options(recordings):
         for features in ("all", "contact", "centroids"):
             for window in (1, 3, 10):
                 for m, mirror in enumerate((False, True, rng.random(len(frames)) < 0.5)):
-                    a = new.batch(frames, window=window, mirror=mirror, features=features)
+                    # v1's mirroring is the code before, byte for byte
+                    a = new.batch(frames, window=window, mirror=mirror, features=features, mirroring="lateral-bits")
                     key = f"{features}/{window}/{m}"
                     for name in _BATCH_ARRAYS:
                         assert _same_bytes(getattr(a, name), old[f"{key}/{name}"]), (features, window, name)
                     assert _same_bytes(a.node_features(), old[f"{key}/node_features"])
                     assert _same_bytes(a.edge_features(), old[f"{key}/edge_features"])
                     assert a.feature_mode == features and a.num_classes == 16
+                    # the mirror image differs from it only in the mirrored nodes' lateral coordinate
+                    b = new.batch(frames, window=window, mirror=mirror, features=features)
+                    for name in _BATCH_ARRAYS:
+                        if name != "node_centroid":
+                            assert _same_bytes(getattr(b, name), old[f"{key}/{name}"]), (features, window, name)
+                    flip = np.repeat(np.broadcast_to(mirror, frames.shape), b.n_node)
+                    want = old[f"{key}/node_centroid"].copy()
+                    want[flip, 0] = -want[flip, 0]
+                    np.testing.assert_array_equal(b.node_centroid, want)
+                    feats = old[f"{key}/node_features"].copy()
+                    if features == "centroids":
+                        feats[flip, 16] = -feats[flip, 16]
+                    np.testing.assert_array_equal(b.node_features(), feats)
 
 
 def _hand_checked_recording():
@@ -206,8 +220,11 @@ def test_mirroring_is_the_existing_rule_on_the_new_nodes(recordings):
     assert np.array_equal(mirrored.edge_bits, mirror_bits(plain.edge_bits))
     for name in ("senders", "receivers", "node_offsets", "edge_offsets", "node_instance"):
         assert np.array_equal(getattr(mirrored, name), getattr(plain, name))
-    assert np.array_equal(mirrored.node_centroid, plain.node_centroid, equal_nan=True)  # boxes are not mirrored
+    # boxes are mirrored (x negated), the context nodes' too; v1's rule leaves them where they are
+    np.testing.assert_array_equal(mirrored.node_centroid, plain.node_centroid * [-1, 1, 1])
     context = plain.node_class >= TABLE
+    legacy = graphs.batch(frames, window=3, mirror=True, mirroring="lateral-bits")
+    assert np.array_equal(legacy.node_centroid, plain.node_centroid, equal_nan=True)
     assert np.array_equal(mirrored.node_class[context], plain.node_class[context])  # table and head stay
     assert mirror_classes(np.array([14, 15, 16, 17], dtype=np.int8)).tolist() == [15, 14, 16, 17]
     feats = mirrored.node_features()
@@ -217,6 +234,14 @@ def test_mirroring_is_the_existing_rule_on_the_new_nodes(recordings):
     edges = {(int(s), int(r)): int(b) for s, r, b in zip(g.senders, g.receivers, g.edge_bits)}
     assert g.node_class.tolist() == [14, 0, HEAD]  # the right hand is seen as the left one
     assert edges[(0, 2)] == B["right of"] | B["below"] | B["in front of"] | B["stable"]  # left of -> right of
+    # by hand: the context node's box is mirrored like the instances' (x0, x1 -> -x1, -x0), off-centre to show it
+    off = {"head": CONTEXT["head"] + [30.0, 30.0, 0.0, 0.0, 0.0, 0.0]}
+    g = SceneGraphs([rec], context=("head",), context_boxes=lambda r: off).batch([0], window=1, mirror=True, boxes=True)
+    assert g.node_box.tolist() == [
+        [110.0, 200.0, -780.0, -690.0, -1300.0, -1210.0],  # the hand
+        [-165.0, -0.0, -790.0, -715.0, -1380.0, -1215.0],  # the bowl
+        [-105.0, 45.0, -350.0, -130.0, -1880.0, -1690.0],  # the head (-45..105 before)
+    ]
 
 
 def test_table_only_uses_the_extended_vocabulary_and_centroids():
