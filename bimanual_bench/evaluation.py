@@ -27,7 +27,15 @@ from .agents import Agent, check_agent
 from .atomic import atomic_write
 from .data import Dataset, load_dataset
 from .env import BimanualActionsEnv, both_hands, check_window
-from .graphs import BOX_FEATURE_MODES, FEATURE_MODES, GraphBatch, check_context, class_count
+from .graphs import (
+    BOX_FEATURE_MODES,
+    FEATURE_MODES,
+    MIRRORING,
+    GraphBatch,
+    check_context,
+    check_mirroring,
+    class_count,
+)
 from .registry import DEFAULT_DATASET
 from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
@@ -183,9 +191,10 @@ class TorchAgent:
     into the model's input: :func:`bimanual_bench.torch.graph_tensors` by default (the tensors ``HandSamples``
     batches carry), :func:`bimanual_bench.pyg.to_pyg` for a PyTorch Geometric model, or any callable. ``window``,
     ``context`` and ``features`` say which graphs the model was trained on (the runner makes the environment with
-    them; a box feature mode asks it for the boxes). The scores are the softmax of the logits, computed without
-    autograd in evaluation mode on ``device``, at most ``chunk`` frames per forward pass (memory only). torch is
-    imported when the agent is used, not when this module is.
+    them; a box feature mode asks it for the boxes); ``mirroring`` is the rule the left hand's view was made by in
+    training (:data:`bimanual_bench.graphs.MIRRORINGS`: the mirror image by default). The scores are the softmax
+    of the logits, computed without autograd in evaluation mode on ``device``, at most ``chunk`` frames per forward
+    pass (memory only). torch is imported when the agent is used, not when this module is.
     """
 
     def __init__(
@@ -198,7 +207,9 @@ class TorchAgent:
         to_input: Callable[[GraphBatch], Any] | None = None,
         device: str = "cpu",
         chunk: int = 256,
+        mirroring: str = MIRRORING,
     ) -> None:
+        self.mirroring = check_mirroring(mirroring)
         if features not in FEATURE_MODES:
             raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
         if chunk < 1:
@@ -218,7 +229,11 @@ class TorchAgent:
         import torch
 
         batch = both_hands(
-            observations, features=self.features, num_classes=self.num_classes, include_boxes=self.include_boxes
+            observations,
+            features=self.features,
+            num_classes=self.num_classes,
+            include_boxes=self.include_boxes,
+            mirroring=self.mirroring,
         )
         inputs = self.to_input(batch)
         if hasattr(inputs, "to"):

@@ -30,7 +30,7 @@ from torch.utils.data import DataLoader
 from torch.utils.data import Dataset as TorchDataset
 
 from . import samples as _rule
-from .graphs import FEATURE_MODES, GraphBatch
+from .graphs import FEATURE_MODES, MIRRORING, GraphBatch, check_mirroring
 from .samples import KEEP_ONE_IN, LEFT, SUBSAMPLED_ACTIONS, Samples, action_ids, hand_samples
 from .splits import SPLITS, Fold, check_fold
 
@@ -94,7 +94,9 @@ class HandSamples(TorchDataset):
     ``i`` is ``(global frame, hand, label)``; batch them with :meth:`collate` (or :meth:`loader`).
 
     ``window``, ``features`` and ``context`` say which scene graphs (:meth:`SceneGraphs.batch`; ``context`` needs a
-    dataset that can give its boxes, :meth:`~bimanual_bench.data.Dataset.context_scene_graphs`). The samples are the
+    dataset that can give its boxes, :meth:`~bimanual_bench.data.Dataset.context_scene_graphs`); ``mirroring`` how
+    the left hands' graphs are mirrored (:data:`bimanual_bench.graphs.MIRRORINGS`: the mirror image by default,
+    ``"lateral-bits"`` for v1's graphs). The samples are the
     labelled ones with at least one edge; ``subsample`` keeps 1 in ``keep_one_in`` of each of ``subsampled``
     actions (the paper's rule, :func:`bimanual_bench.samples.keep_one_in`), counted in the order of a permutation
     drawn with ``seed``. The kept samples are in dataset order (right hands, then left hands).
@@ -113,7 +115,9 @@ class HandSamples(TorchDataset):
         subsampled: Sequence[str] = SUBSAMPLED_ACTIONS,
         keep_one_in: int = KEEP_ONE_IN,
         seed: int = 0,
+        mirroring: str = MIRRORING,
     ) -> None:
+        self.mirroring = check_mirroring(mirroring)
         if split not in SPLITS:
             raise ValueError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
         if features not in FEATURE_MODES:
@@ -153,7 +157,11 @@ class HandSamples(TorchDataset):
     def batch(self, samples: Samples) -> GraphBatch:
         """The samples' windowed scene graphs as one :class:`GraphBatch` (the left hands' mirrored)."""
         return self.graphs.batch(
-            samples.frames, window=self.window, mirror=samples.hands == LEFT, features=self.features
+            samples.frames,
+            window=self.window,
+            mirror=samples.hands == LEFT,
+            features=self.features,
+            mirroring=self.mirroring,
         )
 
     def collate(self, items: Samples | Sequence[tuple[int, int, int]]) -> GraphTensors:
