@@ -196,7 +196,9 @@ def predict(
     chunk = config.train.predict_batch
     for start in range(0, len(samples), chunk):
         part = samples.take(slice(start, start + chunk))
-        batch = graphs.batch(part.frames, window=m.window, mirror=part.hands == LEFT, features=m.features)
+        batch = graphs.batch(
+            part.frames, window=m.window, mirror=part.hands == LEFT, features=m.features, mirroring=m.mirroring
+        )
         data = to_pyg(graph_tensors(batch)).to(device)
         scores[start : start + len(part)] = torch.softmax(model(data), -1).cpu().numpy()
     frames = len(samples) // 2

@@ -1,7 +1,8 @@
 """The trained graph network as an agent of :func:`bimanual_bench.evaluate` (frame by frame, with latency).
 
 The environment's observation (made with the ``window`` the agent asks for) is the windowed scene graph of the right
-hand; the left hand is scored on :func:`bimanual_bench.env.mirror_observation` of it, as in the paper. Both views
+hand; the left hand is scored on :func:`bimanual_bench.env.mirror_observation` of it, as in the paper (by the
+rule the model was trained with, ``config.model.mirroring``: a v1 checkpoint's is v1's). Both views
 become one :class:`~bimanual_bench.graphs.GraphBatch` (``GraphBatch.from_instances``), so the ablations' feature modes
 are applied to the observation by the benchmark's own rule (:func:`bimanual_bench.graphs.filter_edges`); ``centroids``
 and ``sizes`` ask the environment for the boxes (``include_boxes``) and put their centroids or side lengths, in
@@ -46,6 +47,7 @@ class GraphNetworkAgent:
         self.window = config.model.window
         self.features = config.model.features
         self.include_boxes = self.features in BOX_FEATURE_MODES  # the runner then gives the environment's boxes
+        self.mirroring = config.model.mirroring  # the left hand's view as in training (a v1 checkpoint: v1's rule)
         self.device = device
         self.dtype = resolve_precision(precision)
         self.straightforward = straightforward
@@ -59,7 +61,11 @@ class GraphNetworkAgent:
 
     def _scores(self, observations) -> np.ndarray:
         batch = both_hands(
-            observations, features=self.features, num_classes=self.num_classes, include_boxes=self.include_boxes
+            observations,
+            features=self.features,
+            num_classes=self.num_classes,
+            include_boxes=self.include_boxes,
+            mirroring=self.mirroring,
         )
         scores = np.zeros((batch.num_graphs, NUM_ACTIONS), dtype=np.float32)
         has_edges = batch.n_edge > 0

@@ -57,7 +57,7 @@ import dataclasses
 from dataclasses import asdict, dataclass, field
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.graphs import class_count, node_feature_size
+from bimanual_bench.graphs import LEGACY_MIRRORING, MIRRORING, MIRRORINGS, class_count, node_feature_size
 
 from ..long_context.config import SequenceConfig
 
@@ -77,6 +77,15 @@ class ModelConfig:
     num_steps: int = 10
     table_node: bool = False  # the scene graphs' table context node (bimanual_bench.graphs)
     head_node: bool = False  # the scene graphs' head context node
+    # how the left hand's view is made (bimanual_bench.graphs.MIRRORINGS): the mirror image, or v1's "lateral-bits"
+    # (boxes unchanged); a record without the field is v1's, so an old checkpoint is used with the rule it had
+    mirroring: str = MIRRORING
+
+    def __post_init__(self) -> None:
+        if self.mirroring not in MIRRORINGS:
+            raise ConfigError(
+                f"model field 'mirroring': unknown rule {self.mirroring!r}; expected one of {list(MIRRORINGS)}"
+            )
 
     @property
     def context(self) -> tuple[str, ...]:
@@ -121,8 +130,12 @@ class ExperimentConfig:
 
     def to_dict(self) -> dict:
         """JSON-able; options at their defaults that the paper's models never use are left out, so the records of
-        the paper's models are exactly what they were before the extended models existed."""
+        the paper's models are exactly what they were before the extended models existed; ``mirroring`` is left out
+        when it is v1's ``"lateral-bits"`` (a record without it is v1's: :meth:`from_dict`), so a v1 record and a
+        new one never compare equal."""
         d = asdict(self)
+        if d["model"]["mirroring"] == LEGACY_MIRRORING:
+            del d["model"]["mirroring"]
         d["train"]["subsampled_actions"] = list(self.train.subsampled_actions)
         for name in ("table_node", "head_node"):
             if not d["model"][name]:
@@ -139,7 +152,8 @@ class ExperimentConfig:
             train = dict(d["train"])
             train["subsampled_actions"] = tuple(train["subsampled_actions"])
             sequence = SequenceConfig(**d["sequence"]) if d.get("sequence") is not None else None
-            return cls(d["model_name"], d["preset"], ModelConfig(**d["model"]), TrainConfig(**train), sequence)
+            model = {"mirroring": LEGACY_MIRRORING, **d["model"]}  # a record from before the field: v1's rule
+            return cls(d["model_name"], d["preset"], ModelConfig(**model), TrainConfig(**train), sequence)
         except (KeyError, TypeError) as exc:
             raise ConfigError(f"not an experiment configuration: {exc}") from None
 

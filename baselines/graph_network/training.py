@@ -64,7 +64,11 @@ def _filtered(graphs, samples: Samples, config: ExperimentConfig):
     if len(samples) == 0:
         return None
     batch = graphs.batch(
-        samples.frames, window=config.model.window, mirror=samples.hands == LEFT, features=config.model.features
+        samples.frames,
+        window=config.model.window,
+        mirror=samples.hands == LEFT,
+        features=config.model.features,
+        mirroring=config.model.mirroring,
     )
     keep = batch.n_edge > 0
     sub = tuple(vocab.ACTION_ID[a] for a in t.subsampled_actions)
@@ -167,7 +171,9 @@ class ValidationBatches(Sequence):
 
     def _build(self, part: Samples):
         mc = self._config.model
-        b = self._graphs.batch(part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features)
+        b = self._graphs.batch(
+            part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features, mirroring=mc.mirroring
+        )
         inputs = GraphInputs.from_batch(b, self._device).prepare(mc.num_steps, training=False)
         return inputs, torch.from_numpy(part.labels).to(self._device)
 
@@ -392,7 +398,11 @@ def predict(
         ``[(inputs, rows of the chunk)]``."""
         part = samples.take(slice(start, start + chunk))
         b = graphs.batch(
-            part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
+            part.frames,
+            window=config.model.window,
+            mirror=part.hands == LEFT,
+            features=config.model.features,
+            mirroring=config.model.mirroring,
         )
         passes = batch_passes(b, np.flatnonzero(b.n_edge > 0), config, device)
         return [(inputs.prepare(config.model.num_steps, training=False), rows) for inputs, rows in passes]

@@ -30,6 +30,7 @@ class LongContextAgent:
             )
         self.model = model.to(device).eval()
         self.window = config.model.window
+        self.mirroring = config.model.mirroring  # the rule of its training graphs (boxless here: both rules agree)
         self.device = device
         self.chunk = max(1, config.train.predict_batch // 2)  # frames per encoder pass of act_batch (memory only)
         self._state: torch.Tensor | None = None
@@ -40,7 +41,7 @@ class LongContextAgent:
         self._state, self._key = None, recording_key
 
     def _embed(self, observations) -> torch.Tensor:
-        inputs = GraphInputs.from_batch(both_hands(observations), self.device)
+        inputs = GraphInputs.from_batch(both_hands(observations, mirroring=self.mirroring), self.device)
         return self.model.embed(inputs).reshape(len(observations), 2, -1)  # [T, 2 hands, E]
 
     @torch.no_grad()

@@ -81,7 +81,11 @@ def frame_embeddings(
     def build(start: int):
         part = samples.take(slice(start, start + chunk))
         b = graphs.batch(
-            part.frames, window=config.model.window, mirror=part.hands == LEFT, features=config.model.features
+            part.frames,
+            window=config.model.window,
+            mirror=part.hands == LEFT,
+            features=config.model.features,
+            mirroring=config.model.mirroring,
         )
         return GraphInputs.from_batch(b, device).prepare(config.model.num_steps, training=False)
 

@@ -40,8 +40,15 @@ def test_paper_models_unchanged_and_extended_models_configured():
     assert EXTENDED_MODELS == ("table-node", "head-node", "long-context", "pyg-gine")
     assert ALL_MODELS == MODELS + EXTENDED_MODELS
     ref = experiment("reference", "quick").to_dict()
-    assert ref["model"] == {"features": "all", "window": 10, "latent_size": 64, "num_layers": 2, "num_steps": 1}
-    assert set(ref) == {"model_name", "preset", "model", "train"}  # the records of earlier runs still match
+    assert ref["model"] == {
+        "features": "all",
+        "window": 10,
+        "latent_size": 64,
+        "num_layers": 2,
+        "num_steps": 1,
+        "mirroring": "mirror-image",  # new since v1 (#33): v1's records lack it (and read as "lateral-bits")
+    }
+    assert set(ref) == {"model_name", "preset", "model", "train"}  # the extended models add nothing to it
     for name in EXTENDED_MODELS:
         config = experiment(name, "quick", seq_hidden=16)
         assert ExperimentConfig.from_dict(config.to_dict()) == config
