@@ -22,6 +22,7 @@ import torch
 
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import evaluate, load_predictions
+from bimanual_bench.graphs import MIRRORING
 from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.leaderboard import make_submission, submit
 from bimanual_bench.scoring import recording_scores
@@ -132,6 +133,7 @@ def _meta_base(name: str) -> dict:
         "code": CODE.get(name, "baselines/graph_network"),
         "paper": PAPER,
         "inputs": {**m["inputs"], "external_pretrained": False},
+        "mirroring": MIRRORING,  # the left hand's view by bimanual_bench's default rule (#33)
     }
 
 
@@ -250,6 +252,7 @@ def run_submission(
     log(f"{model}: online latency median {timing.latency_ms_median:.2f} ms, p95 {timing.latency_ms_p95:.2f} ms")
     meta = {
         **_meta_base(model),
+        "mirroring": config.model.mirroring,  # the rule the run's models were trained with
         "parameters": count_parameters(agent_model),
         "seeds": seeds,
         "validation": validation,

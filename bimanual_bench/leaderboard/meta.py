@@ -19,7 +19,9 @@ Required fields (``validate_meta`` rejects a missing, mistyped or unknown field 
 
 Optional: ``paper`` (http(s) link or null), ``authors`` (str), ``notes`` (str), ``latency_batched`` (bool: latency
 from ``evaluate(..., batched=True)``), ``preset`` (str: the named training recipe, e.g. the baselines' ``quick``,
-shown in the table).
+shown in the table), ``mirroring`` (how the left hand's view was made, one of
+:data:`bimanual_bench.graphs.MIRRORINGS`: ``"mirror-image"``, or ``"lateral-bits"``, v1's rule and the meaning of an
+entry without the field: :func:`mirroring_of`).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import reprlib
 from collections.abc import Mapping
 from pathlib import Path
 
+from ..graphs import LEGACY_MIRRORING, MIRRORINGS
 from ..jsonread import read_json_file
 from ..splits import FOLDS
 from .predictions import SubmissionError
@@ -67,6 +70,7 @@ OPTIONAL: dict[str, str] = {
     "notes": "str",
     "latency_batched": "bool",
     "preset": "str",
+    "mirroring": "mirroring",
 }
 
 # whole-string patterns, always applied with ``fullmatch`` (``$`` would also match before a final newline)
@@ -114,6 +118,9 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
     elif kind == "url-or-null":
         if value is not None and not is_url(value):
             bad("an http(s):// link or null")
+    elif kind == "mirroring":
+        if value not in MIRRORINGS:
+            bad(f"one of {list(MIRRORINGS)}")
     elif kind == "bool":
         if not isinstance(value, bool):
             bad("true or false")
@@ -162,6 +169,12 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
                     raise MetadataError(f"{where}: field 'validation.{f}.{metric}' must be a finite number, got {v!r}")
     else:  # pragma: no cover - a schema typo
         raise AssertionError(kind)
+
+
+def mirroring_of(meta: Mapping) -> str:
+    """The entry's mirroring rule: its ``mirroring`` field, ``"lateral-bits"`` (v1's) where it has none (every entry
+    made before the field existed)."""
+    return meta.get("mirroring", LEGACY_MIRRORING)
 
 
 def meta_problems(meta, *, dataset=None, where: str = "meta") -> list[str]:
@@ -232,6 +245,7 @@ __all__ = [
     "MetadataError",
     "is_url",
     "meta_problems",
+    "mirroring_of",
     "read_meta",
     "validate_meta",
 ]

@@ -4,6 +4,9 @@ with the new rule."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -78,3 +81,16 @@ def test_a_v1_checkpoint_predicts_and_acts_with_v1s_rule(tiny, tmp_path):
         assert agent.mirroring == rule
         left = agent.act_batch(observations, [{}] * len(observations))[:, 1]
         np.testing.assert_allclose(left, by_rule[rule][:5], rtol=1e-4, atol=1e-5)
+
+
+def test_baselines_submissions_state_their_rule():
+    """New entries say ``mirror-image`` (the frame baselines' rule: the package's default; a run's entries say the
+    rule of its checkpoints' configuration: test_baselines_submission)."""
+    from baselines import submission
+    from bimanual_bench.leaderboard.meta import meta_problems
+
+    assert submission._meta_base("centroids")["mirroring"] == "mirror-image"
+    v1 = json.loads(
+        (Path(__file__).resolve().parents[2] / "leaderboards/bimacs-sim-v1/centroids/meta.json").read_text()
+    )
+    assert meta_problems({**v1, **submission._meta_base("centroids")}) == []

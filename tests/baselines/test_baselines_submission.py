@@ -57,6 +57,7 @@ def test_run_and_template_become_verified_entries(run, sim_mini, tmp_path):
         assert set(fold_scores) == {"val_loss", "top1_macro_f1", "top3_macro_f1"}
         assert 0.0 <= fold_scores["top1_macro_f1"] <= fold_scores["top3_macro_f1"] <= 1.0
     assert meta["latency_ms_median"] > 0 and meta["latency_batched"] is False
+    assert meta["mirroring"] == "mirror-image"  # the run's configuration's rule (#33)
     template = json.loads((lb / DATASET / "template" / "meta.json").read_text())
     assert (
         template["seeds"] == [101, 102, 103, 104, 105, 106] and template["parameters"] == 256 * 64 + 64 + 64 * 14 + 14
