@@ -1,6 +1,6 @@
 """``bimanual-bench submit`` and ``bimanual-bench leaderboard render|verify``.
 
-``submit PREDICTIONS --meta META.json [--leaderboard leaderboards/] [--entry NAME] [--overwrite]`` validates,
+``submit PREDICTIONS [MORE ...] --meta META.json [--leaderboard leaderboards/] [--entry NAME] [--overwrite]`` validates,
 re-scores and adds an entry, then re-renders the tables; ``leaderboard render`` regenerates the READMEs;
 ``leaderboard verify`` re-scores every entry and exits 1 when a stored score differs, a file is missing or a table
 is out of date. Problems raise a :class:`~bimanual_bench.errors.BimanualBenchError`, printed as one line.
@@ -25,8 +25,12 @@ def _submit_command(args: argparse.Namespace) -> int:
         progress=True,
     )
     s = entry.scores
+    runs = s.get("runs", 1)
+    spread = f" ± {s['top1_macro_f1_seed_std']:.3f} (mean ± std over {runs} seeds)" if runs > 1 else ""
+    interval = s["bootstrap"]["interval"]
     print(
-        f"added {entry.dataset_id}/{entry.name} to {args.leaderboard}: top-1 macro F1 {s['top1_macro_f1']:.3f}, "
+        f"added {entry.dataset_id}/{entry.name} to {args.leaderboard}: top-1 macro F1 {s['top1_macro_f1']:.3f}"
+        f"{spread}, 95 % interval {interval[0]:.3f}-{interval[1]:.3f}, "
         f"top-3 macro F1 {s['top3_macro_f1']:.3f}, F1@{{10,25,50}} (per-sequence) {s['f1@10']:.3f} / "
         f"{s['f1@25']:.3f} / {s['f1@50']:.3f}, latency {s['latency_ms_median']:.3g} ms median"
     )
@@ -70,8 +74,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument(
         "predictions",
         type=Path,
+        nargs="+",
         metavar="PREDICTIONS",
-        help="predictions .npz: compact (make_submission) or full scores (evaluate(...).save)",
+        help="predictions .npz: compact (make_submission) or full scores (evaluate(...).save); several files are "
+        "several training runs (seeds) of one method, scored as their mean",
     )
     p.add_argument("--meta", type=Path, required=True, metavar="META.json", help="the submission's metadata")
     p.add_argument("--entry", default=None, metavar="NAME", help="entry folder name (default: from the method name)")

@@ -6,6 +6,7 @@ Layout::
     <leaderboard>/<dataset-id>/README.md         the ranked table (rendered)
     <leaderboard>/<dataset-id>/<entry>/meta.json         validated metadata
     <leaderboard>/<dataset-id>/<entry>/predictions.npz   compact top-3 predictions (canonical order)
+    <leaderboard>/<dataset-id>/<entry>/predictions.<i>.npz  runs 2..S of an entry of several seeds (runs.py)
     <leaderboard>/<dataset-id>/<entry>/scores.json       the official scorer's full report, headline at the top
 
 ``submit`` checks everything (metadata, predictions, size) in memory before it touches the leaderboard folder, then
@@ -24,7 +25,7 @@ import platform
 import re
 import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +49,7 @@ from .predictions import (
     read_predictions,
 )
 from .render import render_files
+from .runs import MAX_RUNS, run_file, run_files, scores_for_runs
 
 META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
 ENTRY_FILES: tuple[str, ...] = (META, PREDICTIONS, SCORES)
@@ -78,14 +80,20 @@ class Entry:
 
 @dataclass(frozen=True)
 class Submission:
-    """The two files ``make_submission`` wrote: ``bimanual-bench submit PREDICTIONS --meta META``."""
+    """The files ``make_submission`` wrote: ``bimanual-bench submit PREDICTIONS [MORE ...] --meta META``."""
 
     predictions: Path
     meta: Path
+    more: tuple[Path, ...] = ()  # the predictions of runs 2..S (seeds) of a several-run submission
+
+    @property
+    def runs(self) -> tuple[Path, ...]:
+        """Every run's predictions file, first run first."""
+        return (self.predictions, *self.more)
 
     @property
     def command(self) -> str:
-        return f"bimanual-bench submit {self.predictions} --meta {self.meta}"
+        return f"bimanual-bench submit {' '.join(map(str, self.runs))} --meta {self.meta}"
 
 
 def entry_name(text: str) -> str:
@@ -147,8 +155,16 @@ def _meta_from(meta: str | Path | Mapping, where: str | None = None) -> tuple[di
     return read_meta(meta), where or str(meta)
 
 
+def _paths(predictions) -> list:
+    """One predictions file, or several (one per run / seed), as a list."""
+    paths = [predictions] if isinstance(predictions, str | Path) else list(predictions)
+    if not 1 <= len(paths) <= MAX_RUNS:
+        raise SubmissionError(f"a submission holds 1 to {MAX_RUNS} predictions files (one per run), got {len(paths)}")
+    return paths
+
+
 def prepare_entry(
-    predictions: str | Path,
+    predictions: str | Path | Sequence[str | Path],
     meta: str | Path | Mapping,
     *,
     entry: str | None = None,
@@ -156,17 +172,24 @@ def prepare_entry(
     progress: bool = False,
     where: str | None = None,
 ) -> tuple[str, str, dict[str, bytes]]:
-    """Validate and score a submission in memory: ``(dataset id, entry name, {file name: bytes})``."""
+    """Validate and score a submission in memory: ``(dataset id, entry name, {file name: bytes})``.
+
+    ``predictions`` is one file or a sequence of files, one per training run (seed) of the same method.
+    """
+    paths = _paths(predictions)
     meta, where = _meta_from(meta, where)
     meta = validate_meta(meta, where=where)
     name = check_entry_name(entry if entry is not None else entry_name(meta["method"]))
     dataset = _load(meta["dataset"], root, progress)
     meta = validate_meta(meta, dataset=dataset, where=where)
-    compact = read_predictions(predictions, dataset)
-    npz = _npz_bytes(compact)
-    report = score(compact.scores(dataset), dataset, FOLDS)
-    doc = scores_document(report, meta, entry=name, predictions_sha256=_sha256(npz))
-    files = {META: _json_text(meta).encode(), PREDICTIONS: npz, SCORES: _json_text(doc).encode()}
+    compacts = [read_predictions(p, dataset) for p in paths]
+    npzs = [_npz_bytes(c) for c in compacts]
+    reports = [score(c.scores(dataset), dataset, FOLDS) for c in compacts]
+    shas = [_sha256(b) for b in npzs]
+    single = scores_document(reports[0], meta, entry=name, predictions_sha256=shas[0])
+    doc = scores_for_runs(reports, compacts, shas, dataset, single)
+    files = {META: _json_text(meta).encode(), **{run_file(i): b for i, b in enumerate(npzs)}}
+    files[SCORES] = _json_text(doc).encode()
     size = sum(len(b) for b in files.values())
     if size > MAX_ENTRY_BYTES:
         raise SubmissionError(f"entry {name}: {size / 1e6:.2f} MB exceeds the {MAX_ENTRY_BYTES / 1e6:.2f} MB limit")
@@ -174,7 +197,7 @@ def prepare_entry(
 
 
 def submit(
-    predictions: str | Path,
+    predictions: str | Path | Sequence[str | Path],
     meta: str | Path | Mapping,
     *,
     leaderboard: str | Path = DEFAULT_LEADERBOARD,
@@ -186,7 +209,9 @@ def submit(
 ) -> Entry:
     """Validate, re-score and add a submission as ``<leaderboard>/<dataset-id>/<entry>/``; re-render the tables.
 
-    ``entry`` defaults to a slug of the method name. An existing entry is replaced only with ``overwrite=True``.
+    ``predictions``: one file, or one per training run (seed); the entry's score is then the mean over runs
+    (:mod:`.runs`). ``entry`` defaults to a slug of the method name. An existing entry is replaced only with
+    ``overwrite=True``.
     Any problem raises :class:`SubmissionError` (or the scorer's ``PredictionsError``) before anything is written.
     """
     leaderboard = Path(leaderboard)
@@ -408,15 +433,20 @@ def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
     if missing:
         found.append(f"{e_dir}: missing file(s) {missing}")
     meta, stored = _read_entry(e_dir, found, dataset=dataset, missing_ok=True)
-    predictions = None if PREDICTIONS in missing else _stored_predictions(e_dir / PREDICTIONS, dataset, found)
+    names = run_files(e_dir, found) if PREDICTIONS not in missing else []
+    runs = [_stored_predictions(e_dir / n, dataset, found) for n in names if (e_dir / n).is_file()]
     if found:
         problems += found
         return
-    raw, arrays, compact = predictions
-    if not _same_arrays(compact, arrays):
-        problems.append(f"{e_dir / PREDICTIONS}: rows are not in canonical order (re-submit the entry)")
-    report = score(compact.scores(dataset), dataset, FOLDS)
-    fresh = scores_document(report, meta, entry=e_dir.name, predictions_sha256=_sha256(raw))
+    for name, (_, arrays, compact) in zip(names, runs):
+        if not _same_arrays(compact, arrays):
+            problems.append(f"{e_dir / name}: rows are not in canonical order (re-submit the entry)")
+    compacts = [r[2] for r in runs]
+    reports = [score(c.scores(dataset), dataset, FOLDS) for c in compacts]
+    shas = [_sha256(r[0]) for r in runs]
+    single = scores_document(reports[0], meta, entry=e_dir.name, predictions_sha256=shas[0])
+    legacy = len(runs) == 1 and isinstance(stored, dict) and "bootstrap" not in stored  # stored before intervals
+    fresh = scores_for_runs(reports, compacts, shas, dataset, single, bootstrap=not legacy)
     problems += [f"{e_dir / SCORES}: {d}" for d in _differences(stored, fresh)]
 
 
@@ -499,15 +529,23 @@ def make_submission(
     """Write ``path`` (compact predictions) and ``<stem>.meta.json`` from an ``evaluate`` result and metadata.
 
     ``result`` is an :class:`~bimanual_bench.evaluation.EvaluationResult` of all 6 folds (or a mapping recording key
-    -> scores ``[T, 2, 14]``). The latency (median, p95 of the package's runner), ``latency_batched``, the package
+    -> scores ``[T, 2, 14]``), or a list of them, one per training run (seed): run ``i`` (from 2) is written to
+    ``<stem>.<i>.npz`` beside ``path``, and the latency is the first run's. The latency (median, p95 of the
+    package's runner), ``latency_batched``, the package
     version and the dataset id and content hash are filled in; ``hardware`` defaults to this machine's CPU. The
     metadata and predictions are validated as ``submit`` will; the files are ready for ``bimanual-bench submit``.
     """
     if not isinstance(dataset, Dataset):
         dataset = _load(dataset, root, progress=False)
-    predictions = getattr(result, "predictions", result)
-    if not isinstance(predictions, Mapping):
-        raise SubmissionError("make_submission needs an EvaluationResult or a mapping key -> scores [T, 2, 14]")
+    results = list(result) if isinstance(result, list | tuple) else [result]
+    if not 1 <= len(results) <= MAX_RUNS:
+        raise SubmissionError(f"make_submission needs 1 to {MAX_RUNS} results (one per run), got {len(results)}")
+    runs = [getattr(r, "predictions", r) for r in results]
+    if not all(isinstance(p, Mapping) for p in runs):
+        raise SubmissionError(
+            "make_submission needs an EvaluationResult or a mapping key -> scores [T, 2, 14] (or a list of them)"
+        )
+    result = results[0]
     meta = dict(meta)
     if hasattr(result, "latencies_ms"):
         if not len(result.latencies_ms):
@@ -521,14 +559,16 @@ def make_submission(
     meta["dataset"] = dataset.id
     meta["content_hash"] = dataset.content_hash
     meta = validate_meta(meta, dataset=dataset)
-    compact = compact_from_scores(predictions, dataset)
+    compacts = [compact_from_scores(p, dataset) for p in runs]
     path = Path(path)
     if path.suffix != ".npz":
         raise SubmissionError(f"{path}: the predictions file must end in .npz")
     meta_path = path.with_suffix(".meta.json")
-    compact.save(path)
+    paths = [path] + [path.with_suffix(f".{i + 1}.npz") for i in range(1, len(compacts))]
+    for p, compact in zip(paths, compacts):
+        compact.save(p)
     meta_path.write_text(_json_text(meta), encoding="utf-8")
-    return Submission(path, meta_path)
+    return Submission(path, meta_path, tuple(paths[1:]))
 
 
 __all__ = [
