@@ -6,7 +6,11 @@ For a reproduce run these come from its folder: the checkpoints (parameter count
 best-validation model re-run on that fold's validation take) and ``models/<model>/fold_<k>/result.json`` (seeds).
 The latency is measured online, frame by frame through the environment, with fold 1's model on the first
 ``latency_recordings`` test recordings of fold 1 (the runner's per-frame median and p95 over their frames); the
-predictions themselves are the run's, scored by the leaderboard's own re-scoring. Everything goes through
+predictions themselves are the run's, scored by the leaderboard's own re-scoring.
+
+A multi-seed folder (``reproduce --seeds K``: ``seed_<s>/`` run folders, :mod:`baselines.seeds`) becomes one entry
+of ``K`` runs: every seed's predictions, the seeds of every run in ``seeds``, each fold's validation scores averaged
+over the seeds, and the latency of the first seed's fold-1 model. Everything goes through
 ``bimanual_bench``'s public API (``make_submission`` then ``submit``), as a new user's submission would.
 """
 
@@ -33,6 +37,7 @@ from .graph_network.checkpoint import field_problems
 from .graph_network.config import PYG_MODELS, ExperimentConfig
 from .graph_network.model import count_parameters
 from .reproduce import model_family, pair_seed
+from .seeds import SeedsError, run_folders
 
 PAPER = "https://bimanual-actions.humanoids.kit.edu"
 """The KIT Bimanual Actions page (the paper and the dataset), as the paper itself gives it."""
@@ -206,18 +211,9 @@ def _read_run(run: Path, dataset) -> dict:
     return record
 
 
-def run_submission(
-    run: str | Path,
-    model: str,
-    dataset,
-    path: str | Path,
-    *,
-    latency_recordings: int = 3,
-    device: str = "cpu",
-    log: Callable[[str], None] = print,
-):
-    """Write ``path`` (+ ``.meta.json``) for ``model`` of the reproduce run in ``run``: ready for ``submit``."""
-    run = Path(run)
+def _one_run(run: Path, model: str, dataset, device: str, log: Callable[[str], None]) -> dict:
+    """What a submission takes from one run folder: its record, the model's pair seeds, per-fold validation scores,
+    test predictions, and fold 1's network and configuration (for the latency)."""
     record = _read_run(run, dataset)
     preds_path = run / "predictions" / f"{model}.npz"
     missing = [f for f in FOLDS if not (_pair_dir(run, model, f) / "result.json").exists()]
@@ -242,28 +238,87 @@ def run_submission(
         if fold == FOLDS[0]:
             agent_model, config = net, cfg
         log(f"{model} fold {fold}: validation {validation[str(fold)]}")
-    predictions = load_predictions(preds_path)
+    return {
+        "record": record,
+        "seeds": seeds,
+        "validation": validation,
+        "predictions": load_predictions(preds_path),
+        "model": agent_model,
+        "config": config,
+    }
+
+
+def _mean_validation(runs: Sequence[dict]) -> dict:
+    """Each fold's validation figures, averaged over the runs (one run: its own figures), rounded for the meta."""
+    out = {}
+    for fold in runs[0]["validation"]:
+        out[fold] = {
+            k: round(float(np.mean([r["validation"][fold][k] for r in runs])), 6) for k in runs[0]["validation"][fold]
+        }
+    return out
+
+
+def run_submission(
+    run: str | Path,
+    model: str,
+    dataset,
+    path: str | Path,
+    *,
+    latency_recordings: int = 3,
+    device: str = "cpu",
+    log: Callable[[str], None] = print,
+):
+    """Write ``path`` (+ ``.meta.json``, + ``<stem>.<i>.npz`` per further seed) for ``model`` of the reproduce run in
+    ``run`` — an ordinary run folder, or a multi-seed one (``seed_<s>/`` folders): ready for ``submit``."""
+    try:
+        folders = run_folders(run)
+    except SeedsError as exc:
+        raise SubmissionRunError(str(exc)) from None
+    runs = []
+    for s, folder in folders:
+        part = _one_run(folder, model, dataset, device, log)
+        if s is not None and part["record"]["seed"] != s:
+            raise SubmissionRunError(
+                f"{folder / 'run.json'}: seed {part['record']['seed']}, but its folder is seed_{s}"
+            )
+        for k in ("preset", "overrides"):
+            if runs and part["record"][k] != runs[0]["record"][k]:
+                raise SubmissionRunError(
+                    f"{folder / 'run.json'}: {k} {part['record'][k]!r}, but {folders[0][1]} has "
+                    f"{runs[0]['record'][k]!r}: seeds of different runs are not one entry"
+                )
+        runs.append(part)
+    record, agent_model, config = runs[0]["record"], runs[0]["model"], runs[0]["config"]
     agent = _agent(agent_model, config, device)
     timing = evaluate(
         agent, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
     )
     log(f"{model}: online latency median {timing.latency_ms_median:.2f} ms, p95 {timing.latency_ms_p95:.2f} ms")
+    seeds = [r["record"]["seed"] for r in runs]
+    if len(runs) == 1:
+        command = f"--seed {record['seed']}"
+    else:
+        command = (
+            f"--seeds {len(runs)} --seed {seeds[0]} (run folders seed_{seeds[0]}..seed_{seeds[-1]}; validation: mean "
+            f"over the {len(runs)} seeds)"
+        )
     meta = {
         **_meta_base(model),
         "parameters": count_parameters(agent_model),
-        "seeds": seeds,
-        "validation": validation,
+        "seeds": [s for r in runs for s in r["seeds"]],
+        "validation": _mean_validation(runs),
         "latency_ms_median": round(timing.latency_ms_median, 3),
         "latency_ms_p95": round(timing.latency_ms_p95, 3),
         "latency_batched": False,
         "preset": record["preset"] + (" (with overrides)" if record["overrides"] else ""),
         "notes": (
-            f"bimanual-bench-baselines reproduce --preset {record['preset']} --seed {record['seed']}"
+            f"bimanual-bench-baselines reproduce --preset {record['preset']} {command}"
             f"{' with overrides ' + json.dumps(record['overrides']) if record['overrides'] else ''}; latency: fold 1's "
-            f"model online on {latency_recordings} test recordings of fold 1, torch threads {torch.get_num_threads()}"
+            f"model{' of the first seed' if len(runs) > 1 else ''} online on {latency_recordings} test recordings of "
+            f"fold 1, torch threads {torch.get_num_threads()}"
         ),
     }
-    return make_submission(predictions, meta, path, dataset=dataset)
+    return make_submission([r["predictions"] for r in runs], meta, path, dataset=dataset)
 
 
 FRAME_BASELINES = ("template", "logistic")
@@ -352,9 +407,12 @@ def submit_baselines(
                 )
             else:
                 sub = run_submission(run, name, dataset, path, latency_recordings=latency_recordings, log=log)
-            entry = submit(sub.predictions, sub.meta, leaderboard=leaderboard, entry=name + suffix, overwrite=overwrite)
+            entry = submit(sub.runs, sub.meta, leaderboard=leaderboard, entry=name + suffix, overwrite=overwrite)
+            s = entry.scores
+            spread = f" ± {s['top1_macro_f1_seed_std']:.3f} over {s['runs']} seeds" if s.get("runs", 1) > 1 else ""
             log(
-                f"{name}: entry {entry.path} — top-1 macro F1 {entry.scores['top1_macro_f1']:.3f}, "
+                f"{name}: entry {entry.path} — top-1 macro F1 {entry.scores['top1_macro_f1']:.3f}{spread} (95 % "
+                f"{s['bootstrap']['interval'][0]:.3f}-{s['bootstrap']['interval'][1]:.3f}), "
                 f"top-3 {entry.scores['top3_macro_f1']:.3f}, F1@50 {entry.scores['f1@50']:.3f}"
             )
             entries.append(entry)

@@ -29,9 +29,15 @@ def cmd_reproduce(args) -> int:
             threads=args.threads,
         )
         check_arguments(args.preset, args.models, args.folds, args.device, overrides, executor=executor)
+        if args.seeds is not None:
+            from ..seeds import check_seeds
+
+            check_seeds(args.seeds, out)
     t0 = time.perf_counter()
     dataset = load(args.dataset, args.root)
     load_s = time.perf_counter() - t0
+    if args.seeds is not None:
+        return _reproduce_seeds(args, dataset, out, overrides, executor, t0)
     try:
         result = reproduce(
             dataset,
@@ -60,6 +66,43 @@ def cmd_reproduce(args) -> int:
     print(
         f"\n{len(result.ran)} pairs trained, {len(result.skipped)} reused; {total:.0f} s "
         f"(dataset load {load_s:.0f} s). Results in {result.out}/"
+    )
+    return 0
+
+
+def _reproduce_seeds(args, dataset, out, overrides, executor, t0) -> int:
+    """``--seeds K``: one ordinary run folder per seed under ``out``, then Table II as mean ± std over seeds."""
+    from ..reproduce import PairsFailedError
+    from ..seeds import reproduce_seeds
+
+    try:
+        result = reproduce_seeds(
+            dataset,
+            seeds=args.seeds,
+            seed=args.seed,
+            out=out,
+            preset=args.preset,
+            models=args.models,
+            folds=args.folds,
+            device=args.device,
+            overrides=overrides,
+            progress=not args.no_progress,
+            executor=executor,
+        )
+    except PairsFailedError as exc:
+        print(f"\nbimanual-bench-baselines: {exc}", file=sys.stderr)
+        return 1
+    seeds = list(result.results)
+    print(
+        f"\nTable II over {len(seeds)} seeds ({seeds[0]}..{seeds[-1]}; {dataset.id}, preset {args.preset}, folds "
+        f"{args.folds}): each seed's pooled figure, mean ± sample std over seeds\n"
+    )
+    print(result.table)
+    ran = sum(len(r.ran) for r in result.results.values())
+    reused = sum(len(r.skipped) for r in result.results.values())
+    print(
+        f"\n{ran} pairs trained, {reused} reused; {time.perf_counter() - t0:.0f} s. Results in {result.out}/ "
+        f"(seed_<s>/ run folders, seeds.json, table_ii.md)"
     )
     return 0
 
@@ -104,6 +147,14 @@ def add_parser(subparsers) -> None:
     r.add_argument("--out", default=None, help="output folder (default: baselines-results/<dataset>-<preset>)")
     r.add_argument("--device", default=None, choices=DEVICES, help="default: cuda when available, else cpu")
     r.add_argument("--seed", type=int, default=0, help="base seed; pair (model, fold) uses 100*seed + fold")
+    r.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        metavar="K",
+        help="K runs, seeds --seed .. --seed+K-1, each an ordinary run folder OUT/seed_<s>/, then Table II as mean ± "
+        "std over them (OUT/seeds.json, OUT/table_ii.md); default: one run, OUT itself",
+    )
     r.add_argument("--set", action="append", metavar="FIELD=VALUE", help="override a configuration field")
     r.add_argument(
         "--executor",

@@ -33,7 +33,12 @@ def add_parser(subparsers) -> None:
         "(parameters, seeds, per-fold validation scores, online latency measured here with evaluate).",
     )
     add_common(u)
-    u.add_argument("--run", default=None, help="the reproduce --out folder (for graph-network models)")
+    u.add_argument(
+        "--run",
+        default=None,
+        help="the reproduce --out folder (for graph-network models): one run, or a reproduce --seeds folder of "
+        "seed_<s>/ runs, submitted as one entry of every seed",
+    )
     u.add_argument(
         "--models",
         default="reference,contact,centroids,sizes,no-temporal,template,logistic",

@@ -105,4 +105,28 @@ def n_runs(scores: Mapping) -> int:
     return int(scores.get("runs", 1))
 
 
-__all__ = ["MAX_RUNS", "PREDICTIONS", "SEED_STD_FIELDS", "n_runs", "run_file", "run_files", "scores_for_runs"]
+def entry_bootstrap(e_dir: str | Path, dataset) -> dict:
+    """The ``bootstrap`` block of a stored entry computed from its predictions files (what ``submit`` stores; for an
+    entry stored before the block existed, the interval it would have)."""
+    from .predictions import read_predictions
+
+    problems: list[str] = []
+    names = run_files(Path(e_dir), problems)
+    if problems:
+        from .predictions import SubmissionError
+
+        raise SubmissionError("; ".join(problems))
+    counts = [recording_counts(read_predictions(Path(e_dir) / n, dataset), dataset) for n in names]
+    return bootstrap_block(np.stack([c[0] for c in counts]) if len(counts) > 1 else counts[0][0], counts[0][1])
+
+
+__all__ = [
+    "MAX_RUNS",
+    "PREDICTIONS",
+    "SEED_STD_FIELDS",
+    "entry_bootstrap",
+    "n_runs",
+    "run_file",
+    "run_files",
+    "scores_for_runs",
+]

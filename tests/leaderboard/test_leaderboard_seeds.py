@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 
 import numpy as np
 import pytest
+from builders import REPO
 from test_leaderboard_submit import DATASET, META
 
 from bimanual_bench.cli import main
@@ -49,7 +51,10 @@ def board(sim_mini, tmp_path_factory):
     twin = make_submission(_noisy(sim_mini, 4, 0.8), meta, tmp / "twin.npz", dataset=sim_mini)
     submit(twin.predictions, twin.meta, leaderboard=lb, entry="strong-twin", render=False)
     weak = make_submission(_noisy(sim_mini, 5, 0.3), meta, tmp / "weak.npz", dataset=sim_mini)
-    assert main(["submit", str(weak.predictions), "--meta", str(weak.meta), "--leaderboard", str(lb), "--entry", "weak"]) == 0
+    assert (
+        main(["submit", str(weak.predictions), "--meta", str(weak.meta), "--leaderboard", str(lb), "--entry", "weak"])
+        == 0
+    )
     return lb, runs
 
 
@@ -142,3 +147,32 @@ def test_bad_run_lists_are_refused(board, sim_mini, tmp_path):
         make_submission([], META, tmp_path / "x.npz", dataset=sim_mini)
     with pytest.raises(Exception, match="1 to 20 predictions files"):
         submit([], board[0] / DATASET / "weak" / "meta.json", leaderboard=tmp_path / "lb")
+
+
+def _compare_tool():
+    spec = importlib.util.spec_from_file_location("compare_entries", REPO / "tools" / "compare_entries.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_compare_entries_prints_intervals_and_paired_tests(board, tmp_path, capsys):
+    lb = tmp_path / "lb"
+    shutil.copytree(board[0], lb)
+    path = lb / DATASET / "weak" / "scores.json"
+    doc = json.loads(path.read_text())
+    stored = doc.pop("bootstrap")
+    path.write_text(json.dumps(doc))  # as an entry stored before intervals: computed from its predictions
+    tool = _compare_tool()
+    assert tool.load(lb / DATASET, "weak")["bootstrap"] == stored
+    assert tool.main([str(lb / DATASET), "--against", "strong", "--entries", "strong-twin,weak"]) == 0
+    rows = {line.split("|")[1].strip(): line for line in capsys.readouterr().out.splitlines()[2:]}
+    strong = json.loads((lb / DATASET / "strong" / "scores.json").read_text())
+    lo, hi = strong["bootstrap"]["interval"]
+    assert (
+        f"| 3 | {strong['top1_macro_f1']:.3f} ± {strong['top1_macro_f1_seed_std']:.3f} | {lo:.3f}–{hi:.3f} |"
+        in (rows["strong"])
+    )
+    assert rows["strong-twin"].rstrip(" |").split(": ")[-1].startswith("not significant")
+    test = bs.paired_test(strong["bootstrap"]["replicates"], stored["replicates"])
+    assert f"({test['interval'][0]:+.3f}, {test['interval'][1]:+.3f}): significant" in rows["weak"]
