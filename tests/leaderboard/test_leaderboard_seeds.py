@@ -47,7 +47,10 @@ def board(sim_mini, tmp_path_factory):
     sub = make_submission(runs, {**meta, "seeds": [1, 2, 3]}, tmp / "strong.npz", dataset=sim_mini)
     assert [p.name for p in sub.runs] == ["strong.npz", "strong.2.npz", "strong.3.npz"]
     assert sub.command.startswith(f"bimanual-bench submit {tmp / 'strong.npz'} {tmp / 'strong.2.npz'} ")
-    submit(sub.runs, sub.meta, leaderboard=lb, entry="strong", render=False)
+    assert (
+        main(["submit", *map(str, sub.runs), "--meta", str(sub.meta), "--leaderboard", str(lb), "--entry", "strong"])
+        == 0
+    )
     twin = make_submission(_noisy(sim_mini, 4, 0.8), meta, tmp / "twin.npz", dataset=sim_mini)
     submit(twin.predictions, twin.meta, leaderboard=lb, entry="strong-twin", render=False)
     weak = make_submission(_noisy(sim_mini, 5, 0.3), meta, tmp / "weak.npz", dataset=sim_mini)
