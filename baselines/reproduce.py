@@ -20,6 +20,9 @@ Layout of ``--out``::
 
 A warning names every pair that hit the iteration cap instead of its stopping rule.
 
+With ``--seeds K`` (:func:`baselines.seeds.reproduce_seeds`) ``--out DIR`` holds one such folder per seed,
+``DIR/seed_<s>/``, and Table II as mean ± std over the seeds (``DIR/seeds.json``, ``DIR/table_ii.md``).
+
 Every file is written atomically (temporary file, then rename). A pair is finished when its ``result.json``
 exists; re-running skips finished pairs after checking that they were made with the same configuration, dataset
 hash and seed, and redoes a pair whose folder holds only partial files. A folder made with another dataset hash,

@@ -49,7 +49,7 @@ from .predictions import (
     read_predictions,
 )
 from .render import render_files
-from .runs import MAX_RUNS, run_file, run_files, scores_for_runs
+from .runs import MAX_RUNS, run_file, run_files, runs_problems, scores_for_runs
 
 META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
 ENTRY_FILES: tuple[str, ...] = (META, PREDICTIONS, SCORES)
@@ -272,7 +272,7 @@ def scores_problems(doc, *, where: str = "scores") -> list[str]:
             out.append(f"{where}: field {k!r} missing")
         elif not _number(doc[k]):
             out.append(f"{where}: field {k!r} must be a number, got {_SHOWN.repr(doc[k])}")
-    return out
+    return out + runs_problems(doc, where=where)
 
 
 def _read_scores(path: Path):

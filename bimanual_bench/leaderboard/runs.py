@@ -100,6 +100,36 @@ _SHARED = ("macro_averaging", "classes_without_support", "dataset", "content_has
 """Report fields that are the same for every run (they depend on the labels only)."""
 
 
+def runs_problems(doc: Mapping, *, where: str = "scores") -> list[str]:
+    """Every problem of the fields the tables read for seeds and intervals (``runs``, ``top1_macro_f1_seed_std``,
+    ``bootstrap``), one message per field; an entry without them (one run, stored before intervals) has none."""
+    from .meta import _SHOWN, _number
+
+    out = []
+    runs = doc.get("runs", 1)
+    if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= MAX_RUNS:
+        out.append(f"{where}: field 'runs' must be an integer 1..{MAX_RUNS}, got {_SHOWN.repr(runs)}")
+    elif runs > 1 and not _number(doc.get("top1_macro_f1_seed_std")):
+        out.append(f"{where}: field 'top1_macro_f1_seed_std' must be a number for an entry of {runs} runs")
+    if "bootstrap" not in doc:
+        return out
+    block = doc["bootstrap"]
+    if not isinstance(block, dict):
+        return [*out, f"{where}: field 'bootstrap' must be an object, got {_SHOWN.repr(block)}"]
+    interval = block.get("interval")
+    if not (isinstance(interval, list) and len(interval) == 2 and all(_number(x) for x in interval)):
+        out.append(f"{where}: field 'bootstrap.interval' must be two numbers [low, high], got {_SHOWN.repr(interval)}")
+    replicates = block.get("replicates")
+    if not (isinstance(replicates, list) and replicates and all(_number(x) for x in replicates)):
+        out.append(f"{where}: field 'bootstrap.replicates' must be a non-empty list of numbers")
+    out += [
+        f"{where}: field 'bootstrap.{k}' missing"
+        for k in ("method", "metric", "recordings", "resamples", "seed")
+        if k not in block
+    ]
+    return out
+
+
 def n_runs(scores: Mapping) -> int:
     """How many runs (seeds) an entry's ``scores.json`` describes."""
     return int(scores.get("runs", 1))
@@ -126,6 +156,7 @@ __all__ = [
     "SEED_STD_FIELDS",
     "entry_bootstrap",
     "n_runs",
+    "runs_problems",
     "run_file",
     "run_files",
     "scores_for_runs",

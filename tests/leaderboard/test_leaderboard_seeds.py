@@ -12,7 +12,7 @@ from builders import REPO
 from test_leaderboard_submit import DATASET, META
 
 from bimanual_bench.cli import main
-from bimanual_bench.leaderboard import load_entries, make_submission, submit, verify
+from bimanual_bench.leaderboard import VerifyError, load_entries, make_submission, submit, verify
 from bimanual_bench.leaderboard.render import ranks
 from bimanual_bench.scoring import bootstrap as bs
 from bimanual_bench.scoring import score
@@ -179,3 +179,19 @@ def test_compare_entries_prints_intervals_and_paired_tests(board, tmp_path, caps
     assert rows["strong-twin"].rstrip(" |").split(": ")[-1].startswith("not significant")
     test = bs.paired_test(strong["bootstrap"]["replicates"], stored["replicates"])
     assert f"({test['interval'][0]:+.3f}, {test['interval'][1]:+.3f}): significant" in rows["weak"]
+
+
+def test_malformed_seed_and_interval_fields_are_named(board, tmp_path):
+    lb = tmp_path / "lb"
+    shutil.copytree(board[0], lb)
+    path = lb / DATASET / "strong" / "scores.json"
+    doc = json.loads(path.read_text())
+    doc["bootstrap"]["interval"] = "wide"
+    del doc["top1_macro_f1_seed_std"]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(VerifyError) as err:
+        load_entries(lb)
+    assert "field 'bootstrap.interval' must be two numbers [low, high], got 'wide'" in str(err.value)
+    assert "field 'top1_macro_f1_seed_std' must be a number for an entry of 3 runs" in str(err.value)
+    problems = verify(lb).problems  # each reported once, no traceback from the tables
+    assert any("bootstrap.interval" in p for p in problems)
