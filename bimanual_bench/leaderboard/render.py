@@ -12,6 +12,7 @@ from pathlib import Path
 
 from tabulate import tabulate
 
+from ..registry import SPECS
 from ..scoring.bootstrap import comparable, paired_test
 from .meta import INPUT_LABELS, INPUTS, is_url, mirroring_of
 from .runs import n_runs
@@ -306,6 +307,14 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
         SEGMENTAL_NOTE,
         "",
     ]
+    newer = superseded_by(dataset_id)
+    if newer:
+        lines[4:4] = [
+            f"**Superseded by [{_code(newer)}](../{md_url(newer)}/README.md).** This leaderboard stays as it was "
+            f"and its entries keep verifying ({_code(dataset_id)} still loads, bit-identical); new results belong "
+            "on the new version.",
+            "",
+        ]
     if rows:
         lines += [tabulate(rows, headers=HEADERS, tablefmt="github", disable_numparse=True), ""]
         lines += ["Per-fold macro F1 (mean ± std over the 6 folds):", ""]
@@ -325,6 +334,12 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
     else:
         lines += ["No entries yet.", ""]
     return "\n".join(lines)
+
+
+def superseded_by(dataset_id: str) -> str | None:
+    """The dataset id that supersedes ``dataset_id`` (the registry's), or None."""
+    spec = SPECS.get(dataset_id)
+    return spec.superseded_by if spec is not None else None
 
 
 def index_readme(boards: dict[str, list]) -> str:
@@ -349,9 +364,11 @@ def index_readme(boards: dict[str, list]) -> str:
         if not entries:
             continue
         best = ranked(entries)[0]
+        newer = superseded_by(dataset_id)
         rows.append(
             [
-                f"[{_code(dataset_id)}]({md_url(dataset_id + '/README.md')})",
+                f"[{_code(dataset_id)}]({md_url(dataset_id + '/README.md')})"
+                + (f" (superseded by {_code(newer)})" if newer else ""),
                 len(entries),
                 f"{md_text(best.name)} ({md_text(best.meta['method'])})",
                 _fmt(best.scores["top1_macro_f1"]),

@@ -8,10 +8,10 @@ on the fitted merge fractions.
 """
 
 GEOMETRY: dict = {
-    "table_crop_mm": 5.0,
-    "hold_merge": (0.05, 0.0, 0.0, 0.45, 1.0, 1.0),
-    "contact_merge": (0.05, 0.0, 0.0, 1.0, 0.0, 0.1),
-    "hand_visible": (0.825, 0.825, 0.5),
+    "table_crop_mm": 3.0,
+    "hold_merge": (0.0, 0.0, 0.0, 0.1, 1.0, 0.9),
+    "contact_merge": (0.1, 0.0, 0.1, 1.0, 1.0, 0.0),
+    "hand_visible": (0.825, 0.8, 0.675),
 }
 PERCEPTION_FACTOR: float = 2.0
 MERGE_FACTOR: float = 1.0

@@ -324,7 +324,7 @@ def test_readme_two_commands_work(tmp_path, monkeypatch, sim_mini):
 
     code = HOW_TO_SUBMIT.split("```python\n", 1)[1].split("```", 1)[0]
     command = HOW_TO_SUBMIT.split("```sh\n", 1)[1].split("```", 1)[0].split()
-    code = code.replace('"bimacs-sim-v1"', repr(DATASET)).replace("MyAgent()", "CountingAgent()")
+    code = code.replace('"bimacs-sim-v2"', repr(DATASET)).replace("MyAgent()", "CountingAgent()")
     monkeypatch.chdir(tmp_path)
     exec(compile(code, "README", "exec"), {"CountingAgent": CountingAgent})
     assert command[0] == "bimanual-bench" and main(command[1:]) == 0
