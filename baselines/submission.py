@@ -345,40 +345,48 @@ def frame_baseline_submission(
     path: str | Path,
     *,
     seed: int = 0,
+    seeds: int = 1,
     latency_recordings: int = 3,
     log: Callable[[str], None] = print,
 ):
     """Train the per-frame baseline ``name`` (:data:`FRAME_BASELINES`) on every fold's training recordings (seed
-    ``100 * seed + fold``), predict, and write a ready submission."""
+    ``100 * s + fold`` for each base seed ``s`` of ``seed .. seed + seeds - 1``: one run per base seed), predict,
+    and write a ready submission of every run (validation: the mean over the runs; latency: the first run's)."""
+    if not 1 <= seeds <= 10:
+        raise SubmissionRunError(f"--seeds {seeds}: expected 1 to 10 training runs")
     fit, parameters, command = frame_baseline(name)
-    predictions, validation, seeds, first = {}, {}, [], None
-    for fold in FOLDS:
-        split = dataset.fold(fold)
-        s = pair_seed(seed, fold)
-        agent = fit(dataset, split.train, seed=s)
-        predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
-        val = agent.predict(dataset, split.validation)
-        validation[str(fold)] = validation_scores(dataset, split.validation, val)
-        seeds.append(s)
-        first = first or agent
-        log(f"{name} fold {fold}: validation {validation[str(fold)]}")
+    runs, first = [], None
+    for base in range(seed, seed + seeds):
+        predictions, validation, pair_seeds = {}, {}, []
+        for fold in FOLDS:
+            split = dataset.fold(fold)
+            s = pair_seed(base, fold)
+            agent = fit(dataset, split.train, seed=s)
+            predictions.update(evaluate(agent, dataset, folds=[fold], batched=True, progress=False).predictions)
+            val = agent.predict(dataset, split.validation)
+            validation[str(fold)] = validation_scores(dataset, split.validation, val)
+            pair_seeds.append(s)
+            first = first or agent
+            log(f"{name} seed {base} fold {fold}: validation {validation[str(fold)]}")
+        runs.append({"predictions": predictions, "validation": validation, "seeds": pair_seeds})
     timing = evaluate(
         first, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
     )
     log(f"{name}: online latency median {timing.latency_ms_median:.3f} ms, p95 {timing.latency_ms_p95:.3f} ms")
+    which = f"--seed {seed}" + (f" --seeds {seeds} (validation: mean over the {seeds} runs)" if seeds > 1 else "")
     meta = {
         **_meta_base(name),
         "parameters": parameters(first),
-        "seeds": seeds,
-        "validation": validation,
+        "seeds": [s for r in runs for s in r["seeds"]],
+        "validation": _mean_validation(runs),
         "latency_ms_median": round(timing.latency_ms_median, 3),
         "latency_ms_p95": round(timing.latency_ms_p95, 3),
         "latency_batched": False,
-        "notes": f"bimanual-bench-baselines submit --models {command} --seed {seed} (bimanual-bench-baselines "
-        f"{command} trains the same models); latency: fold 1's model online on {latency_recordings} test "
-        "recordings of fold 1",
+        "notes": f"bimanual-bench-baselines submit --models {command} {which} (bimanual-bench-baselines "
+        f"{command} trains the same models); latency: fold 1's model{' of the first run' if seeds > 1 else ''} "
+        f"online on {latency_recordings} test recordings of fold 1",
     }
-    return make_submission(predictions, meta, path, dataset=dataset)
+    return make_submission([r["predictions"] for r in runs], meta, path, dataset=dataset)
 
 
 def submit_baselines(
@@ -389,12 +397,14 @@ def submit_baselines(
     leaderboard: str | Path = "leaderboards",
     overwrite: bool = False,
     seed: int = 0,
+    seeds: int = 1,
     latency_recordings: int = 3,
     suffix: str = "",
     log: Callable[[str], None] = print,
 ) -> list:
     """Submit each of ``names`` (models of the run in ``run``, or a per-frame baseline of :data:`FRAME_BASELINES`,
-    trained here) as the entry of that name followed by ``suffix`` (e.g. ``-cpu`` for a run of another preset)."""
+    trained here, ``seeds`` runs of it) as the entry of that name followed by ``suffix`` (e.g. ``-cpu`` for a run of
+    another preset)."""
     unknown = [n for n in names if n not in METHODS]
     if unknown:
         raise SubmissionRunError(f"no leaderboard metadata for {unknown}; expected names from {list(METHODS)}")
@@ -406,7 +416,7 @@ def submit_baselines(
             path = Path(tmp) / f"{name}.npz"
             if name in FRAME_BASELINES:
                 sub = frame_baseline_submission(
-                    name, dataset, path, seed=seed, latency_recordings=latency_recordings, log=log
+                    name, dataset, path, seed=seed, seeds=seeds, latency_recordings=latency_recordings, log=log
                 )
             else:
                 sub = run_submission(run, name, dataset, path, latency_recordings=latency_recordings, log=log)

@@ -23,7 +23,8 @@ values are kept) and a report under ``docs/``:
 ::
 
     python tools/fit_sim_perception.py geometry --recordings 24 --frames 60 --write
-    python tools/fit_sim_perception.py global --perception 1.6,1.8,2.0,2.2,2.4 --merge 1.0 --work runs/fit --write
+    python tools/fit_sim_perception.py global --perception 1.6,1.8,2.0 --merge 0.5,1.0 --write
+    python tools/fit_sim_perception.py global --points 1.2:1,1.4:1,1.6:0.5,1.6:1 --write   # any points
 """
 
 from __future__ import annotations
@@ -249,8 +250,12 @@ def cmd_global(args) -> int:
     from bimanual_bench.scoring.report import PAPER_TABLE_II
 
     work = Path(args.work)
-    grid = [(float(p), float(m)) for p in args.perception.split(",") for m in args.merge.split(",")]
-    t0 = time.perf_counter()
+    if args.points:
+        grid = [tuple(float(x) for x in pm.split(":")) for pm in args.points.split(",")]
+    else:
+        grid = [(float(p), float(m)) for p in args.perception.split(",") for m in args.merge.split(",")]
+    if not grid or any(len(g) != 2 or not (0.0 <= g[0] <= 10.0 and 0.0 <= g[1] <= 10.0) for g in grid):
+        raise SystemExit(f"expected points perception:merge with factors in 0..10, got {grid}")
     points = []
     for p, m in grid:
         s = run_point(work, p, m)
@@ -261,7 +266,7 @@ def cmd_global(args) -> int:
     print(f"best: perception {best['perception']:g}, merge {best['merge']:g} (loss {best['loss']:.4f})")
     if args.write:
         write_module(perception=best["perception"], merge=best["merge"])
-        _report(points, best, args, time.perf_counter() - t0, PAPER_TABLE_II)
+        _report(points, best, args, sum(s["seconds"] for s in points), PAPER_TABLE_II)
         print(f"wrote {TARGET.relative_to(ROOT)}, {GLOBAL_REPORT.relative_to(ROOT)}, {FIGURE.relative_to(ROOT)}")
     return 0
 
@@ -304,11 +309,12 @@ def _report(points, best, args, secs, paper) -> None:
         rows.append(f"| {s['perception']:g} | {s['merge']:g}{mark} | {cells} | {s['loss']:.4f} |")
     rows.append("| paper (real data) | | " + " | ".join(f"{paper[m][1]:.2f} / {paper[m][2]:.2f}" for m in FIT_MODELS)
                 + " | |")  # fmt: skip
-    cmd = f"python tools/fit_sim_perception.py global --perception {args.perception} --merge {args.merge} --write"
+    grid = f"--points {args.points}" if args.points else f"--perception {args.perception} --merge {args.merge}"
+    cmd = f"python tools/fit_sim_perception.py global {grid} --write"
     GLOBAL_REPORT.write_text(
         "# bimacs-sim-v2: the global fit to the paper's tables (folds 1–2)\n\n"
-        f"Made by `{cmd}` ({len(points)} points, {secs / 60:.0f} min on {_cpu()}, two worker processes of one "
-        "thread). Every point generates the 540 recordings with v1's noise model, its chance terms × "
+        f"Made by `{cmd}` ({len(points)} points, {secs / 60:.0f} min of runs on {_cpu()}, two worker processes "
+        "of one thread). Every point generates the 540 recordings with v1's noise model, its chance terms × "
         "`perception` (annotation noise and the world's properties as v1's), stage 2's fitted geometry with its "
         "merge fractions × `merge`, and trains the quick preset's models on folds 1–2 only (seed 0); the loss is "
         "the squared distance to the paper's Table II (four rows, top-1 and top-3) plus the mean squared per-class "
@@ -329,6 +335,7 @@ def main(argv=None) -> int:
     gl = sub.add_parser("global", help="fit perception and merge factors to the paper on folds 1-2")
     gl.add_argument("--perception", default="1.6,1.8,2.0,2.2,2.4")
     gl.add_argument("--merge", default="1.0")
+    gl.add_argument("--points", default=None, help="perception:merge,... instead of the grid of the two lists")
     gl.add_argument("--work", default="runs/fit-v2")
     gl.add_argument("--write", action="store_true")
     w = sub.add_parser("worker")

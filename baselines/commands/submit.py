@@ -18,6 +18,7 @@ def cmd_submit(args) -> int:
         leaderboard=args.leaderboard,
         overwrite=args.overwrite,
         seed=args.seed,
+        seeds=args.seeds,
         latency_recordings=args.latency_recordings,
         suffix=args.entry_suffix,
     )
@@ -47,6 +48,12 @@ def add_parser(subparsers) -> None:
     u.add_argument("--leaderboard", default="leaderboards", help="leaderboard folder (default: leaderboards)")
     u.add_argument("--overwrite", action="store_true", help="replace existing entries of these names")
     u.add_argument("--seed", type=int, default=0, help="the template's base seed (fold k trains with 100*seed + k)")
+    u.add_argument(
+        "--seeds",
+        type=int,
+        default=1,
+        help="training runs of the per-frame baselines, base seeds --seed .. --seed+K-1, one entry of all (default: 1)",
+    )
     u.add_argument(
         "--latency-recordings",
         type=int,

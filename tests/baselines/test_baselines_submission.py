@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -85,3 +86,21 @@ def test_incomplete_or_foreign_runs_are_refused(run, sim_mini, tmp_path):
     with pytest.raises(SubmissionRunError, match="content hash 0000000000000000"):
         submit_baselines(["reference"], sim_mini, run=foreign, leaderboard=lb, log=lambda s: None)
     assert not lb.exists()
+
+
+@pytest.mark.slow
+def test_frame_baseline_seeds_become_one_entry_of_every_run(sim_mini, tmp_path):
+    """``submit --models logistic --seeds 2``: two training runs (base seeds 3, 4), one entry holding both."""
+    lb = tmp_path / "leaderboards"
+    args = ["submit", "--dataset", DATASET, "--models", "logistic", "--seed", "3", "--seeds", "2"]
+    assert main([*args, "--leaderboard", str(lb), "--latency-recordings", "1"]) == 0
+    entry = lb / DATASET / "logistic"
+    meta = json.loads((entry / "meta.json").read_text())
+    stored = json.loads((entry / "scores.json").read_text())
+    assert meta["seeds"] == [301, 302, 303, 304, 305, 306, 401, 402, 403, 404, 405, 406]
+    assert stored["runs"] == 2 and (entry / "predictions.2.npz").exists()
+    per_run = [r["top1"]["macro"]["f1"] for r in stored["seed_runs"]]
+    assert stored["top1_macro_f1"] == pytest.approx(np.mean(per_run))
+    assert verify(lb).entries == [f"{DATASET}/logistic"]
+    assert main([*args[:-1], "0", "--leaderboard", str(tmp_path / "other")]) == 1  # --seeds 0: an error line
+    assert not (tmp_path / "other").exists()
