@@ -11,6 +11,13 @@ hidden, and naming its writer. A writer killed outright (SIGKILL, power cut) can
 of this host that no longer runs (and the file untouched for :data:`PID_GRACE_SECONDS`), or any file older than
 :data:`STALE_SECONDS` — and never one that a live writer (another process building the same file at the same time)
 is still writing.
+
+Folders (a leaderboard entry) are replaced under :func:`folder_lock`, an exclusive lock every writer of the folder's
+parent takes: :func:`install_folder` renames a fully written hidden ``.tmp-<name>-<random>`` folder into place
+(refusing an existing target without ``overwrite``, the check and the rename under the one lock), moving the old
+folder aside as ``.old-<name>-<random>`` first; :func:`recover_folders`, run by the next lock holder, puts back an
+``.old-*`` folder whose target a kill left missing and removes every other leftover, so a kill at any step leaves
+the old or the new folder, never none.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import json
 import os
 import re
 import secrets
+import shutil
 import socket
 import time
 from collections.abc import Iterator
@@ -199,12 +207,136 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int | None =
     return write_text_atomic(path, json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
 
 
+@contextmanager
+def folder_lock(folder: str | os.PathLike) -> Iterator[Path]:
+    """Hold an exclusive lock on ``folder`` (its ``.lock`` file, created if needed) until the block ends.
+
+    An advisory lock of the operating system (``flock``; ``msvcrt.locking`` on Windows), so a killed holder releases
+    it. Not re-entrant: a process must not take it twice.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = folder / LOCK_NAME
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        if os.name == "nt":  # pragma: no cover - Windows only
+            import msvcrt
+
+            while True:
+                try:
+                    msvcrt.locking(fd, msvcrt.LK_LOCK, 1)
+                    break
+                except OSError:
+                    continue
+        else:
+            import fcntl
+
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield lock
+    finally:
+        os.close(fd)  # releases the lock
+
+
+LOCK_NAME = ".lock"
+"""The lock file :func:`folder_lock` creates in the folder it locks."""
+
+_TMP, _OLD = ".tmp-", ".old-"
+
+
+def _leftover_target(name: str) -> str | None:
+    """The folder name a ``.tmp-<name>-<random>`` or ``.old-<name>-<random>`` folder belongs to (else None)."""
+    for prefix in (_TMP, _OLD):
+        if name.startswith(prefix) and "-" in name[len(prefix) :]:
+            return name[len(prefix) :].rsplit("-", 1)[0] or None
+    return None
+
+
+def new_temp_folder(parent: str | os.PathLike, name: str) -> Path:
+    """A new empty hidden folder ``<parent>/.tmp-<name>-<random>`` to build ``<parent>/<name>`` in (created with the
+    usual permissions, 0o777 less the umask, which the installed folder keeps)."""
+    parent = Path(parent)
+    parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        tmp = parent / f"{_TMP}{name}-{secrets.token_hex(4)}"
+        try:
+            os.mkdir(tmp)
+            return tmp
+        except FileExistsError:
+            continue
+
+
+def install_folder(tmp: str | os.PathLike, target: str | os.PathLike, *, overwrite: bool = False) -> None:
+    """Rename the fully written folder ``tmp`` to ``target`` (same parent), under that parent's :func:`folder_lock`.
+
+    Without ``overwrite`` an existing ``target`` (anything at that path) raises :class:`FileExistsError` and
+    ``tmp`` is left to the caller. With it the old ``target`` is first renamed to a hidden ``.old-*`` folder,
+    then removed once ``tmp`` is in place; a kill in between leaves the ``.old-*`` folder for
+    :func:`recover_folders` to put back.
+    """
+    tmp, target = Path(tmp), Path(target)
+    if os.path.lexists(target):
+        if not overwrite:
+            raise FileExistsError(f"{target} exists")
+        old = target.with_name(f"{_OLD}{target.name}-{secrets.token_hex(4)}")
+        os.rename(target, old)
+        fsync_dir(target.parent)
+        os.rename(tmp, target)
+        fsync_dir(target.parent)
+        shutil.rmtree(old)
+    else:
+        os.rename(tmp, target)  # also fails where a folder that is not empty appeared (a writer without the lock)
+        fsync_dir(target.parent)
+
+
+def leftovers(parent: str | os.PathLike, *, temp_files_of: tuple[str, ...] = ()) -> list[Path]:
+    """The ``.tmp-*`` and ``.old-*`` folders in ``parent`` and the temporary files of writes of
+    ``parent/<name>`` for each name in ``temp_files_of``: what an interrupted :func:`install_folder` or atomic
+    write left. Call it under ``parent``'s lock (a live writer's files are listed too otherwise)."""
+    parent = Path(parent)
+    try:
+        names = sorted(p.name for p in parent.iterdir())
+    except OSError:
+        return []
+    out = [parent / n for n in names if _leftover_target(n) is not None]
+    for target in temp_files_of:
+        prefix = _prefix(parent / target)
+        out += [parent / n for n in names if n.startswith(prefix) and _writer(n, prefix) is not None]
+    return out
+
+
+def recover_folders(parent: str | os.PathLike, *, temp_files_of: tuple[str, ...] = ()) -> list[str]:
+    """Undo what interrupted writes left in ``parent`` (call it under ``parent``'s :func:`folder_lock`): an
+    ``.old-<name>-*`` folder whose ``<name>`` is missing is renamed back (the old folder returns); every other
+    :func:`leftovers` entry is removed. Returns one line per action, naming the path."""
+    actions = []
+    for path in leftovers(parent, temp_files_of=temp_files_of):
+        name = _leftover_target(path.name)
+        target = path.with_name(name) if name is not None else None
+        if path.name.startswith(_OLD) and target is not None and not os.path.lexists(target):
+            os.rename(path, target)
+            fsync_dir(path.parent)
+            actions.append(f"{target}: put back from {path.name}, left by an interrupted replace")
+        elif path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+            actions.append(f"{path}: removed, left by an interrupted write")
+        else:
+            path.unlink(missing_ok=True)
+            actions.append(f"{path}: removed, left by an interrupted write")
+    return actions
+
+
 __all__ = [
+    "LOCK_NAME",
     "STALE_SECONDS",
     "atomic_path",
     "atomic_write",
     "clean_stale_temp_files",
+    "folder_lock",
     "fsync_dir",
+    "install_folder",
+    "leftovers",
+    "new_temp_folder",
+    "recover_folders",
     "stale_temp_files",
     "write_bytes_atomic",
     "write_json_atomic",

@@ -9,8 +9,11 @@ Layout::
     <leaderboard>/<dataset-id>/<entry>/scores.json       the official scorer's full report, headline at the top
 
 ``submit`` checks everything (metadata, predictions, size) in memory before it touches the leaderboard folder, then
-writes the entry into a hidden temporary folder beside its final place and renames it there, so a failed or
-interrupted submission leaves the leaderboard as it was.
+takes the leaderboard's lock (``<leaderboard>/.lock``), checks the entry does not exist (unless ``overwrite``),
+writes it into a hidden temporary folder beside its final place and renames it there
+(:func:`bimanual_bench.atomic.install_folder`), so of concurrent submissions of one entry exactly one is added, and
+a failed submission leaves the leaderboard as it was. A kill while an entry is replaced can leave the old entry in a
+hidden ``.old-*`` folder: the next ``submit`` or ``render`` puts it back, and ``verify`` reports it until then.
 """
 
 from __future__ import annotations
@@ -23,7 +26,6 @@ import os
 import platform
 import re
 import shutil
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +33,15 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..atomic import fsync_dir, write_bytes_atomic, write_text_atomic
+from ..atomic import (
+    folder_lock,
+    install_folder,
+    leftovers,
+    new_temp_folder,
+    recover_folders,
+    write_bytes_atomic,
+    write_text_atomic,
+)
 from ..data import Dataset, load_dataset
 from ..errors import BimanualBenchError
 from ..jsonread import read_json_file
@@ -49,7 +59,7 @@ from .predictions import (
 )
 from .render import render_files
 
-META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
+META, PREDICTIONS, SCORES, README = "meta.json", "predictions.npz", "scores.json", "README.md"
 ENTRY_FILES: tuple[str, ...] = (META, PREDICTIONS, SCORES)
 MAX_ENTRY_BYTES = 5 * 1024 * 1024
 """Upper bound of an entry's three files together (a full ``bimacs-sim-v1`` entry is about 1 MB)."""
@@ -196,30 +206,25 @@ def submit(
     probe = validate_meta(meta_dict, where=where)
     name = entry if entry is not None else entry_name(probe["method"])
     target = leaderboard / probe["dataset"] / name
-    if target.exists() and not overwrite:
+    if os.path.lexists(target) and not overwrite:  # fails fast; checked again under the lock before writing
         raise SubmissionError(f"entry {target} exists; pass --overwrite (overwrite=True) to replace it")
     dataset_id, name, files = prepare_entry(
         predictions, meta_dict, entry=name, root=root, progress=progress, where=where
     )
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=target.parent))
-    try:
-        for fname, data in files.items():
-            write_bytes_atomic(tmp / fname, data)  # fsync-ed: the renamed folder holds whole files after a crash
-        old = None
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".old-{name}-", dir=target.parent))
-            os.rmdir(old)
-            os.rename(target, old)
-        os.rename(tmp, target)
-        fsync_dir(target.parent)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if render:
-        render_leaderboard(leaderboard)
+    with folder_lock(leaderboard):  # every writer of the leaderboard takes it: the check and the rename are one step
+        _recover(leaderboard)
+        if os.path.lexists(target) and not overwrite:  # another submit of this entry got here first
+            raise SubmissionError(f"entry {target} exists; pass --overwrite (overwrite=True) to replace it")
+        tmp = new_temp_folder(target.parent, name)
+        try:
+            for fname, data in files.items():
+                write_bytes_atomic(tmp / fname, data)  # fsync-ed: the renamed folder holds whole files after a crash
+            install_folder(tmp, target, overwrite=overwrite)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        if render:
+            _render(leaderboard)
     return Entry(dataset_id, name, target, json.loads(files[META]), json.loads(files[SCORES]))
 
 
@@ -308,9 +313,37 @@ def load_entries(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> dict[str, lis
     return boards
 
 
+def _leftovers(leaderboard: Path) -> list[Path]:
+    """What an interrupted ``submit`` or ``render`` left (hidden ``.tmp-*``/``.old-*`` entry folders, README
+    temporary files); call it under the leaderboard's lock."""
+    found = leftovers(leaderboard, temp_files_of=(README,))
+    for ds_dir in _visible_dirs(leaderboard):
+        found += leftovers(ds_dir, temp_files_of=(README,))
+    return found
+
+
+def _recover(leaderboard: Path) -> list[str]:
+    """Put back every entry an interrupted ``submit --overwrite`` left hidden, remove every other leftover."""
+    actions = recover_folders(leaderboard, temp_files_of=(README,)) if leaderboard.is_dir() else []
+    if leaderboard.is_dir():
+        for ds_dir in _visible_dirs(leaderboard):
+            actions += recover_folders(ds_dir, temp_files_of=(README,))
+    return actions
+
+
 def render_leaderboard(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> list[Path]:
-    """Regenerate ``<leaderboard>/README.md`` and every ``<dataset-id>/README.md`` with entries; returns them."""
+    """Regenerate ``<leaderboard>/README.md`` and every ``<dataset-id>/README.md`` with entries; returns them.
+
+    First puts back an entry an interrupted ``submit --overwrite`` left hidden and removes what interrupted writes
+    left (under the leaderboard's lock, which ``submit`` holds while it writes).
+    """
     leaderboard = Path(leaderboard)
+    with folder_lock(leaderboard):
+        _recover(leaderboard)
+        return _render(leaderboard)
+
+
+def _render(leaderboard: Path) -> list[Path]:
     files = render_files(leaderboard, load_entries(leaderboard))
     written = []
     for path, text in files.items():
@@ -439,6 +472,14 @@ def verify(
     out = VerifyReport()
     if not leaderboard.is_dir():
         return out
+    for path in _leftovers(leaderboard):  # read only, without the lock: a submit running now may show here too
+        hidden = path.name.startswith(".old-") and not any(
+            p.name == path.name[5:].rsplit("-", 1)[0] for p in path.parent.iterdir()
+        )
+        what = "holds an entry an interrupted 'submit --overwrite' hid" if hidden else "left by an interrupted write"
+        out.problems.append(
+            f"{path}: {what}; run 'bimanual-bench leaderboard render' to put the entry back and remove leftovers"
+        )
     any_entries = False
     for ds_dir in _visible_dirs(leaderboard):
         e_dirs = _visible_dirs(ds_dir)
