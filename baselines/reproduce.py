@@ -213,8 +213,17 @@ def _run_record(dataset, preset: str, seed: int, overrides: dict) -> dict:
 
 
 def _check_run(out: Path, record: dict) -> None:
+    """Refuse an ``out`` this run must not write into: a file, a folder of other files (they would be overwritten:
+    ``table_i.md``, ``figures/``), or the folder of another run."""
     path = out / "run.json"
-    if not path.exists():
+    if os.path.lexists(out) and not out.is_dir():
+        raise ReproduceError(f"{out}: exists and is not a folder; --out must be a new or empty folder or a run folder")
+    if not os.path.lexists(path):
+        if out.is_dir() and any(out.iterdir()):
+            raise ReproduceError(
+                f"{out}: not empty and holds no run.json, so not a reproduce run folder (its files would be "
+                "overwritten); use a new or empty --out"
+            )
         return
     try:
         old = json.loads(path.read_text())

@@ -1,0 +1,52 @@
+"""Hardening round two (issue 26) for the baselines' commands: ``reproduce --out`` never overwrites files that are not
+a run's (item 2) and refuses an ``--out`` that is a file (item 13). Each through the API and the command line:
+exit code 1, one line naming the folder, the user's files untouched."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import pytest
+
+from baselines.cli import main
+from baselines.reproduce import ReproduceError, reproduce
+
+FAST = {"latent_size": 8, "max_iterations": 3, "eval_every": 3, "val_samples": 64, "predict_batch": 512}
+
+
+def _files(root: Path) -> dict[str, str]:
+    files = (p for p in root.rglob("*") if p.is_file())
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+@pytest.fixture
+def users_folder(tmp_path) -> Path:
+    """A folder of the user's own files named like those reproduce writes."""
+    out = tmp_path / "mine"
+    (out / "figures").mkdir(parents=True)
+    (out / "table_i.md").write_text("my notes\n")
+    (out / "figures" / "timeline.png").write_bytes(b"my picture")
+    return out
+
+
+def test_reproduce_refuses_a_folder_that_is_not_a_run_folder(users_folder, tiny):
+    before = _files(users_folder)
+    with pytest.raises(ReproduceError, match=r"mine: not empty and holds no run.json.*new or empty --out"):
+        reproduce(tiny, out=users_folder, models=("no-temporal",), folds="1", overrides=FAST, progress=False,
+                  log=lambda s: None, device="cpu")  # fmt: skip
+    assert _files(users_folder) == before
+
+
+def test_reproduce_command_refuses_a_folder_of_other_files_and_a_file(users_folder, sim_mini, capsys):
+    before = _files(users_folder)
+    args = ["reproduce", "--dataset", "bimacs-sim-mini-v1", "--folds", "1", "--models", "no-temporal", "--no-progress"]
+    assert main([*args, "--out", str(users_folder)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and f"{users_folder}: not empty" in err
+    assert _files(users_folder) == before
+    a_file = users_folder / "table_i.md"
+    assert main([*args, "--out", str(a_file)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{a_file}: exists and is not a folder" in err
+    assert _files(users_folder) == before
