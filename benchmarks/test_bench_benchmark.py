@@ -28,7 +28,7 @@ import pytest
 from bench_inputs import synthetic_recording
 from gymnasium import spaces
 
-from bimanual_bench import cache, kit, sim, vocab
+from bimanual_bench import cache, kit, registry, sim, vocab
 from bimanual_bench.data import load_dataset
 from bimanual_bench.env import BimanualActionsEnv
 from bimanual_bench.graphs import scene_graph
@@ -122,6 +122,8 @@ def dataset(full, tmp_path_factory):
             )
             mp.setattr(sim, "generate_dataset", lambda name, **kw: list(recordings))
             mp.setattr(sim, "GENERATOR_VERSION", "bench-synthetic", raising=False)
+            for i in registry.SIM_DATASETS:  # synthetic recordings do not hash to the registry's pins
+                mp.setitem(registry.SPECS, i, dataclasses.replace(registry.SPECS[i], content_hash=None))
             source = "synthetic"
         ds = load_dataset(DATASET, progress=False)  # generated and cached unless the cache already holds it
         yield ds, cache.cache_dir() / f"{DATASET}.npz", source  # the patches hold while the session uses it

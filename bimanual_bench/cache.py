@@ -148,11 +148,24 @@ def unpack(arrays: dict[str, np.ndarray], header: dict) -> list[Recording]:
     return out
 
 
-def write(path: Path, recordings: Sequence[Recording], *, extra: dict | None = None) -> str:
-    """Write recordings to ``path`` atomically (temporary file, then rename); returns the content hash."""
+class PinMismatchError(CacheError):
+    """Recordings that do not hash to the content hash they must have (:func:`write`'s ``pin``)."""
+
+    def __init__(self, digest: str, pin: str):
+        super().__init__(f"content hash {digest}, expected {pin}")
+        self.digest, self.pin = digest, pin
+
+
+def write(path: Path, recordings: Sequence[Recording], *, extra: dict | None = None, pin: str | None = None) -> str:
+    """Write recordings to ``path`` atomically (temporary file, then rename); returns the content hash.
+
+    ``pin``: the content hash the recordings must have; any other raises :class:`PinMismatchError`, nothing written.
+    """
     arrays, header = pack(recordings)
     header["extra"] = extra or {}
     header["content_hash"] = content_hash(arrays, header)
+    if pin is not None and header["content_hash"] != pin:
+        raise PinMismatchError(header["content_hash"], pin)
     header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     with atomic_write(path, clean_stale=True) as fh:  # also removes the temporary files of killed writers
         np.savez(fh, header=header_bytes, **arrays)

@@ -256,11 +256,23 @@ def load_dataset(name: str = DEFAULT_DATASET, *, root: str | Path | None = None,
     if path.exists():
         try:
             recordings, digest, _ = cache.read(path, expect=expect)
-            return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec)
+            if spec.content_hash is None or digest == spec.content_hash:
+                return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec)
+            warnings.warn(
+                f"rebuilding the cache: {path}: content hash {digest[:16]}…, but bimanual_bench/registry.py pins "
+                f"{spec.content_hash[:16]}… for {name} (the file was modified)",
+                stacklevel=2,
+            )
         except cache.CacheError as exc:
             warnings.warn(f"rebuilding the cache: {exc}", stacklevel=2)
     recordings, extra = _build(name, progress)
-    digest = cache.write(path, recordings, extra=extra)
+    try:
+        digest = cache.write(path, recordings, extra=extra, pin=spec.content_hash)
+    except cache.PinMismatchError as exc:
+        raise DatasetError(
+            f"{name}: the generator made content hash {exc.digest[:16]}…, but bimanual_bench/registry.py pins "
+            f"{exc.pin[:16]}…: it no longer produces what this id always did (a change of the output needs a new id)"
+        ) from None
     return Dataset(name, tuple(recordings), digest, source=str(path), spec=spec)
 
 

@@ -87,3 +87,14 @@ def tiny_dataset(*, subjects=range(1, 7), takes=(0, 7), tasks=("task_1_k_cooking
                     make_recording(frames, relations, key=f"subject_{s}/{task}/take_{take}", labels=labels, boxes=boxes)
                 )
     return Dataset("tiny-test", tuple(recs), content_hash="0" * 64)
+
+
+def unpin_sim_datasets(monkeypatch) -> None:
+    """Drop the registry's content-hash pins for this test: a stand-in generator's recordings under a real id do not
+    hash to the pin (:attr:`bimanual_bench.registry.DatasetSpec.content_hash`)."""
+    import dataclasses
+
+    from bimanual_bench import registry
+
+    for i in registry.SIM_DATASETS:
+        monkeypatch.setitem(registry.SPECS, i, dataclasses.replace(registry.SPECS[i], content_hash=None))

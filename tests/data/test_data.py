@@ -11,7 +11,7 @@ import shutil
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import tiny_dataset
+from builders import tiny_dataset, unpin_sim_datasets
 from gymnasium.utils.env_checker import check_env
 
 import bimanual_bench
@@ -166,6 +166,7 @@ def fake_sim(tmp_path, monkeypatch):
     spy = Spy(lambda name, **kw: list(recordings))
     monkeypatch.setattr(sim, "generate_dataset", spy)
     monkeypatch.setattr(sim, "GENERATOR_VERSION", "test-1")
+    unpin_sim_datasets(monkeypatch)
     spy.recordings = recordings
     spy.path = tmp_path / "cache" / f"{MINI}.npz"
     return spy

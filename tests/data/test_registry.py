@@ -10,7 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import REPO, tiny_dataset
+from builders import REPO, tiny_dataset, unpin_sim_datasets
 
 import bimanual_bench
 from bimanual_bench import cache, data, registry, sim
@@ -40,6 +40,7 @@ def few_keys(tmp_path, monkeypatch):
     monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "cache"))
     generator = FewKeys()
     monkeypatch.setattr(sim, "generate_dataset", generator)
+    unpin_sim_datasets(monkeypatch)
     return generator
 
 
