@@ -26,6 +26,7 @@ import os
 import platform
 import re
 import shutil
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -437,9 +438,15 @@ def _stored_predictions(path: Path, dataset, problems: list[str]):
 def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
     """Check every file of an entry, reporting each problem by file and field; re-score it when all are sound."""
     found: list[str] = []
-    missing = [f for f in ENTRY_FILES if not (e_dir / f).is_file()]
+    missing = [f for f in ENTRY_FILES if not os.path.lexists(e_dir / f)]
     if missing:
         found.append(f"{e_dir}: missing file(s) {missing}")
+    for path in sorted(e_dir.iterdir()):
+        if path.name not in ENTRY_FILES:
+            found.append(f"{path}: not an entry file; an entry folder holds exactly {list(ENTRY_FILES)}")
+        elif not stat.S_ISREG(path.lstat().st_mode):
+            problems += [*found, f"{path}: not a regular file (a link, folder or FIFO); expected the entry's own file"]
+            return  # not read: a FIFO blocks, a link reads outside the leaderboard
     meta, stored = _read_entry(e_dir, found, dataset=dataset, missing_ok=True)
     predictions = None if PREDICTIONS in missing else _stored_predictions(e_dir / PREDICTIONS, dataset, found)
     if found:
@@ -465,12 +472,15 @@ def verify(
 ) -> VerifyReport:
     """Re-score every entry from its predictions; report missing files, changed scores and stale tables.
 
-    An absent or empty leaderboard verifies with nothing to check. The rendered READMEs are compared with what
-    ``render`` would write whenever there is an entry or an index README.
+    An empty leaderboard folder verifies with nothing to check; an absent path or a file is a problem. An entry
+    folder holds exactly its three regular files (no other file, folder, link or FIFO). The rendered READMEs are
+    compared with what ``render`` would write whenever there is an entry or an index README.
     """
     leaderboard = Path(leaderboard)
     out = VerifyReport()
-    if not leaderboard.is_dir():
+    if not leaderboard.is_dir():  # a mistyped path must not pass
+        what = "is not a folder" if os.path.lexists(leaderboard) else "does not exist"
+        out.problems.append(f"{leaderboard}: {what}; expected a leaderboard folder (--leaderboard)")
         return out
     for path in _leftovers(leaderboard):  # read only, without the lock: a submit running now may show here too
         hidden = path.name.startswith(".old-") and not any(

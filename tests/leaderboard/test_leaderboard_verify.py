@@ -99,9 +99,12 @@ def test_stale_table_fails_until_rendered(board):
     assert verify(board).ok
 
 
-def test_absent_and_empty_leaderboards_verify_cleanly(tmp_path, capsys):
-    rc, text = _run_verify(tmp_path / "absent", capsys)
-    assert rc == 0 and "nothing to verify" in text
+def test_empty_leaderboards_verify_cleanly_and_an_absent_one_fails(tmp_path, capsys):
+    rc, text = _run_verify(tmp_path / "absent", capsys)  # a mistyped path in CI must not pass (issue 26, item 7)
+    assert rc == 1 and f"{tmp_path / 'absent'}: does not exist; expected a leaderboard folder" in text
+    (tmp_path / "a-file").write_text("x")
+    rc, text = _run_verify(tmp_path / "a-file", capsys)
+    assert rc == 1 and f"{tmp_path / 'a-file'}: is not a folder; expected a leaderboard folder" in text
     (tmp_path / "empty" / "bimacs-sim-v1").mkdir(parents=True)
     rc, text = _run_verify(tmp_path / "empty", capsys)
     assert rc == 0 and "nothing to verify" in text

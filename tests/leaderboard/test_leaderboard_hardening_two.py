@@ -1,5 +1,7 @@
-"""Submissions never lost (issue 26, items 1 and 3): concurrent ``submit``s of one entry in real processes, and a
-kill injected at every step of ``submit --overwrite`` and ``render``, each followed by what the next command sees.
+"""Leaderboard hardening, round two (issue 26). Submissions never lost (items 1 and 3): concurrent ``submit``s of one
+entry in real processes, and a kill injected at every step of ``submit --overwrite`` and ``render``, each followed
+by what the next command sees. ``verify`` fails on a missing path and on an entry folder holding anything but its
+three files (item 7).
 
 The processes are forked (Linux); the race is made certain, not timed: every submitter waits at a barrier once it
 has validated and scored, so all of them pass the early "exists" check before any writes.
@@ -232,3 +234,31 @@ def test_an_entry_left_hidden_by_a_kill_is_reported_then_put_back(preds, tmp_pat
     assert snapshot(ds / "race") == before
     assert _hidden(lb) == []
     assert verify(lb).ok
+
+
+@pytest.mark.parametrize("kind", ["blob", "folder", "link", "fifo", "linked-entry-file"])
+def test_an_entry_folder_holds_exactly_its_files(kind, preds, tmp_path, capsys):
+    """Issue 26, item 7: verify passed an entry folder holding a 50 MB blob, a link to /etc or a FIFO."""
+    predictions, metas = preds
+    lb = tmp_path / "lb"
+    submit(predictions, metas[0], leaderboard=lb, entry="race")
+    e_dir = lb / "bimacs-sim-mini-v1" / "race"
+    odd = e_dir / "extra"
+    if kind == "blob":
+        odd.write_bytes(b"\0" * 1_000_000)
+    elif kind == "folder":
+        odd.mkdir()
+    elif kind == "link":
+        odd.symlink_to("/etc")
+    elif kind == "fifo":
+        os.mkfifo(odd)
+    else:
+        odd = e_dir / "meta.json"
+        kept = tmp_path / "meta.json"
+        os.rename(odd, kept)
+        odd.symlink_to(kept)
+    assert main(["leaderboard", "verify", "--leaderboard", str(lb)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    expected = "not a regular file" if kind == "linked-entry-file" else "not an entry file; an entry folder holds"
+    assert f"{odd}: {expected}" in err
