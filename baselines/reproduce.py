@@ -52,6 +52,7 @@ import torch
 from bimanual_bench.atomic import atomic_path, write_json_atomic, write_text_atomic
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import load_predictions, save_predictions
+from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.registry import DATASETS, SPECS
 from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score, table_ii
 from bimanual_bench.splits import FOLDS, SplitError, parse_folds
@@ -80,6 +81,10 @@ from .graph_network.config import (
 )
 
 RUN_FORMAT = "bimanual-bench-baselines/reproduce"
+MAX_RUN_BYTES = 1024 * 1024
+"""Upper bound of a ``run.json`` read back (a few hundred bytes are written)."""
+MAX_RESULT_BYTES = 64 * 1024 * 1024
+"""Upper bound of a pair's ``result.json`` read back (its training history: well under a megabyte)."""
 RUN_FORMAT_VERSION = 1
 RESULT, PREDICTIONS, FAILURES = "result.json", "predictions.npz", "failures.json"
 FAIL_PAIRS_ENV = "BIMANUAL_BENCH_BASELINES_FAIL_PAIRS"
@@ -225,11 +230,8 @@ def _check_run(out: Path, record: dict) -> None:
                 "overwritten); use a new or empty --out"
             )
         return
-    try:
-        old = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ReproduceError(f"{path}: unreadable ({exc}); remove it or use another --out") from None
-    if old.get("format") != RUN_FORMAT:
+    old = read_json_file(path, what="run record", max_bytes=MAX_RUN_BYTES, error=ReproduceError)
+    if not isinstance(old, dict) or old.get("format") != RUN_FORMAT:  # [1], "x": not a run record either
         raise ReproduceError(f"{path}: not a reproduce run folder; use another --out")
     for key, label in (("dataset", "dataset"), ("preset", "preset"), ("seed", "seed"), ("overrides", "overrides")):
         if old.get(key) != record[key]:
@@ -248,10 +250,11 @@ def _finished(pair: Path, config: ExperimentConfig, dataset, seed: int) -> bool:
     result_path = pair / RESULT
     if not result_path.exists():
         return False
-    try:
-        result = json.loads(result_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ReproduceError(f"{result_path}: unreadable ({exc}); delete the folder {pair} to redo it") from None
+    result = read_json_file(result_path, what="pair result", max_bytes=MAX_RESULT_BYTES, error=ReproduceError)
+    if not isinstance(result, dict):
+        raise ReproduceError(
+            f"{result_path}: a JSON {type(result).__name__}, expected an object; delete {pair} to redo it"
+        )
     where = str(pair)
     if result.get("dataset") != {"id": dataset.id, "content_hash": dataset.content_hash}:
         raise ReproduceError(f"{where}: made from another dataset ({result.get('dataset')}); use a fresh --out")

@@ -17,7 +17,7 @@ import torch
 
 from bimanual_bench.atomic import write_bytes_atomic, write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.jsonread import read_json_file
+from bimanual_bench.jsonread import open_regular_file, read_json_file
 
 from .config import ExperimentConfig
 from .training import build_model
@@ -31,9 +31,10 @@ class CheckpointError(BimanualBenchError, ValueError):
     """A checkpoint that is missing, damaged, or made for another dataset, preset, model or fold."""
 
 
-def sha256_file(path: str | Path) -> str:
+def sha256_file(path: str | Path, *, what: str = "checkpoint") -> str:
+    """Hex SHA-256 of a regular file (a FIFO or device is a :class:`CheckpointError`: it would block or never end)."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with open_regular_file(path, what=what, error=CheckpointError) as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
@@ -159,7 +160,7 @@ def load_checkpoint(
     weights = directory / WEIGHTS
     if not weights.exists():
         raise CheckpointError(f"{weights}: missing weights file")
-    if sha256_file(weights) != meta.get("weights_sha256"):
+    if sha256_file(weights, what="weights.pt") != meta.get("weights_sha256"):
         raise CheckpointError(f"{weights}: does not match its checkpoint.json (hash differs: damaged or replaced)")
     try:
         config = ExperimentConfig.from_dict(meta["config"])
@@ -172,8 +173,11 @@ def load_checkpoint(
         )
     model = (build or build_model)(config)
     try:
-        state = torch.load(weights, map_location=map_location, weights_only=True)
+        with open_regular_file(weights, what="weights.pt", error=CheckpointError) as fh:
+            state = torch.load(fh, map_location=map_location, weights_only=True)
         model.load_state_dict(state, strict=True)
+    except CheckpointError:
+        raise
     except Exception as exc:
         raise CheckpointError(f"{weights}: cannot load the weights ({type(exc).__name__}: {exc})") from None
     model.to(map_location).eval()

@@ -31,7 +31,6 @@ from __future__ import annotations
 import errno
 import hashlib
 import http.client
-import json
 import os
 import shutil
 import tempfile
@@ -48,6 +47,7 @@ from tqdm import tqdm
 
 from ..atomic import write_json_atomic
 from ..errors import BimanualBenchError
+from ..jsonread import read_json_file
 from .paths import CAM_NORM_FILE, DERIVED_DIR, GROUND_TRUTH_DIR, MODALITIES, RGBD_DIR
 
 DEFAULT_BASE_URL = "https://bimanual-actions.humanoids.kit.edu/download/"
@@ -67,6 +67,7 @@ DOWNLOAD_DIR = ".download"
 """Partial and complete archives live in ``<root>/.download/`` until unpacked."""
 
 STATE_VERSION = 1
+MAX_STATE_BYTES = 16 * 1024 * 1024  # the state of every archive: a few kilobytes
 CHUNK = 1 << 16
 
 MAX_UNPACK_RATIO = 100
@@ -133,8 +134,8 @@ def read_state(root: str | os.PathLike) -> dict:
     """The state file's content (``{"version": 1, "archives": {name: {...}}}``), empty when absent or unreadable."""
     path = Path(root, STATE_FILE)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (FileNotFoundError, ValueError, UnicodeDecodeError):
+        data = read_json_file(path, what="download state", max_bytes=MAX_STATE_BYTES)
+    except ValueError:  # absent, not a regular file (a FIFO would block), too large or not JSON: start afresh
         return {"version": STATE_VERSION, "archives": {}}
     if not isinstance(data, dict) or not isinstance(data.get("archives"), dict):
         return {"version": STATE_VERSION, "archives": {}}

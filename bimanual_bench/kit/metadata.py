@@ -28,6 +28,7 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
+from ..jsonread import read_regular_file
 from ..recording import parse_key, recording_number
 from .jsonfiles import (
     KIND_BAD_VALUE,
@@ -40,6 +41,14 @@ from .jsonfiles import (
 )
 
 METADATA_HEADER: tuple[str, str, str] = ("name", "type", "value")
+MAX_METADATA_BYTES = 1024 * 1024
+"""Upper bound of a ``metadata.csv`` (the KIT ones hold a few hundred bytes)."""
+
+
+class _NotReadable(Exception):
+    """What :func:`~bimanual_bench.jsonread.read_regular_file` refused; re-raised as a KIT anomaly."""
+
+
 UNSIGNED_INT = "unsigned int"
 STRING = "string"
 _UINT = re.compile(r"^\d+$")
@@ -90,11 +99,14 @@ def parse_metadata(text: str, *, file: str | os.PathLike | None = None) -> dict:
 
 def read_metadata(path: str | os.PathLike) -> dict:
     """Read a ``metadata.csv`` into ``name -> value`` (``int`` for ``unsigned int`` rows, ``str`` otherwise)."""
+    if not os.path.lexists(path):
+        raise kit_error(KIND_MISSING_FILE, "missing metadata.csv", file=path)
     try:
-        with open(path, encoding="utf-8", newline="") as f:
-            text = f.read()
-    except FileNotFoundError:
-        raise kit_error(KIND_MISSING_FILE, "missing metadata.csv", file=path) from None
+        raw = read_regular_file(path, what="metadata.csv", max_bytes=MAX_METADATA_BYTES, error=_NotReadable)
+    except _NotReadable as exc:
+        raise kit_error(KIND_BAD_VALUE, str(exc).split(": ", 1)[-1], file=path) from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise kit_error(KIND_BAD_VALUE, f"not UTF-8 text ({exc})", file=path) from None
     return parse_metadata(text, file=path)

@@ -42,6 +42,7 @@ from typing import BinaryIO
 import numpy as np
 
 from ..errors import BimanualBenchError
+from ..jsonread import open_regular_file
 from ..scoring import PredictionsError, check_predictions
 from ..splits import FOLDS
 from ..vocab import NUM_ACTIONS
@@ -261,10 +262,10 @@ def load_arrays(source: str | Path | BinaryIO, dataset, *, where: str | None = N
     if isinstance(source, str | Path):
         path = Path(source)
         where = where or str(path)
-        if not path.is_file():
-            raise SubmissionError(f"{where}: no such predictions file")
         try:
-            with open(path, "rb") as fh:
+            with open_regular_file(
+                path, what="predictions .npz", error=lambda m: SubmissionError(m.replace(str(path), where, 1))
+            ) as fh:
                 return load_arrays(fh, dataset, where=where)
         except OSError as exc:
             raise SubmissionError(f"{where}: cannot read the predictions ({exc.strerror or exc})") from None

@@ -5,6 +5,7 @@ exit code 1, one line naming the folder, the user's files untouched."""
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import pytest
@@ -50,3 +51,41 @@ def test_reproduce_command_refuses_a_folder_of_other_files_and_a_file(users_fold
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"{a_file}: exists and is not a folder" in err
     assert _files(users_folder) == before
+
+
+def _reproduce(dataset, out):
+    return reproduce(dataset, out=out, models=("no-temporal",), folds="1", overrides=FAST, progress=False,
+                     log=lambda s: None, device="cpu")  # fmt: skip
+
+
+BAD_RECORDS = {
+    "a list": (b"[1]", "not a reproduce run folder"),
+    "a string": (b'"x"', "not a reproduce run folder"),
+    "not UTF-8": (b'{"format": "\xff"}', "not UTF-8 text (byte 12)"),
+    "nested": (b"[" * 100_000 + b"]" * 100_000, "nested too deeply"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_RECORDS))
+def test_resume_with_a_malformed_run_json_is_one_clear_error(case, tiny, tmp_path):
+    """Issue 26, item 12: these gave an AttributeError, UnicodeDecodeError or RecursionError traceback."""
+    out = tmp_path / "run"
+    out.mkdir()
+    data, message = BAD_RECORDS[case]
+    (out / "run.json").write_bytes(data)
+    with pytest.raises(ReproduceError, match=rf"run.json: .*{re.escape(message)}"):
+        _reproduce(tiny, out)
+    assert sorted(p.name for p in out.iterdir()) == ["run.json"]
+
+
+@pytest.mark.parametrize("case", list(BAD_RECORDS))
+def test_resume_with_a_malformed_result_json_is_one_clear_error(case, tiny, tmp_path):
+    out = tmp_path / "run"
+    _reproduce(tiny, out)
+    result = out / "models" / "no-temporal" / "fold_1" / "result.json"
+    data, message = BAD_RECORDS[case]
+    result.write_bytes(data)
+    message = "expected an object" if case in ("a list", "a string") else message
+    with pytest.raises(ReproduceError, match=rf"result.json: .*{re.escape(message)}"):
+        _reproduce(tiny, out)
+    assert result.read_bytes() == data
