@@ -28,6 +28,7 @@ from .atomic import atomic_write
 from .data import Dataset, load_dataset
 from .env import BimanualActionsEnv, both_hands, check_window
 from .graphs import BOX_FEATURE_MODES, FEATURE_MODES, GraphBatch, check_context, class_count
+from .jsonread import open_regular_file
 from .registry import DEFAULT_DATASET
 from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
@@ -68,10 +69,17 @@ def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
     """Read predictions written by :func:`save_predictions`; a damaged file raises :class:`PredictionsError`."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with (
+            open_regular_file(path, what="predictions .npz", error=PredictionsError) as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
+            names = z.zip.namelist()
+            if len(set(names)) != len(names):  # np.load keeps the last of them: submit's rule, refuse
+                dup = next(n for n in names if names.count(n) > 1)
+                raise PredictionsError(f"{path}: member {dup!r} appears more than once in the archive")
             return {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise PredictionsError(f"{path}: no such predictions file") from None
+    except PredictionsError:
+        raise
     except Exception as exc:
         raise PredictionsError(f"{path}: not a readable predictions .npz ({type(exc).__name__}: {exc})") from None
 
