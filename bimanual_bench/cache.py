@@ -22,6 +22,7 @@ import numpy as np
 
 from .atomic import atomic_write
 from .errors import BimanualBenchError
+from .jsonread import open_regular_file
 from .recording import Recording, SkippedFrame
 
 FORMAT_VERSION = 1
@@ -59,6 +60,18 @@ def cache_dir() -> Path:
     """The cache folder (created on demand by writers, not here)."""
     env = os.environ.get(CACHE_ENV)
     return Path(env).expanduser() if env else Path.home() / ".cache" / "bimanual-bench"
+
+
+def check_location(path: Path) -> None:
+    """Refuse, before minutes of building, a cache file ``path`` that cannot be written: its folder
+    (``$BIMANUAL_BENCH_CACHE``) a file, or the file's own place taken by a folder."""
+    for folder in (path.parent, *path.parent.parents):
+        if os.path.lexists(folder):
+            if not folder.is_dir():
+                raise CacheError(f"{folder}: not a folder; the dataset cache goes there (set {CACHE_ENV} to a folder)")
+            break
+    if path.is_dir():
+        raise CacheError(f"{path}: a folder where the dataset cache file goes; remove it or set {CACHE_ENV}")
 
 
 def _keyframes_json(kf: tuple | None):
@@ -167,8 +180,13 @@ def write(path: Path, recordings: Sequence[Recording], *, extra: dict | None = N
     if pin is not None and header["content_hash"] != pin:
         raise PinMismatchError(header["content_hash"], pin)
     header_bytes = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
-    with atomic_write(path, clean_stale=True) as fh:  # also removes the temporary files of killed writers
-        np.savez(fh, header=header_bytes, **arrays)
+    try:
+        with atomic_write(path, clean_stale=True) as fh:  # also removes the temporary files of killed writers
+            np.savez(fh, header=header_bytes, **arrays)
+    except OSError as exc:  # a read-only or immutable folder, a full disk, a folder in the file's place
+        raise CacheError(
+            f"{path}: cannot write the dataset cache ({exc.strerror or exc}); set {CACHE_ENV} to a writable folder"
+        ) from None
     return header["content_hash"]
 
 
@@ -180,11 +198,16 @@ def read(path: Path, *, expect: dict | None = None) -> tuple[list[Recording], st
     format version, a missing array or a content hash that does not match raise :class:`CacheError`.
     """
     path = Path(path)
+    if not os.path.lexists(path):
+        raise FileNotFoundError(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with (
+            open_regular_file(path, what="cache", error=CacheError) as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
             header = json.loads(z["header"].tobytes().decode())
             arrays = {name: z[name] for name in _ARRAYS}
-    except FileNotFoundError:
+    except (FileNotFoundError, CacheError):
         raise
     except Exception as exc:  # a truncated or foreign file fails in many ways
         raise CacheError(f"{path}: unreadable cache file ({type(exc).__name__}: {exc})") from exc

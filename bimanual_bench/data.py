@@ -205,6 +205,7 @@ def prepare_dataset(name: str, root: str | os.PathLike, *, progress: bool = True
         raise DatasetError(f"{name!r} is not a real dataset id; expected one of {list(REAL_DATASETS)}")
     root = _check_root(spec, root)
     path = _cache_path(name, root)
+    cache.check_location(path)
     expect = _real_expected(spec, root)
     if path.exists() and not force:
         try:
@@ -252,6 +253,7 @@ def load_dataset(name: str = DEFAULT_DATASET, *, root: str | Path | None = None,
             warnings.warn(line, stacklevel=2)
         return dataset
     path = _cache_path(name, root)
+    cache.check_location(path)
     expect = _expected(name)
     if path.exists():
         try:
