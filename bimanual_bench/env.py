@@ -43,14 +43,21 @@ def _graph_space(include_boxes: bool, num_classes: int = NUM_CLASSES) -> spaces.
     )
 
 
+MAX_WINDOW = 3000
+"""The most frames a window may hold (100 s at 30 fps, longer than any recording): a window's buffers grow with it
+(``window=100000`` took 1.5 GB on the mini dataset)."""
+
+
 def check_window(window: int) -> int:
-    """``window`` as an int of at least 1 frame; ``TypeError``/``ValueError`` saying what was expected."""
+    """``window`` as an int of 1 to :data:`MAX_WINDOW` frames; ``TypeError``/``ValueError`` saying what was expected."""
     try:
         frames = operator.index(window)
     except TypeError:
         raise TypeError(f"window must be a whole number of frames, got {window!r}") from None
     if frames < 1:
         raise ValueError(f"window must be at least 1 frame, got {frames}")
+    if frames > MAX_WINDOW:
+        raise ValueError(f"window must be at most {MAX_WINDOW} frames, got {frames}")
     return frames
 
 

@@ -28,6 +28,8 @@ def add_common(parser: argparse.ArgumentParser, *, dataset: bool = True) -> None
 def set_threads(n: int | None) -> None:
     """torch's CPU thread count, when ``--threads`` is given."""
     if n is not None:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise UsageError(f"--threads must be a positive number of threads, got {n}")
         import torch
 
         torch.set_num_threads(n)

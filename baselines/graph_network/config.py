@@ -54,6 +54,7 @@ comes from, and why: ``docs/reproducing.md``.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import asdict, dataclass, field
 
 from bimanual_bench.errors import BimanualBenchError
@@ -64,6 +65,26 @@ from ..long_context.config import SequenceConfig
 
 class ConfigError(BimanualBenchError, ValueError):
     """An unknown model, preset or configuration field."""
+
+
+_POSITIVE_INTS = ("window", "latent_size", "num_layers", "num_steps", "batch_size", "max_iterations", "eval_every",
+                  "patience", "keep_one_in", "predict_batch")  # fmt: skip
+_OPTIONAL_POSITIVE_INTS = ("val_samples", "max_batch_edges")
+
+
+def _check_values(model: ModelConfig, train: TrainConfig) -> None:
+    """Every numeric field of the right kind (``--set learning_rate=-1`` or ``nan``, ``latent_size=abc``), checked
+    before anything is written, so a bad override never reaches a run folder."""
+    values = {**dataclasses.asdict(model), **dataclasses.asdict(train)}
+    for name in _POSITIVE_INTS + _OPTIONAL_POSITIVE_INTS:
+        v = values[name]
+        if v is None and name in _OPTIONAL_POSITIVE_INTS:
+            continue
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"field {name!r} must be a positive integer, got {v!r}")
+    lr = values["learning_rate"]
+    if isinstance(lr, bool) or not isinstance(lr, int | float) or not math.isfinite(lr) or lr <= 0:
+        raise ConfigError(f"field 'learning_rate' must be a finite positive number, got {lr!r}")
 
 
 @dataclass(frozen=True)
@@ -243,6 +264,7 @@ def experiment(model_name: str, preset: str = "quick", **overrides) -> Experimen
         sequence = dataclasses.replace(p.sequence, **{k: v for k, v in overrides.items() if k in sequence_fields})
         if min(sequence.seq_hidden, sequence.seq_layers, sequence.seq_batch, sequence.seq_max_frames) < 1:
             raise ConfigError(f"seq_hidden, seq_layers, seq_batch and seq_max_frames must be positive: {sequence}")
+    _check_values(model, train)
     if model.window < 1 or model.latent_size < 1 or model.num_layers < 1 or model.num_steps < 1:
         raise ConfigError(f"window, latent_size, num_layers and num_steps must be positive: {model}")
     if not 1 <= train.batch_size <= 512:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..errors import KitFormatError
+from ..errors import KitFormatError, UsageError
 from ..recording import Recording
 from .paths import DERIVED_DIR, list_recordings
 from .recording_io import read_recording, summarize_skipped
@@ -74,7 +74,14 @@ def inspect(
     return "\n".join([text, *notes])
 
 
+FPS_RANGE = (1.0, 1000.0)
+"""The frame rates ``--fps`` accepts (the KIT recordings run at 30 fps; nan, inf, 0 or 1e-300 make no time axis)."""
+
+
 def _inspect_command(args: argparse.Namespace) -> int:
+    lo, hi = FPS_RANGE
+    if args.fps is not None and not lo <= args.fps <= hi:  # also false for nan
+        raise UsageError(f"--fps must be a frame rate of {lo:g} to {hi:g} frames per second, got {args.fps:g}")
     print(inspect(args.root, args.keys, fps=args.fps, skip_bad_frames=args.skip_bad_frames))
     return 0
 
