@@ -159,11 +159,13 @@ class BimanualActionsEnv(gym.Env):
         if split not in SPLITS:
             raise SplitError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
         self._window = check_window(window)
+        if not isinstance(include_boxes, bool | np.bool_):  # 'no' is truthy: it turned the boxes on
+            raise TypeError(f"include_boxes must be True or False, got {include_boxes!r}")
         self.dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset, root=root)
         self.fold = check_fold(fold)
         self.split = split
         self.root = root if root is not None else self.dataset.root  # the KIT folder, if any
-        self.include_boxes = include_boxes
+        self.include_boxes = bool(include_boxes)
         self.context = check_context(context)
         self._context_boxes = None
         if self.context:
@@ -239,7 +241,12 @@ class BimanualActionsEnv(gym.Env):
         scored = self._t
         if scored >= ep.num_frames:
             raise RuntimeError(f"{self._key}: the episode has ended; call reset()")
-        scores = np.asarray(action, dtype=np.float32)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "biuf":  # a complex part or text would be dropped or parsed silently
+            raise ValueError(
+                f"{self._key}, frame {scored}: the action must be real-valued scores, got dtype {raw.dtype}"
+            )
+        scores = raw.astype(np.float32, copy=False)
         # finite scores <=> a finite float64 sum (NaN and inf propagate; 28 float32 values cannot overflow it)
         if scores.shape != (2, NUM_ACTIONS) or not math.isfinite(scores.sum(dtype=np.float64)):
             raise ValueError(

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from baselines.cli import main as baselines_main
@@ -67,3 +68,31 @@ def test_a_window_is_bounded(window):
     with pytest.raises(ValueError, match=rf"window must be at most {MAX_WINDOW} frames, got {window}"):
         check_window(window)
     assert check_window(MAX_WINDOW) == MAX_WINDOW
+
+
+def test_include_boxes_must_be_a_bool(tiny):
+    """Issue 26, item 9: ``include_boxes='no'`` is truthy and turned the boxes on."""
+    from bimanual_bench.env import BimanualActionsEnv
+
+    with pytest.raises(TypeError, match="include_boxes must be True or False, got 'no'"):
+        BimanualActionsEnv(tiny, fold=1, include_boxes="no")
+    assert BimanualActionsEnv(tiny, fold=1, include_boxes=np.bool_(False)).include_boxes is False
+
+
+@pytest.mark.parametrize(
+    "action, dtype",
+    [
+        (np.full((2, 14), 1 + 2j), "complex128"),
+        (np.full((2, 14), "1.0"), "<U3"),
+        ([["1"] * 14] * 2, "<U1"),
+    ],
+)
+def test_step_refuses_complex_or_text_actions(action, dtype, tiny):
+    """Issue 26, item 9: the imaginary part was dropped and text parsed as numbers."""
+    from bimanual_bench.env import BimanualActionsEnv
+
+    env = BimanualActionsEnv(tiny, fold=1)
+    env.reset()
+    with pytest.raises(ValueError, match=rf"frame 0: the action must be real-valued scores, got dtype {dtype}"):
+        env.step(action)
+    env.step(np.zeros((2, 14), np.float32))  # a real action still goes
