@@ -120,6 +120,7 @@ SPECS: dict[str, DatasetSpec] = {
             env_id=None,
             sim=SimParameters(seed=DEFAULT_SEED, noise="noise_free"),
             description="bimacs-sim-v1 without perception or annotation noise (the same scripts): for debugging.",
+            content_hash="76ec77365c862f2013eb783d350d33b53c8a2d469fe6447537a7645904679175",
             leaderboard=False,
         ),
         DatasetSpec(

@@ -1,9 +1,9 @@
 """The registry pins each simulated dataset's content hash (issue 26, item 8): the generator must still make it, and
 a cache that does not hash to it (labels edited and the hash recomputed) is rebuilt, never used.
 
-The full ``bimacs-sim-v1`` takes minutes to generate, so here its pin is checked against the content hash every
-committed leaderboard entry was scored on (``meta.json``); CI's ``bimanual-bench leaderboard verify`` generates it
-and :func:`~bimanual_bench.load_dataset` refuses it there if the generator no longer makes the pinned hash.
+The full datasets (540 recordings: about 8 s and 0.5 GB each) are regenerated in a ``slow`` test (CI runs it);
+the fast tests check the mini dataset, and ``bimacs-sim-v1``'s pin against the content hash every committed
+leaderboard entry was scored on (``meta.json``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bimanual_bench import cache, data, load_dataset
+from bimanual_bench import cache, data, load_dataset, sim
 from bimanual_bench.cache import CACHE_ENV
 from bimanual_bench.registry import SIM_DATASETS, SPECS, DatasetError, DatasetSpec, SimParameters
 
@@ -38,6 +38,14 @@ def test_the_full_dataset_pin_is_what_the_committed_entries_were_scored_on():
     for path in metas:
         meta = json.loads(path.read_text())
         assert meta["content_hash"] == pinned[meta["dataset"]], path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dataset_id", ["bimacs-sim-v1", "bimacs-sim-clean-v1"])
+def test_the_generator_still_makes_the_pinned_full_datasets(dataset_id):
+    recordings = sim.generate_dataset(dataset_id, progress=False)  # no cache: generated here
+    assert len(recordings) == 540
+    assert cache.content_hash(*cache.pack(recordings)) == SPECS[dataset_id].content_hash
 
 
 @pytest.fixture
