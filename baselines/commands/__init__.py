@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+from pathlib import Path
 
 from bimanual_bench.errors import UsageError
 from bimanual_bench.registry import DEFAULT_DATASET
@@ -33,6 +35,21 @@ def set_threads(n: int | None) -> None:
         import torch
 
         torch.set_num_threads(n)
+
+
+def check_out_file(path: str | None, option: str = "--out") -> None:
+    """Refuse, before any work, an output file ``path`` that cannot be written: a folder, or a parent that is a file
+    (``predict --out`` an existing folder failed only after predicting)."""
+    if path is None:
+        return
+    out = Path(path)
+    if out.is_dir():
+        raise UsageError(f"{option} {out}: a folder; expected the path of the file to write")
+    for parent in out.parents:
+        if os.path.lexists(parent):
+            if not parent.is_dir():
+                raise UsageError(f"{option} {out}: {parent} is not a folder")
+            break
 
 
 def load(name: str, root: str | None):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from bimanual_bench.errors import option_errors
 from bimanual_bench.splits import parse_folds
 
-from . import add_common, load, set_threads
+from . import add_common, check_out_file, load, set_threads
 
 
 def cmd_frame_baseline(args) -> int:
@@ -16,6 +16,7 @@ def cmd_frame_baseline(args) -> int:
     from ..reproduce import pair_seed
     from ..submission import frame_baseline
 
+    check_out_file(args.out)
     set_threads(args.threads)
     with option_errors("--folds"):
         folds = parse_folds(args.folds)

@@ -10,7 +10,7 @@ from bimanual_bench.errors import option_errors
 
 from ..executors import EXECUTORS
 from ..graph_network.config import ALL_MODELS, MODELS, PRESETS, experiment
-from . import DEVICES, add_common, load, parse_overrides, set_threads
+from . import DEVICES, add_common, check_out_file, load, parse_overrides, set_threads
 
 
 def cmd_reproduce(args) -> int:
@@ -71,6 +71,7 @@ def cmd_predict(args) -> int:
     from ..graph_network.config import ExperimentConfig
     from ..graph_network.training import predict
 
+    check_out_file(args.out)
     set_threads(args.threads)
     dataset = load(args.dataset, args.root)
     model, meta = load_checkpoint(args.checkpoint, dataset=dataset, preset=args.preset, map_location=args.device)

@@ -89,3 +89,18 @@ def test_resume_with_a_malformed_result_json_is_one_clear_error(case, tiny, tmp_
     with pytest.raises(ReproduceError, match=rf"result.json: .*{re.escape(message)}"):
         _reproduce(tiny, out)
     assert result.read_bytes() == data
+
+
+@pytest.mark.parametrize("where", ["folder", "under a file"])
+def test_predict_out_that_cannot_be_written_is_refused_before_predicting(where, tmp_path, capsys):
+    """Issue 26, item 13: ``predict --out`` an existing folder failed with a traceback after predicting."""
+    (tmp_path / "a-file").write_text("x")
+    out = tmp_path / "folder" if where == "folder" else tmp_path / "a-file" / "p.npz"
+    if where == "folder":
+        out.mkdir()
+    argv = ["predict", "--dataset", "bimacs-sim-mini-v1", "--checkpoint", str(tmp_path / "no-checkpoint")]
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    expected = "a folder; expected the path of the file to write" if where == "folder" else "a-file is not a folder"
+    assert err.count("\n") == 1 and "Traceback" not in err and f"--out {out}: " in err and expected in err
+    assert (tmp_path / "a-file").read_text() == "x"
