@@ -49,6 +49,10 @@ class _NotReadable(Exception):
     """What :func:`~bimanual_bench.jsonread.read_regular_file` refused; re-raised as a KIT anomaly."""
 
 
+MAX_UNSIGNED = 10_000_000
+"""The largest ``unsigned int`` value accepted (a frame count of 93 hours at 30 fps; the KIT ones are a few thousand
+at most): a ``frameCount`` of 300 000 000 made ``kit inspect`` allocate without end, one of 30 digits overflowed."""
+
 UNSIGNED_INT = "unsigned int"
 STRING = "string"
 _UINT = re.compile(r"^\d+$")
@@ -68,7 +72,10 @@ def default_metadata(num_frames: int, fps: int = 30, *, width: int = 640, height
 
 def parse_metadata(text: str, *, file: str | os.PathLike | None = None) -> dict:
     """The ``name -> value`` dict of a ``metadata.csv`` text (see the module docstring)."""
-    rows = list(csv.reader(io.StringIO(text)))
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:  # a field over the csv module's 131 072 characters, a NUL byte
+        raise kit_error(KIND_BAD_VALUE, f"not a readable CSV file ({exc})", file=file) from None
     if not rows or tuple(rows[0]) != METADATA_HEADER:
         got = ",".join(rows[0]) if rows else "an empty file"
         raise kit_error(KIND_BAD_VALUE, f"expected the header 'name,type,value', got {got!r}", file=file)
@@ -88,6 +95,13 @@ def parse_metadata(text: str, *, file: str | os.PathLike | None = None) -> dict:
                 raise kit_error(
                     KIND_WRONG_TYPE,
                     f"line {line}: expected an unsigned integer, got {value!r}",
+                    file=file,
+                    field=name,
+                )
+            if len(value) > 9 or int(value) > MAX_UNSIGNED:  # checked on the text: no 30-digit int is made
+                raise kit_error(
+                    KIND_BAD_VALUE,
+                    f"line {line}: {name} {value[:20]}{'…' if len(value) > 20 else ''} is larger than {MAX_UNSIGNED}",
                     file=file,
                     field=name,
                 )

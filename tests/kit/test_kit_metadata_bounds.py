@@ -1,0 +1,33 @@
+"""``metadata.csv`` values no recording has (issue 26, items 4 and 11): a field over the csv module's limit, a
+``frameCount`` of 300 000 000 (``kit inspect --skip-bad-frames`` allocated without end) or of 30 digits. Each is one
+anomaly naming the file and field, through ``read_metadata`` and ``kit inspect`` (exit 1, one line)."""
+
+from __future__ import annotations
+
+import pytest
+from test_kit_cli import KEY_A, small_recording
+
+from bimanual_bench.cli import main
+from bimanual_bench.errors import KitFormatError
+from bimanual_bench.kit import default_metadata, read_metadata, write_recording
+from bimanual_bench.kit.paths import metadata_path
+
+CASES = {
+    "long field": ("frameCount,unsigned int,4\ncomment,string," + "x" * 200_000 + "\n", "not a readable CSV file"),
+    "huge frame count": ("frameCount,unsigned int,300000000\n", "frameCount 300000000 is larger than 10000000"),
+    "30 digits": ("frameCount,unsigned int," + "9" * 30 + "\n", "frameCount 99999999999999999999… is larger than"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_metadata_beyond_any_recording_is_one_anomaly(case, tmp_path, capsys):
+    write_recording(tmp_path, small_recording(KEY_A, (2, 3, 3, 1), metadata=default_metadata(4, 30)))
+    path = metadata_path(tmp_path, KEY_A)
+    body, message = CASES[case]
+    header = path.read_text().splitlines()[0]
+    path.write_text(f"{header}\nfps,unsigned int,30\n{body}")
+    with pytest.raises(KitFormatError, match=message):
+        read_metadata(path)
+    code = main(["kit", "inspect", "--root", str(tmp_path), "--skip-bad-frames"])
+    out, err = capsys.readouterr()
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err and message in err, (out, err)
