@@ -89,8 +89,18 @@ class MetadataError(SubmissionError):
     """Metadata with a missing, unknown or malformed field."""
 
 
+MAX_COUNT = 10**15
+"""The largest ``parameters`` count accepted (far above any model; 10^400 was accepted and shown in the tables)."""
+
+
 def _number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite JSON number that a float holds (an integer of 401 digits overflowed ``math.isfinite``)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 _SHOWN = reprlib.Repr()  # a value in a message: long strings, lists and objects shortened with "..."
@@ -120,6 +130,8 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
     elif kind == "count":
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             bad("a non-negative integer")
+        if value > MAX_COUNT:
+            bad(f"at most {MAX_COUNT:.0e}")
     elif kind == "latency":
         if not _number(value) or value <= 0:
             bad("a positive number of milliseconds")
@@ -159,7 +171,9 @@ def _check_field(name: str, kind: str, value, where: str) -> None:
                 raise MetadataError(f"{where}: field 'validation.{f}' must be a non-empty {{metric: number}} object")
             for metric, v in scores.items():
                 if not _number(v):
-                    raise MetadataError(f"{where}: field 'validation.{f}.{metric}' must be a finite number, got {v!r}")
+                    raise MetadataError(
+                        f"{where}: field 'validation.{f}.{metric}' must be a finite number, got {_SHOWN.repr(v)}"
+                    )
     else:  # pragma: no cover - a schema typo
         raise AssertionError(kind)
 

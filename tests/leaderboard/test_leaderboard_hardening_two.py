@@ -262,3 +262,45 @@ def test_an_entry_folder_holds_exactly_its_files(kind, preds, tmp_path, capsys):
     assert "Traceback" not in err
     expected = "not a regular file" if kind == "linked-entry-file" else "not an entry file; an entry folder holds"
     assert f"{odd}: {expected}" in err
+
+
+HUGE = 10**400  # a 401-digit JSON integer: math.isfinite overflowed on it
+
+
+@pytest.mark.parametrize(
+    "field, message",
+    [
+        ("latency_ms_median", "field 'latency_ms_median' must be a positive number of milliseconds"),
+        ("validation", "field 'validation.1.top1_macro_f1' must be a finite number"),
+        ("parameters", "field 'parameters' must be at most 1e+15"),
+    ],
+)
+def test_a_401_digit_number_in_meta_is_refused_by_submit(field, message, preds, tmp_path, capsys):
+    """Issue 26, items 10 and 15: an OverflowError traceback (latency, validation) or accepted (parameters)."""
+    predictions, metas = preds
+    meta = json.loads(metas[0].read_text())
+    if field == "validation":
+        meta["validation"]["1"]["top1_macro_f1"] = HUGE
+    else:
+        meta[field] = HUGE
+    path = tmp_path / "huge.meta.json"
+    path.write_text(json.dumps(meta))
+    lb = tmp_path / "lb"
+    assert main(["submit", str(predictions), "--meta", str(path), "--leaderboard", str(lb)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and f"{path}: {message}, got 1000" in err, err
+    assert not lb.exists()
+
+
+def test_a_401_digit_score_is_refused_by_verify_and_render(preds, tmp_path, capsys):
+    predictions, metas = preds
+    lb = tmp_path / "lb"
+    submit(predictions, metas[0], leaderboard=lb, entry="race")
+    scores = lb / "bimacs-sim-mini-v1" / "race" / "scores.json"
+    doc = json.loads(scores.read_text())
+    doc["top1_macro_f1"] = HUGE
+    scores.write_text(json.dumps(doc))
+    for command in ("verify", "render"):
+        assert main(["leaderboard", command, "--leaderboard", str(lb)]) == 1
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and f"{scores}: field 'top1_macro_f1' must be a number, got 1000" in err, err
