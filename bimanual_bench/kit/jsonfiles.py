@@ -146,6 +146,8 @@ def load_json(path: str | os.PathLike, *, frame: int | None = None, what: str = 
         raise kit_error(KIND_MALFORMED_JSON, f"malformed JSON ({exc})", file=path, frame=frame) from None
     except RecursionError:
         raise kit_error(KIND_MALFORMED_JSON, "malformed JSON (nested too deeply)", file=path, frame=frame) from None
+    except ValueError as exc:  # an integer beyond Python's 4300-digit conversion limit
+        raise kit_error(KIND_MALFORMED_JSON, f"malformed JSON ({exc})", file=path, frame=frame) from None
 
 
 _ENCODE_STR = json.encoder.encode_basestring_ascii

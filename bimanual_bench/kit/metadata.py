@@ -25,6 +25,7 @@ import io
 import json
 import os
 import re
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -153,7 +154,10 @@ CAM_NORM_FIELDS: tuple[str, ...] = ("angle", "offset_rl", "offset_h", "offset_d"
 
 
 def _is_number(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    """A JSON number a float holds (an integer of 401 digits overflowed ``float``; NaN and inf are floats)."""
+    if isinstance(v, float):
+        return True
+    return isinstance(v, int) and not isinstance(v, bool) and -sys.float_info.max <= v <= sys.float_info.max
 
 
 def validate_cam_norm(cam_norm: object, *, file: str | os.PathLike | None = None) -> None:

@@ -31,3 +31,26 @@ def test_metadata_beyond_any_recording_is_one_anomaly(case, tmp_path, capsys):
     code = main(["kit", "inspect", "--root", str(tmp_path), "--skip-bad-frames"])
     out, err = capsys.readouterr()
     assert code == 1 and err.count("\n") == 1 and "Traceback" not in err and message in err, (out, err)
+
+
+def test_big_integers_in_frame_files_are_skipped_frames(tmp_path, capsys):
+    """Issue 26, item 10: a 401-digit box coordinate (OverflowError) or a 5001-digit integer (ValueError) in one
+    frame aborted inspect and prepare for the whole tree even with --skip-bad-frames."""
+    import numpy as np
+
+    from bimanual_bench.kit import derived_frame_path
+
+    labels = np.array([[0, 0, 5, 5], [-1, 1, 1, 1]], dtype=np.int16)
+    write_recording(
+        tmp_path, small_recording(KEY_A, (2, 3, 3, 1), fps=15.0, labels=labels, metadata=default_metadata(4, 15))
+    )
+    one = derived_frame_path(tmp_path, KEY_A, "3d_objects", 1)
+    one.write_text(one.read_text().replace('"x0": 12.0', '"x0": 1' + "0" * 400, 1))
+    two = derived_frame_path(tmp_path, KEY_A, "3d_objects", 2)
+    two.write_text(two.read_text().replace('"class_index": 0', '"class_index": 1' + "0" * 5000, 1))
+    assert main(["kit", "inspect", "--root", str(tmp_path), KEY_A]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "frame 1" in err and "expected a number" in err
+    assert main(["kit", "inspect", "--root", str(tmp_path), "--skip-bad-frames"]) == 0
+    out = capsys.readouterr().out
+    assert f"{KEY_A}: skipped 2 frames: 1 malformed JSON, 1 wrong type" in out, out
