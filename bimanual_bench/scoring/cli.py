@@ -71,12 +71,16 @@ def run_score(
     progress: bool = True,
 ) -> tuple[str, Path]:
     """Score a predictions file and write the report folder; returns the text to print and the folder."""
-    from ..evaluation import load_predictions
+    from ..leaderboard.predictions import load_arrays, parse_compact
     from . import plot_confusion, plot_timeline, score, table_ii
 
     predictions = Path(predictions)
-    preds = load_predictions(predictions)
     dataset = load_dataset(dataset_id, root=root, progress=progress)
+    # submit's reader: every member's header checked against the dataset before its data is inflated (a 1 MB file
+    # declaring huge arrays took 1.1 GB), one rule for repeated members, and the compact format the leaderboard keeps
+    preds = load_arrays(predictions, dataset)
+    if "format" in preds:
+        preds = parse_compact(preds, dataset, where=str(predictions)).scores(dataset)
     report = score(preds, dataset, folds)
     out = default_out(predictions) if out is None else Path(out)
     first_key = dataset.fold(report.folds[0]).test[0]

@@ -208,7 +208,7 @@ def test_unreadable_predictions_file(tmp_path, tiny, capsys):
     check_error(*run(["score", str(path), "--dataset", "tiny-test"], capsys), str(path), "not a readable")
     text = tmp_path / "t.npz"
     text.write_text("not an archive")
-    check_error(*run(["score", str(text), "--dataset", "tiny-test"], capsys), str(text), "not a readable")
+    check_error(*run(["score", str(text), "--dataset", "tiny-test"], capsys), str(text), "not an .npz file")
 
 
 def test_unknown_dataset_id(tmp_path, tiny, capsys):

@@ -1,5 +1,6 @@
-"""``score`` refuses a predictions ``.npz`` holding two members of one name (issue 26, item 6), as ``submit`` does:
-``np.load`` keeps the last of them, so the file scored differently from what a reader of the first one sees."""
+"""``score`` reads predictions with ``submit``'s reader (issue 26, items 5, 6 and 15): a predictions ``.npz``
+holding two members of one name is refused (``np.load`` kept the last of them), a member declaring a huge array is
+refused before it is inflated, and the compact format the leaderboard stores is scored."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ def _npy(array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def test_a_member_twice_is_refused_by_score(tiny, tmp_path, capsys):
+def test_a_member_twice_is_refused_by_score(tiny, sim_mini, tmp_path, capsys):
     preds = random_predictions(tiny, tiny.keys)
     key = tiny.keys[0]
     path = tmp_path / "twice.npz"
@@ -35,3 +36,55 @@ def test_a_member_twice_is_refused_by_score(tiny, tmp_path, capsys):
     code, out, err = run(["score", str(path), "--dataset", "bimacs-sim-mini-v1"], capsys)
     check_error(code, out, err, str(path), f"member '{key}.npy' appears more than once")
     assert not (tmp_path / "twice_report").exists()
+
+
+def test_score_reads_the_compact_format_the_leaderboard_stores(sim_mini, tmp_path, capsys):
+    """Issue 26, item 15: ``score`` refused a stored entry's ``predictions.npz`` (compact top-3 ids)."""
+    from bimanual_bench.leaderboard import INPUTS, make_submission
+    from bimanual_bench.scoring import score
+
+    rng = np.random.default_rng(1)
+    preds = {k: rng.random((sim_mini[k].num_frames, 2, 14), dtype=np.float32) for k in sim_mini.keys}
+    meta = {
+        "method": "Random",
+        "description": "Random scores.",
+        "code": "https://example.org/random",
+        "paper": None,
+        "inputs": {k: k == "symbolic_relations" for k in INPUTS},
+        "parameters": 0,
+        "seeds": [],
+        "validation": {str(k): {"top1_macro_f1": 0.05} for k in range(1, 7)},
+        "latency_ms_median": 1.0,
+        "latency_ms_p95": 2.0,
+    }
+    sub = make_submission(preds, meta, tmp_path / "compact.npz", dataset=sim_mini)
+    code, out, err = run(["score", str(sub.predictions), "--dataset", "bimacs-sim-mini-v1"], capsys)
+    assert code == 0, err
+    expected = score(preds, sim_mini).summary()["top1_macro_f1"]  # top-3 ids keep the top-1 choice
+    assert f"{expected:.3f}" in out
+
+
+def test_score_refuses_a_compression_bomb_before_inflating_it(sim_mini, tmp_path, capsys):
+    """Issue 26, item 5: ``score`` inflated a small file's members whole (1.11 GB from 0.97 MB); ``submit`` checked
+    each member's header first. Here one member declares 224 MB of zeros in about 0.2 MB."""
+    import tracemalloc
+
+    key = sim_mini.keys[0]
+    frames = 2_000_000
+    path = tmp_path / "bomb.npz"
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f4", "fortran_order": False, "shape": (frames, 2, 14)})
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf, zf.open(f"{key}.npy", "w", force_zip64=True) as fh:
+        fh.write(header.getvalue())
+        block = bytes(4 * 2 * 14 * 10_000)
+        for _ in range(frames // 10_000):
+            fh.write(block)
+    assert path.stat().st_size < 2_000_000
+    tracemalloc.start()
+    try:
+        code, out, err = run(["score", str(path), "--dataset", "bimacs-sim-mini-v1"], capsys)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    check_error(code, out, err, str(path), key)
+    assert peak < 50_000_000, f"{peak / 1e6:.0f} MB"
