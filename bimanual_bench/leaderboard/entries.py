@@ -105,11 +105,24 @@ def entry_name(text: str) -> str:
     return slug or "entry"
 
 
+_RESERVED_NAMES = frozenset(
+    ("readme.md", "con", "prn", "aux", "nul", *(f"{d}{i}" for d in ("com", "lpt") for i in range(1, 10)))
+)
+"""Names an entry folder cannot take: the dataset's README.md on a case-insensitive file system, and the device
+names Windows reserves (with any extension: ``con.txt`` too)."""
+
+
 def check_entry_name(name: str) -> str:
+    """``name`` if it is a valid entry folder name (see the message), else :class:`SubmissionError`."""
     if not isinstance(name, str) or not _ENTRY_NAME.fullmatch(name):
         raise SubmissionError(
             f"entry name {name!r} is not valid: 1-64 characters of a-z, 0-9, '.', '_' and '-', starting with a "
             "letter or digit"
+        )
+    if name in _RESERVED_NAMES or name.split(".", 1)[0] in _RESERVED_NAMES:
+        raise SubmissionError(
+            f"entry name {name!r} is reserved (README.md, or a device name on Windows: con, prn, aux, nul, com1-9, "
+            "lpt1-9); choose another --entry"
         )
     return name
 
@@ -205,7 +218,9 @@ def submit(
         check_entry_name(entry)
     meta_dict, where = _meta_from(meta)
     probe = validate_meta(meta_dict, where=where)
-    name = entry if entry is not None else entry_name(probe["method"])
+    name = check_entry_name(entry if entry is not None else entry_name(probe["method"]))
+    if probe["dataset"] not in LEADERBOARD_DATASETS:  # before it becomes a path ('/etc' would be one)
+        _load(probe["dataset"], root, progress)  # raises the one-line MetadataError naming the known ids
     target = leaderboard / probe["dataset"] / name
     if os.path.lexists(target) and not overwrite:  # fails fast; checked again under the lock before writing
         raise SubmissionError(f"entry {target} exists; pass --overwrite (overwrite=True) to replace it")
@@ -271,7 +286,7 @@ def _read_entry(e_dir: Path, problems: list[str], *, dataset=None, missing_ok: b
     docs = []
     for fname, read in ((META, read_meta), (SCORES, _read_scores)):
         path = e_dir / fname
-        if not path.is_file():
+        if not os.path.lexists(path):  # anything else there (a FIFO, a folder) is read, and refused, below
             if not missing_ok:
                 problems.append(f"{path}: missing (every entry holds {list(ENTRY_FILES)})")
             docs.append(None)

@@ -8,6 +8,7 @@ through :func:`md_text` and link destinations through :func:`md_url`.
 from __future__ import annotations
 
 import re
+import unicodedata
 from pathlib import Path
 
 from tabulate import tabulate
@@ -99,7 +100,7 @@ Check the committed leaderboards with `bimanual-bench leaderboard verify` (re-sc
 """
 
 
-_MARKDOWN = re.compile(r"([\\`*_\[\]<>!|~$])")
+_MARKDOWN = re.compile(r"([\\`*_\[\]<>!|~$&])")  # '&': an entity such as &lt; or &#x202E; would be decoded
 _URL_KEEP = re.compile(r"[^A-Za-z0-9\-._~:/?#@!$&'*+,;=%]")
 _PLAIN_ID = re.compile(r"[A-Za-z0-9._-]+")
 
@@ -107,8 +108,10 @@ _PLAIN_ID = re.compile(r"[A-Za-z0-9._-]+")
 def md_text(value) -> str:
     """A field as plain text in a Markdown table cell: every run of whitespace (newlines included) one space, and
     each character that could start Markdown or HTML (links, images, emphasis, code, tags, the cell separator)
-    backslash-escaped, so a submitted name or description renders as exactly its text."""
-    return _MARKDOWN.sub(r"\\\1", " ".join(str(value).split()))
+    backslash-escaped (``&`` too: no HTML entity is decoded), and control and format characters (a U+202E that
+    reverses the text after it) dropped, so a submitted name or description renders as exactly its text."""
+    text = "".join(c for c in str(value) if unicodedata.category(c) not in ("Cc", "Cf") or c.isspace())
+    return _MARKDOWN.sub(r"\\\1", " ".join(text.split()))
 
 
 def md_url(url: str) -> str:

@@ -304,3 +304,52 @@ def test_a_401_digit_score_is_refused_by_verify_and_render(preds, tmp_path, caps
         assert main(["leaderboard", command, "--leaderboard", str(lb)]) == 1
         err = capsys.readouterr().err
         assert "Traceback" not in err and f"{scores}: field 'top1_macro_f1' must be a number, got 1000" in err, err
+
+
+# --- item 15 ---------------------------------------------------------------------------------------------------------
+
+
+def test_no_entity_or_bidi_control_reaches_the_tables():
+    from bimanual_bench.leaderboard.render import md_text
+
+    assert md_text("&lt;script&gt;") == "\\&lt;script\\&gt;"  # shown as typed, not decoded into <script>
+    assert md_text("a&#x202E;b") == "a\\&#x202E;b"
+    assert md_text("abc\u202edef\u200bg") == "abcdefg"  # the raw override (and a zero-width space) dropped
+    assert md_text("tab\tand\nnewline") == "tab and newline"
+
+
+@pytest.mark.parametrize("name", ["readme.md", "con", "nul", "com1", "lpt9", "con.txt", "aux.tar.gz"])
+def test_names_that_collide_on_other_file_systems_are_refused(name, preds, tmp_path, capsys):
+    predictions, metas = preds
+    lb = tmp_path / "lb"
+    assert main(["submit", str(predictions), "--meta", str(metas[0]), "--leaderboard", str(lb), "--entry", name]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"entry name {name!r} is reserved" in err
+    assert not lb.exists()
+
+
+def test_a_dataset_that_is_a_path_reveals_nothing(preds, tmp_path, capsys):
+    """``dataset: "/etc"`` with method ``passwd`` answered 'entry /etc/passwd exists'."""
+    predictions, metas = preds
+    meta = {**json.loads(metas[0].read_text()), "dataset": "/etc", "method": "passwd"}
+    path = tmp_path / "etc.meta.json"
+    path.write_text(json.dumps(meta))
+    assert main(["submit", str(predictions), "--meta", str(path), "--leaderboard", str(tmp_path / "lb")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown dataset '/etc'; leaderboards exist for" in err
+    assert "/etc/passwd" not in err
+
+
+def test_a_fifo_entry_file_is_named_as_such_and_entry_folders_get_the_usual_mode(preds, tmp_path, capsys):
+    predictions, metas = preds
+    lb = tmp_path / "lb"
+    submit(predictions, metas[0], leaderboard=lb, entry="race")
+    e_dir = lb / "bimacs-sim-mini-v1" / "race"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert e_dir.stat().st_mode & 0o777 == 0o777 & ~umask  # was 0700 (mkdtemp's)
+    (e_dir / "meta.json").unlink()
+    os.mkfifo(e_dir / "meta.json")
+    assert main(["leaderboard", "render", "--leaderboard", str(lb)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"{e_dir / 'meta.json'}: not a regular file" in err and "missing" not in err
