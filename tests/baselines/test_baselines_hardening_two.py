@@ -104,3 +104,14 @@ def test_predict_out_that_cannot_be_written_is_refused_before_predicting(where, 
     expected = "a folder; expected the path of the file to write" if where == "folder" else "a-file is not a folder"
     assert err.count("\n") == 1 and "Traceback" not in err and f"--out {out}: " in err and expected in err
     assert (tmp_path / "a-file").read_text() == "x"
+
+
+def test_an_oversized_result_json_is_refused_without_reading_it_whole(tiny, tmp_path):
+    """Issue 26, item 5: an 800 MB result.json was read whole (1.88 GB) before it was refused."""
+    out = tmp_path / "run"
+    _reproduce(tiny, out)
+    result = out / "models" / "no-temporal" / "fold_1" / "result.json"
+    with open(result, "r+b") as fh:
+        fh.truncate(64 * 1024 * 1024 + 1)  # baselines.reproduce.MAX_RESULT_BYTES + 1; sparse: no disk used
+    with pytest.raises(ReproduceError, match=r"result.json: larger than the 67.11 MB a pair result may hold"):
+        _reproduce(tiny, out)

@@ -54,3 +54,13 @@ def test_big_integers_in_frame_files_are_skipped_frames(tmp_path, capsys):
     assert main(["kit", "inspect", "--root", str(tmp_path), "--skip-bad-frames"]) == 0
     out = capsys.readouterr().out
     assert f"{KEY_A}: skipped 2 frames: 1 malformed JSON, 1 wrong type" in out, out
+
+
+def test_an_oversized_metadata_csv_is_refused(tmp_path):
+    """Issue 26, item 5: a 300 MB metadata.csv was read whole (1.96 GB)."""
+    path = tmp_path / "metadata.csv"
+    path.write_text("name,type,value\n")
+    with open(path, "r+b") as fh:
+        fh.truncate(1024 * 1024 + 1)  # bimanual_bench.kit.metadata.MAX_METADATA_BYTES + 1
+    with pytest.raises(KitFormatError, match=r"larger than the 1.05 MB a metadata.csv may hold"):
+        read_metadata(path)
