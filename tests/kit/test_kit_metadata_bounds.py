@@ -64,3 +64,25 @@ def test_an_oversized_metadata_csv_is_refused(tmp_path):
         fh.truncate(1024 * 1024 + 1)  # bimanual_bench.kit.metadata.MAX_METADATA_BYTES + 1
     with pytest.raises(KitFormatError, match=r"larger than the 1.05 MB a metadata.csv may hold"):
         read_metadata(path)
+
+
+def test_a_5001_digit_integer_in_ground_truth_leaves_out_that_recording_only(tmp_path):
+    """Issue 26, item 10: json.loads's ValueError aborted preparing the whole tree."""
+    import re
+
+    import numpy as np
+    from test_kit_cli import KEY_B
+
+    from bimanual_bench.kit import read_dataset
+    from bimanual_bench.kit.paths import ground_truth_path
+
+    labels = np.array([[0, 0, 5, 5], [-1, 1, 1, 1]], dtype=np.int16)
+    write_recording(
+        tmp_path, small_recording(KEY_A, (2, 3, 3, 1), fps=15.0, labels=labels, metadata=default_metadata(4, 15))
+    )
+    write_recording(
+        tmp_path, small_recording(KEY_B, (2, 2, 2), labels=np.zeros((2, 3), np.int16), metadata=default_metadata(3, 30))
+    )
+    path = ground_truth_path(tmp_path, KEY_A)
+    path.write_text(re.sub(r"\b0\b", "1" + "0" * 5000, path.read_text(), count=1))
+    assert [r.key for r in read_dataset(tmp_path, strict=False)] == [KEY_B]
