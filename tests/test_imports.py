@@ -31,12 +31,14 @@ KIT_MAY_IMPORT = (
     "bimanual_bench.perception",
     "bimanual_bench.perception.relations",
     "bimanual_bench.atomic",
+    "bimanual_bench.jsonread",
 )
 """The low-level modules of ``bimanual_bench`` that ``kit/`` builds on (besides itself): the vocabulary, the errors,
-atomic file writes (the downloader's state file), the in-memory :class:`~bimanual_bench.recording.Recording` it reads
-into, and the spatial relations' rules and JSON form (what a ``spatial_relations`` file encodes; with its package's
-``__init__``, which imports nothing). They import nothing of the package but each other, so ``kit/`` stays a format
-library that the dataset layer (``data``: the cache, ``bimanual-bench prepare``) is built on."""
+atomic file writes (the downloader's state file), the bounded regular-file reader (``metadata.csv``, the state file),
+the in-memory :class:`~bimanual_bench.recording.Recording` it reads into, and the spatial relations' rules and JSON
+form (what a ``spatial_relations`` file encodes; with its package's ``__init__``, which imports nothing). They import
+nothing of the package but each other, so ``kit/`` stays a format library that the dataset layer (``data``: the
+cache, ``bimanual-bench prepare``) is built on."""
 
 
 def module_files() -> dict[str, Path]:
