@@ -33,8 +33,8 @@ def test_the_generator_still_makes_the_pinned_mini_dataset(sim_mini):
 def test_the_full_dataset_pin_is_what_the_committed_entries_were_scored_on():
     pinned = {i: SPECS[i].content_hash for i in SIM_DATASETS if SPECS[i].content_hash}
     assert set(pinned) >= {"bimacs-sim-v1", MINI}
-    metas = sorted(LEADERBOARDS.glob("*/*/meta.json"))
-    assert len(metas) >= 10
+    metas = [p for p in sorted(LEADERBOARDS.glob("*/*/meta.json")) if p.parent.parent.name in pinned]
+    assert len(metas) >= 10  # the v1 entries (an id without a pin has nothing to check here)
     for path in metas:
         meta = json.loads(path.read_text())
         assert meta["content_hash"] == pinned[meta["dataset"]], path
