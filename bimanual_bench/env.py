@@ -47,14 +47,21 @@ def _graph_space(include_boxes: bool, num_classes: int = NUM_CLASSES) -> spaces.
     )
 
 
+MAX_WINDOW = 3000
+"""The most frames a window may hold (100 s at 30 fps, longer than any recording): a window's buffers grow with it
+(``window=100000`` took 1.5 GB on the mini dataset)."""
+
+
 def check_window(window: int) -> int:
-    """``window`` as an int of at least 1 frame; ``TypeError``/``ValueError`` saying what was expected."""
+    """``window`` as an int of 1 to :data:`MAX_WINDOW` frames; ``TypeError``/``ValueError`` saying what was expected."""
     try:
         frames = operator.index(window)
     except TypeError:
         raise TypeError(f"window must be a whole number of frames, got {window!r}") from None
     if frames < 1:
         raise ValueError(f"window must be at least 1 frame, got {frames}")
+    if frames > MAX_WINDOW:
+        raise ValueError(f"window must be at most {MAX_WINDOW} frames, got {frames}")
     return frames
 
 
@@ -158,11 +165,13 @@ class BimanualActionsEnv(gym.Env):
         if split not in SPLITS:
             raise SplitError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
         self._window = check_window(window)
+        if not isinstance(include_boxes, bool | np.bool_):  # 'no' is truthy: it turned the boxes on
+            raise TypeError(f"include_boxes must be True or False, got {include_boxes!r}")
         self.dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset, root=root)
         self.fold = check_fold(fold)
         self.split = split
         self.root = root if root is not None else self.dataset.root  # the KIT folder, if any
-        self.include_boxes = include_boxes
+        self.include_boxes = bool(include_boxes)
         self.context = check_context(context)
         self._context_boxes = None
         if self.context:
@@ -238,7 +247,12 @@ class BimanualActionsEnv(gym.Env):
         scored = self._t
         if scored >= ep.num_frames:
             raise RuntimeError(f"{self._key}: the episode has ended; call reset()")
-        scores = np.asarray(action, dtype=np.float32)
+        raw = np.asarray(action)
+        if raw.dtype.kind not in "biuf":  # a complex part or text would be dropped or parsed silently
+            raise ValueError(
+                f"{self._key}, frame {scored}: the action must be real-valued scores, got dtype {raw.dtype}"
+            )
+        scores = raw.astype(np.float32, copy=False)
         # finite scores <=> a finite float64 sum (NaN and inf propagate; 28 float32 values cannot overflow it)
         if scores.shape != (2, NUM_ACTIONS) or not math.isfinite(scores.sum(dtype=np.float64)):
             raise ValueError(

@@ -36,6 +36,7 @@ from .graphs import (
     check_mirroring,
     class_count,
 )
+from .jsonread import open_regular_file
 from .registry import DEFAULT_DATASET
 from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
@@ -76,10 +77,17 @@ def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
     """Read predictions written by :func:`save_predictions`; a damaged file raises :class:`PredictionsError`."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with (
+            open_regular_file(path, what="predictions .npz", error=PredictionsError) as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
+            names = z.zip.namelist()
+            if len(set(names)) != len(names):  # np.load keeps the last of them: submit's rule, refuse
+                dup = next(n for n in names if names.count(n) > 1)
+                raise PredictionsError(f"{path}: member {dup!r} appears more than once in the archive")
             return {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise PredictionsError(f"{path}: no such predictions file") from None
+    except PredictionsError:
+        raise
     except Exception as exc:
         raise PredictionsError(f"{path}: not a readable predictions .npz ({type(exc).__name__}: {exc})") from None
 

@@ -25,9 +25,11 @@ import io
 import json
 import os
 import re
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 
+from ..jsonread import read_regular_file
 from ..recording import parse_key, recording_number
 from .jsonfiles import (
     KIND_BAD_VALUE,
@@ -40,6 +42,18 @@ from .jsonfiles import (
 )
 
 METADATA_HEADER: tuple[str, str, str] = ("name", "type", "value")
+MAX_METADATA_BYTES = 1024 * 1024
+"""Upper bound of a ``metadata.csv`` (the KIT ones hold a few hundred bytes)."""
+
+
+class _NotReadable(Exception):
+    """What :func:`~bimanual_bench.jsonread.read_regular_file` refused; re-raised as a KIT anomaly."""
+
+
+MAX_UNSIGNED = 10_000_000
+"""The largest ``unsigned int`` value accepted (a frame count of 93 hours at 30 fps; the KIT ones are a few thousand
+at most): a ``frameCount`` of 300 000 000 made ``kit inspect`` allocate without end, one of 30 digits overflowed."""
+
 UNSIGNED_INT = "unsigned int"
 STRING = "string"
 _UINT = re.compile(r"^\d+$")
@@ -59,7 +73,10 @@ def default_metadata(num_frames: int, fps: int = 30, *, width: int = 640, height
 
 def parse_metadata(text: str, *, file: str | os.PathLike | None = None) -> dict:
     """The ``name -> value`` dict of a ``metadata.csv`` text (see the module docstring)."""
-    rows = list(csv.reader(io.StringIO(text)))
+    try:
+        rows = list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:  # a field over the csv module's 131 072 characters, a NUL byte
+        raise kit_error(KIND_BAD_VALUE, f"not a readable CSV file ({exc})", file=file) from None
     if not rows or tuple(rows[0]) != METADATA_HEADER:
         got = ",".join(rows[0]) if rows else "an empty file"
         raise kit_error(KIND_BAD_VALUE, f"expected the header 'name,type,value', got {got!r}", file=file)
@@ -82,6 +99,13 @@ def parse_metadata(text: str, *, file: str | os.PathLike | None = None) -> dict:
                     file=file,
                     field=name,
                 )
+            if len(value) > 9 or int(value) > MAX_UNSIGNED:  # checked on the text: no 30-digit int is made
+                raise kit_error(
+                    KIND_BAD_VALUE,
+                    f"line {line}: {name} {value[:20]}{'…' if len(value) > 20 else ''} is larger than {MAX_UNSIGNED}",
+                    file=file,
+                    field=name,
+                )
             out[name] = int(value)
         else:
             out[name] = value
@@ -90,11 +114,14 @@ def parse_metadata(text: str, *, file: str | os.PathLike | None = None) -> dict:
 
 def read_metadata(path: str | os.PathLike) -> dict:
     """Read a ``metadata.csv`` into ``name -> value`` (``int`` for ``unsigned int`` rows, ``str`` otherwise)."""
+    if not os.path.lexists(path):
+        raise kit_error(KIND_MISSING_FILE, "missing metadata.csv", file=path)
     try:
-        with open(path, encoding="utf-8", newline="") as f:
-            text = f.read()
-    except FileNotFoundError:
-        raise kit_error(KIND_MISSING_FILE, "missing metadata.csv", file=path) from None
+        raw = read_regular_file(path, what="metadata.csv", max_bytes=MAX_METADATA_BYTES, error=_NotReadable)
+    except _NotReadable as exc:
+        raise kit_error(KIND_BAD_VALUE, str(exc).split(": ", 1)[-1], file=path) from None
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise kit_error(KIND_BAD_VALUE, f"not UTF-8 text ({exc})", file=path) from None
     return parse_metadata(text, file=path)
@@ -127,7 +154,10 @@ CAM_NORM_FIELDS: tuple[str, ...] = ("angle", "offset_rl", "offset_h", "offset_d"
 
 
 def _is_number(v: object) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    """A JSON number a float holds (an integer of 401 digits overflowed ``float``; NaN and inf are floats)."""
+    if isinstance(v, float):
+        return True
+    return isinstance(v, int) and not isinstance(v, bool) and -sys.float_info.max <= v <= sys.float_info.max
 
 
 def validate_cam_norm(cam_norm: object, *, file: str | os.PathLike | None = None) -> None:

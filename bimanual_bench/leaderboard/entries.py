@@ -10,8 +10,11 @@ Layout::
     <leaderboard>/<dataset-id>/<entry>/scores.json       the official scorer's full report, headline at the top
 
 ``submit`` checks everything (metadata, predictions, size) in memory before it touches the leaderboard folder, then
-writes the entry into a hidden temporary folder beside its final place and renames it there, so a failed or
-interrupted submission leaves the leaderboard as it was.
+takes the leaderboard's lock (``<leaderboard>/.lock``), checks the entry does not exist (unless ``overwrite``),
+writes it into a hidden temporary folder beside its final place and renames it there
+(:func:`bimanual_bench.atomic.install_folder`), so of concurrent submissions of one entry exactly one is added, and
+a failed submission leaves the leaderboard as it was. A kill while an entry is replaced can leave the old entry in a
+hidden ``.old-*`` folder: the next ``submit`` or ``render`` puts it back, and ``verify`` reports it until then.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import os
 import platform
 import re
 import shutil
-import tempfile
+import stat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +35,15 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..atomic import fsync_dir, write_bytes_atomic, write_text_atomic
+from ..atomic import (
+    folder_lock,
+    install_folder,
+    leftovers,
+    new_temp_folder,
+    recover_folders,
+    write_bytes_atomic,
+    write_text_atomic,
+)
 from ..data import Dataset, load_dataset
 from ..errors import BimanualBenchError
 from ..jsonread import read_json_file
@@ -51,7 +62,7 @@ from .predictions import (
 from .render import render_files
 from .runs import MAX_RUNS, run_file, run_files, runs_problems, scores_for_runs
 
-META, PREDICTIONS, SCORES = "meta.json", "predictions.npz", "scores.json"
+META, PREDICTIONS, SCORES, README = "meta.json", "predictions.npz", "scores.json", "README.md"
 ENTRY_FILES: tuple[str, ...] = (META, PREDICTIONS, SCORES)
 MAX_ENTRY_BYTES = 5 * 1024 * 1024
 """Upper bound of an entry's three files together (a full ``bimacs-sim-v2`` entry is about 1 MB)."""
@@ -102,11 +113,24 @@ def entry_name(text: str) -> str:
     return slug or "entry"
 
 
+_RESERVED_NAMES = frozenset(
+    ("readme.md", "con", "prn", "aux", "nul", *(f"{d}{i}" for d in ("com", "lpt") for i in range(1, 10)))
+)
+"""Names an entry folder cannot take: the dataset's README.md on a case-insensitive file system, and the device
+names Windows reserves (with any extension: ``con.txt`` too)."""
+
+
 def check_entry_name(name: str) -> str:
+    """``name`` if it is a valid entry folder name (see the message), else :class:`SubmissionError`."""
     if not isinstance(name, str) or not _ENTRY_NAME.fullmatch(name):
         raise SubmissionError(
             f"entry name {name!r} is not valid: 1-64 characters of a-z, 0-9, '.', '_' and '-', starting with a "
             "letter or digit"
+        )
+    if name in _RESERVED_NAMES or name.split(".", 1)[0] in _RESERVED_NAMES:
+        raise SubmissionError(
+            f"entry name {name!r} is reserved (README.md, or a device name on Windows: con, prn, aux, nul, com1-9, "
+            "lpt1-9); choose another --entry"
         )
     return name
 
@@ -219,32 +243,29 @@ def submit(
         check_entry_name(entry)
     meta_dict, where = _meta_from(meta)
     probe = validate_meta(meta_dict, where=where)
-    name = entry if entry is not None else entry_name(probe["method"])
+    name = check_entry_name(entry if entry is not None else entry_name(probe["method"]))
+    if probe["dataset"] not in LEADERBOARD_DATASETS:  # before it becomes a path ('/etc' would be one)
+        _load(probe["dataset"], root, progress)  # raises the one-line MetadataError naming the known ids
     target = leaderboard / probe["dataset"] / name
-    if target.exists() and not overwrite:
+    if os.path.lexists(target) and not overwrite:  # fails fast; checked again under the lock before writing
         raise SubmissionError(f"entry {target} exists; pass --overwrite (overwrite=True) to replace it")
     dataset_id, name, files = prepare_entry(
         predictions, meta_dict, entry=name, root=root, progress=progress, where=where
     )
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{name}-", dir=target.parent))
-    try:
-        for fname, data in files.items():
-            write_bytes_atomic(tmp / fname, data)  # fsync-ed: the renamed folder holds whole files after a crash
-        old = None
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".old-{name}-", dir=target.parent))
-            os.rmdir(old)
-            os.rename(target, old)
-        os.rename(tmp, target)
-        fsync_dir(target.parent)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if render:
-        render_leaderboard(leaderboard)
+    with folder_lock(leaderboard):  # every writer of the leaderboard takes it: the check and the rename are one step
+        _recover(leaderboard)
+        if os.path.lexists(target) and not overwrite:  # another submit of this entry got here first
+            raise SubmissionError(f"entry {target} exists; pass --overwrite (overwrite=True) to replace it")
+        tmp = new_temp_folder(target.parent, name)
+        try:
+            for fname, data in files.items():
+                write_bytes_atomic(tmp / fname, data)  # fsync-ed: the renamed folder holds whole files after a crash
+            install_folder(tmp, target, overwrite=overwrite)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        if render:
+            _render(leaderboard)
     return Entry(dataset_id, name, target, json.loads(files[META]), json.loads(files[SCORES]))
 
 
@@ -290,7 +311,7 @@ def _read_entry(e_dir: Path, problems: list[str], *, dataset=None, missing_ok: b
     docs = []
     for fname, read in ((META, read_meta), (SCORES, _read_scores)):
         path = e_dir / fname
-        if not path.is_file():
+        if not os.path.lexists(path):  # anything else there (a FIFO, a folder) is read, and refused, below
             if not missing_ok:
                 problems.append(f"{path}: missing (every entry holds {list(ENTRY_FILES)})")
             docs.append(None)
@@ -333,9 +354,37 @@ def load_entries(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> dict[str, lis
     return boards
 
 
+def _leftovers(leaderboard: Path) -> list[Path]:
+    """What an interrupted ``submit`` or ``render`` left (hidden ``.tmp-*``/``.old-*`` entry folders, README
+    temporary files); call it under the leaderboard's lock."""
+    found = leftovers(leaderboard, temp_files_of=(README,))
+    for ds_dir in _visible_dirs(leaderboard):
+        found += leftovers(ds_dir, temp_files_of=(README,))
+    return found
+
+
+def _recover(leaderboard: Path) -> list[str]:
+    """Put back every entry an interrupted ``submit --overwrite`` left hidden, remove every other leftover."""
+    actions = recover_folders(leaderboard, temp_files_of=(README,)) if leaderboard.is_dir() else []
+    if leaderboard.is_dir():
+        for ds_dir in _visible_dirs(leaderboard):
+            actions += recover_folders(ds_dir, temp_files_of=(README,))
+    return actions
+
+
 def render_leaderboard(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> list[Path]:
-    """Regenerate ``<leaderboard>/README.md`` and every ``<dataset-id>/README.md`` with entries; returns them."""
+    """Regenerate ``<leaderboard>/README.md`` and every ``<dataset-id>/README.md`` with entries; returns them.
+
+    First puts back an entry an interrupted ``submit --overwrite`` left hidden and removes what interrupted writes
+    left (under the leaderboard's lock, which ``submit`` holds while it writes).
+    """
     leaderboard = Path(leaderboard)
+    with folder_lock(leaderboard):
+        _recover(leaderboard)
+        return _render(leaderboard)
+
+
+def _render(leaderboard: Path) -> list[Path]:
     files = render_files(leaderboard, load_entries(leaderboard))
     written = []
     for path, text in files.items():
@@ -429,9 +478,19 @@ def _stored_predictions(path: Path, dataset, problems: list[str]):
 def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
     """Check every file of an entry, reporting each problem by file and field; re-score it when all are sound."""
     found: list[str] = []
-    missing = [f for f in ENTRY_FILES if not (e_dir / f).is_file()]
+    missing = [f for f in ENTRY_FILES if not os.path.lexists(e_dir / f)]
     if missing:
         found.append(f"{e_dir}: missing file(s) {missing}")
+    runs_allowed = {run_file(i) for i in range(MAX_RUNS)}
+    for path in sorted(e_dir.iterdir()):
+        if path.name not in ENTRY_FILES and path.name not in runs_allowed:
+            found.append(
+                f"{path}: not an entry file; an entry folder holds exactly {list(ENTRY_FILES)} and, for an entry "
+                f"of several runs, predictions.2.npz ... predictions.{MAX_RUNS}.npz"
+            )
+        elif not stat.S_ISREG(path.lstat().st_mode):
+            problems += [*found, f"{path}: not a regular file (a link, folder or FIFO); expected the entry's own file"]
+            return  # not read: a FIFO blocks, a link reads outside the leaderboard
     meta, stored = _read_entry(e_dir, found, dataset=dataset, missing_ok=True)
     names = run_files(e_dir, found) if PREDICTIONS not in missing else []
     runs = [_stored_predictions(e_dir / n, dataset, found) for n in names if (e_dir / n).is_file()]
@@ -462,13 +521,24 @@ def verify(
 ) -> VerifyReport:
     """Re-score every entry from its predictions; report missing files, changed scores and stale tables.
 
-    An absent or empty leaderboard verifies with nothing to check. The rendered READMEs are compared with what
-    ``render`` would write whenever there is an entry or an index README.
+    An empty leaderboard folder verifies with nothing to check; an absent path or a file is a problem. An entry
+    folder holds exactly its three regular files (no other file, folder, link or FIFO). The rendered READMEs are
+    compared with what ``render`` would write whenever there is an entry or an index README.
     """
     leaderboard = Path(leaderboard)
     out = VerifyReport()
-    if not leaderboard.is_dir():
+    if not leaderboard.is_dir():  # a mistyped path must not pass
+        what = "is not a folder" if os.path.lexists(leaderboard) else "does not exist"
+        out.problems.append(f"{leaderboard}: {what}; expected a leaderboard folder (--leaderboard)")
         return out
+    for path in _leftovers(leaderboard):  # read only, without the lock: a submit running now may show here too
+        hidden = path.name.startswith(".old-") and not any(
+            p.name == path.name[5:].rsplit("-", 1)[0] for p in path.parent.iterdir()
+        )
+        what = "holds an entry an interrupted 'submit --overwrite' hid" if hidden else "left by an interrupted write"
+        out.problems.append(
+            f"{path}: {what}; run 'bimanual-bench leaderboard render' to put the entry back and remove leftovers"
+        )
     any_entries = False
     for ds_dir in _visible_dirs(leaderboard):
         e_dirs = _visible_dirs(ds_dir)
