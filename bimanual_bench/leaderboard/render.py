@@ -371,7 +371,7 @@ def index_readme(boards: dict[str, list]) -> str:
         rows.append(
             [
                 f"[{_code(dataset_id)}]({md_url(dataset_id + '/README.md')})"
-                + (f" (superseded by {_code(newer)})" if newer else ""),
+                + (f" (superseded by {newer})" if newer else ""),
                 len(entries),
                 f"{md_text(best.name)} ({md_text(best.meta['method'])})",
                 _fmt(best.scores["top1_macro_f1"]),

@@ -345,6 +345,8 @@ def _check(env, wrap):
 
 def test_every_registered_id_is_covered():
     assert set(bimanual_bench.ENV_IDS) == {
+        "BimanualBench/BimacsSim-v2",
+        "BimanualBench/BimacsSimMini-v2",
         "BimanualBench/BimacsSim-v1",
         "BimanualBench/BimacsSimMini-v1",
         "BimanualBench/Bimacs-v1",
@@ -357,6 +359,16 @@ def test_check_env_mini(mini, split, wrap):
     env = _check(gym.make("BimanualBench/BimacsSimMini-v1", fold=1, split=split), wrap)
     assert env.unwrapped.dataset.content_hash == mini[0].content_hash
     assert len(env.unwrapped.keys) == {"train": 40, "validation": 20, "test": 12}[split]
+
+
+@pytest.mark.parametrize("env_id", ["BimanualBench/BimacsSimMini-v2", "BimanualBench/BimacsSim-v2"])
+def test_check_env_v2(env_id):
+    """The v2 ids: the same checks; the mini one on its own recordings, the full one given the mini recordings."""
+    mini_v2 = bimanual_bench.load_dataset("bimacs-sim-mini-v2", progress=False)
+    dataset = None if "Mini" in env_id else Dataset("bimacs-sim-v2", mini_v2.recordings, mini_v2.content_hash)
+    env = _check(gym.make(env_id, fold=1, split="test", **({"dataset": dataset} if dataset else {})), "both")
+    assert env.unwrapped.dataset.id == ("bimacs-sim-mini-v2" if "Mini" in env_id else "bimacs-sim-v2")
+    assert len(env.unwrapped.keys) == 12
 
 
 @pytest.mark.parametrize("split", SPLITS)

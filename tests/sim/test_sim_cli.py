@@ -21,7 +21,7 @@ def test_generate_writes_a_readable_tree(tmp_path, capsys):
     out = tmp_path / "sim"
     assert main(["sim", "generate", "--out", str(out), "--keys", KEY, "--quiet", "--processes", "1"]) == 0
     assert "wrote 1 recordings" in capsys.readouterr().out
-    assert kit.read_recording(out, KEY).equals(generate_recording("bimacs-sim-v1", KEY))
+    assert kit.read_recording(out, KEY).equals(generate_recording("bimacs-sim-v2", KEY))  # the default
     assert kit.cam_norm_path(out).is_file()
     assert [p.name for p in tmp_path.iterdir()] == ["sim"]
 
@@ -38,7 +38,7 @@ def test_unknown_dataset_id(tmp_path, capsys):
 def test_unknown_recording_key(tmp_path, capsys):
     out = tmp_path / "sim"
     assert main(["sim", "generate", "--out", str(out), "--keys", "subject_9/task_1_k_cooking/take_0"]) == 1
-    assert "not a recording of bimacs-sim-v1" in capsys.readouterr().err
+    assert "not a recording of bimacs-sim-v2" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 
@@ -118,7 +118,7 @@ def test_a_failure_midway_leaves_nothing_behind(tmp_path, monkeypatch):
 def test_stats_json_reports_realism(capsys):
     assert main(["sim", "stats", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["dataset"] == "bimacs-sim-v1" and report["recordings"] == 540 and report["realistic"]
+    assert report["dataset"] == "bimacs-sim-v2" and report["recordings"] == 540 and report["realistic"]
     row = {r["action"]: r for r in report["overall"]}["stir"]
     assert row["real_median"] == 300.0 and row["share_ok"] and row["median_ok"]
     assert set(report["tasks"]) == set(report["action_sets"]) and len(report["tasks"]) == 9

@@ -60,7 +60,7 @@ def test_bursts_and_runs():
 
 
 def test_presets():
-    assert set(NOISE_PRESETS) == {"default", "noise_free"}
+    assert set(NOISE_PRESETS) == {"default", "noise_free", "v2"}
     assert NOISE_FREE.spurious_per_s == 0 and NOISE_FREE.label_jitter_s == 0 and max(NOISE_FREE.jitter_mm) == 0
     assert all(v == 0 for v in NOISE_FREE.miss_rate.values())
     assert DEFAULT_NOISE.miss_rate["knife"] > DEFAULT_NOISE.miss_rate["bowl"]

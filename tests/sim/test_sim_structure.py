@@ -66,7 +66,7 @@ def test_fps_rule_83_of_subject_1_at_15_fps():
 
 
 def test_unknown_ids_and_keys_are_refused_clearly():
-    with pytest.raises(UnknownDatasetError, match="known ids: bimacs-sim-v1"):
+    with pytest.raises(UnknownDatasetError, match="known ids: bimacs-sim-v2, bimacs-sim-mini-v2, bimacs-sim-v1"):
         get_dataset("bimacs-sim-v9")
     with pytest.raises(UnknownRecordingError, match="not a recording of bimacs-sim-mini-v1"):
         generate_recording("bimacs-sim-mini-v1", "subject_1/task_2_k_cooking_with_bowls/take_0")
