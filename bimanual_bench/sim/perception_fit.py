@@ -13,5 +13,5 @@ GEOMETRY: dict = {
     "contact_merge": (0.1, 0.0, 0.1, 1.0, 1.0, 0.0),
     "hand_visible": (0.825, 0.8, 0.675),
 }
-PERCEPTION_FACTOR: float = 2.0
+PERCEPTION_FACTOR: float = 1.4
 MERGE_FACTOR: float = 1.0
