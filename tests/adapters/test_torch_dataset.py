@@ -39,6 +39,21 @@ def test_samples_follow_the_papers_filters(sim_mini):
     assert int(other.sum()) == int((~np.isin(s.labels, [vocab.ACTION_ID["idle"], vocab.ACTION_ID["hold"]])).sum())
 
 
+def test_edgeless_samples_are_dropped_at_window_one(sim_mini):
+    """With one frame of contact relations some labelled samples have no edge (at ``window=10`` every window has
+    one): exactly those are dropped, the rest kept in order."""
+    data = HandSamples(sim_mini, 1, "test", window=1, features="contact", subsample=False)
+    labelled = hand_samples(sim_mini, sim_mini.fold(1).split("test"))
+    labelled = labelled.take(labelled.labels >= 0)
+    n_edge = sim_mini.scene_graphs.batch(labelled.frames, window=1, features="contact").n_edge
+    edgeless = int((n_edge == 0).sum())
+    assert 0 < edgeless < len(labelled)  # the boundary is exercised: some edgeless samples, not all
+    assert len(data) == len(labelled) - edgeless
+    assert np.array_equal(data.samples.frames, labelled.frames[n_edge > 0])
+    assert np.array_equal(data.samples.hands, labelled.hands[n_edge > 0])
+    assert (data.batch(data.samples).n_edge > 0).all()  # also with the left hands mirrored
+
+
 def test_deterministic_for_a_seed(sim_mini):
     a, b = (HandSamples(sim_mini, 2, "validation", seed=3) for _ in range(2))
     c = HandSamples(sim_mini, 2, "validation", seed=4)
