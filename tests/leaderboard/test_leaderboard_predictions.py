@@ -101,3 +101,36 @@ def test_malformed_arrays_are_rejected(tiny, change, message):
     change(arrays)
     with pytest.raises(SubmissionError, match=message):
         parse_compact(arrays, tiny)
+
+
+@pytest.mark.parametrize("top3", [[1, 2, 2], [2, 1, 2], [2, 2, 1]], ids=["2nd-3rd", "1st-3rd", "1st-2nd"])
+def test_a_repeat_in_any_two_top3_places_is_named(tiny, top3):
+    """Every pair of places is checked: 1st and 2nd, 1st and 3rd, 2nd and 3rd; the error names the row."""
+    arrays = {k: v.copy() for k, v in compact_from_scores(_random_scores(tiny), tiny).arrays().items()}
+    arrays["top3"][5, 1] = top3  # the left hand of row 5
+    key, frame = arrays["keys"][arrays["recording"][5]], int(arrays["frame"][5])
+    with pytest.raises(SubmissionError, match=rf"top-3 action ids of frame {frame} of {key} repeat an action$"):
+        parse_compact(arrays, tiny)
+
+
+@pytest.mark.parametrize("position", [0, -1], ids=["next-recording-frame-0", "past-the-last"])
+def test_a_frame_equal_to_the_recording_length_is_out_of_range(tiny, position):
+    """``frame == num_frames`` is one past the end: refused, not read as frame 0 of the next recording (here the
+    next recording's frame 0 is left out of the file, so the alias would cover it) nor an IndexError past the last."""
+    arrays = {k: v.copy() for k, v in compact_from_scores(_random_scores(tiny), tiny).arrays().items()}
+    keys = [str(k) for k in arrays["keys"]]
+    key = tiny.keys[position]
+    n = tiny[key].num_frames
+    keep = np.ones(len(arrays["frame"]), dtype=bool)
+    if position == 0:  # drop the next recording's frame 0
+        keep &= ~((arrays["recording"] == keys.index(tiny.keys[1])) & (arrays["frame"] == 0))
+    rows = {k: v[keep] for k, v in arrays.items() if k in ("recording", "frame", "top3")}
+    arrays.update(
+        recording=np.append(rows["recording"], np.uint16(keys.index(key))),
+        frame=np.append(rows["frame"], np.uint32(n)),
+        top3=np.concatenate([rows["top3"], np.array([[[0, 1, 2], [0, 1, 2]]], dtype=np.uint8)]),
+    )
+    row = len(arrays["frame"]) - 1
+    message = rf"row {row}: frame {n} of {key} is out of range \(the recording has {n} frames\)"
+    with pytest.raises(SubmissionError, match=message):
+        parse_compact(arrays, tiny)
