@@ -64,6 +64,17 @@ def test_tampered_nested_score_fails(board):
     assert not report.ok and any("per_fold.3.top3_macro_f1" in p for p in report.problems)
 
 
+def test_a_field_the_scorer_does_not_produce_fails(board):
+    path = board / DATASET / "counting" / "scores.json"
+    doc = json.loads(path.read_text())
+    assert "bonus" not in doc["top1"]["per_class"]["idle"]
+    doc["top1"]["per_class"]["idle"]["bonus"] = 1.0
+    path.write_text(json.dumps(doc))
+    report = verify(board)
+    assert not report.ok
+    assert report.problems == [f"{path}: top1.per_class.idle.bonus: not produced by the scorer"]
+
+
 @pytest.mark.parametrize("name", ["predictions.npz", "meta.json", "scores.json"])
 def test_missing_file_fails(board, name, capsys):
     (board / DATASET / "counting" / name).unlink()
