@@ -4,18 +4,21 @@ is not a regular file.
 
 Each read runs in a subprocess with a generous timeout and a memory limit: they only keep the code before the fix
 (which blocked forever on a FIFO, or read ``/dev/zero`` into memory without end) from hanging the suite or filling
-the machine; the assertion is on the message printed.
+the machine; the assertion is on the message printed. The size bound is tested at its boundary, in this process.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import resource
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from bimanual_bench.jsonread import read_json_file, read_regular_file
 
 CASES = {
     # name: (file name to replace, code run with `path` bound to it, expected "<Error> <path>: <message>")
@@ -108,3 +111,15 @@ def test_a_fifo_or_device_is_refused_without_blocking(case, kind, tmp_path):
     except subprocess.TimeoutExpired:
         pytest.fail(f"reading a {kind} as the {case} file blocked")
     assert done.stdout.strip().splitlines()[-1] == expected.format(path=path), done.stderr[-2000:]
+
+
+def test_a_file_of_exactly_the_bound_is_read_one_byte_more_is_refused(tmp_path):
+    doc = b'{"a": "' + b"x" * 91 + b'"}'
+    assert len(doc) == 100
+    path = tmp_path / "r.json"
+    path.write_bytes(doc)
+    assert read_regular_file(path, what="record", max_bytes=100) == doc
+    assert read_json_file(path, what="record", max_bytes=100) == {"a": "x" * 91}
+    for read in (read_regular_file, read_json_file):
+        with pytest.raises(ValueError, match=f"^{re.escape(str(path))}: larger than the 0.00 MB a record may hold$"):
+            read(path, what="record", max_bytes=99)
