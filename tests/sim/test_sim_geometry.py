@@ -161,3 +161,21 @@ def test_match_is_one_to_one_by_class_and_iou():
     cls = np.array([CUP, CUP, BOARD])
     obs = np.array([[21, 31, 0, 10, 0, 10], [1, 11, 0, 10, 0, 10], [50, 60, 0, 10, 0, 10]], float)
     assert match(true, cls, obs, np.array([CUP, CUP, CUP])).tolist() == [1, 0, -1]  # no board observed
+
+
+def test_box_stats_command_prints_both_columns(capsys):
+    from bimanual_bench.cli import main
+
+    assert main(["sim", "box-stats", "--recordings", "1", "--frames", "8", "--quiet", "--dataset", "bimacs-sim-v1"]) == 0
+    out = capsys.readouterr().out
+    assert "stage 2" in out and "noise model" in out and "statistics within 10 % of stage 2's" in out
+    assert main(["sim", "box-stats", "--recordings", "0"]) == 1
+
+
+def test_without_geometry_the_model_keeps_a_resting_objects_true_size():
+    from bimanual_bench.sim.box_stats import default_recordings, run_box_stats
+
+    result = run_box_stats(default_recordings(1), noise="noise_free", frames=8)
+    alone = result["noise model"]["object alone"]
+    assert alone["n"] > 0 and alone["size_x"] == pytest.approx(1.0) and alone["size_y"] == pytest.approx(1.0)
+    assert result["stage 2"]["object alone"]["size_y"] < 1.0  # stage 2 loses the bottom slice to the table crop
