@@ -166,7 +166,8 @@ def test_match_is_one_to_one_by_class_and_iou():
 def test_box_stats_command_prints_both_columns(capsys):
     from bimanual_bench.cli import main
 
-    assert main(["sim", "box-stats", "--recordings", "1", "--frames", "8", "--quiet", "--dataset", "bimacs-sim-v1"]) == 0
+    args = ["sim", "box-stats", "--recordings", "1", "--frames", "8", "--quiet", "--dataset", "bimacs-sim-v1"]
+    assert main(args) == 0
     out = capsys.readouterr().out
     assert "stage 2" in out and "noise model" in out and "statistics within 10 % of stage 2's" in out
     assert main(["sim", "box-stats", "--recordings", "0"]) == 1
