@@ -42,6 +42,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from baselines.study import cpu_name  # noqa: E402
+
 TARGET = ROOT / "bimanual_bench" / "sim" / "perception_fit.py"
 GEOMETRY_REPORT = ROOT / "docs" / "sim-v2-geometry.md"
 GLOBAL_REPORT = ROOT / "docs" / "sim-v2-fit.md"
@@ -49,18 +51,6 @@ FIGURE = ROOT / "docs" / "figures" / "sim_v2_fit.png"
 FIT_FOLDS = (1, 2)
 FIT_MODELS = ("reference", "no-temporal", "contact", "sizes")
 WORKER_MODELS = (("reference", "sizes"), ("no-temporal", "contact"))
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or "unknown CPU"
 
 
 def write_module(geometry: dict | None = None, perception: float | None = None, merge: float | None = None) -> None:
@@ -121,7 +111,7 @@ def cmd_geometry(args) -> int:
         GEOMETRY_REPORT.write_text(
             "# bimacs-sim-v2: stage 2's geometry in the noise model\n\n"
             f"Made by `{cmd}` ({len(keys)} rendered recordings, {args.frames} frames each, {secs:.0f} s on "
-            f"{_cpu()}); the statistics and states are defined in `bimanual_bench/sim/box_stats.py`. Stage 2 "
+            f"{cpu_name()}); the statistics and states are defined in `bimanual_bench/sim/box_stats.py`. Stage 2 "
             "ran on a perfect sensor and detector (`render.CLEAN`), the noise model with its chance terms off, "
             "so both show only the geometry of a box from a depth cluster.\n\n"
             f"Fitted: `{geometry}`.\n\n"
@@ -141,21 +131,19 @@ def candidate(perception: float, merge: float):
 
 def generate(point_dir: Path, perception: float, merge: float) -> Path:
     """The 540 recordings of the candidate, cached once under ``point_dir``."""
+    from concurrent.futures import ProcessPoolExecutor
+
     from bimanual_bench import cache
     from bimanual_bench.registry import DEFAULT_SEED
     from bimanual_bench.sim.datasets import all_keys
-    from bimanual_bench.sim.generate import simulate
 
     path = point_dir / "data.npz"
     if path.exists():
         return path
     point_dir.mkdir(parents=True, exist_ok=True)
     noise = candidate(perception, merge)
-    from concurrent.futures import ProcessPoolExecutor
-
     with ProcessPoolExecutor(2) as pool:
         recs = list(pool.map(_simulate, [(k, DEFAULT_SEED, noise) for k in all_keys()], chunksize=8))
-    del simulate
     cache.write(path, recs, extra={"dataset": "bimacs-sim-fit", "perception": perception, "merge": merge})
     return path
 
@@ -313,7 +301,7 @@ def _report(points, best, args, secs, paper) -> None:
     cmd = f"python tools/fit_sim_perception.py global {grid} --write"
     GLOBAL_REPORT.write_text(
         "# bimacs-sim-v2: the global fit to the paper's tables (folds 1–2)\n\n"
-        f"Made by `{cmd}` ({len(points)} points, {secs / 60:.0f} min of runs on {_cpu()}, two worker processes "
+        f"Made by `{cmd}` ({len(points)} points, {secs / 60:.0f} min of runs on {cpu_name()}, two worker processes "
         "of one thread). Every point generates the 540 recordings with v1's noise model, its chance terms × "
         "`perception` (annotation noise and the world's properties as v1's), stage 2's fitted geometry with its "
         "merge fractions × `merge`, and trains the quick preset's models on folds 1–2 only (seed 0); the loss is "

@@ -59,7 +59,8 @@ def check(run: Path) -> str:
             if not path.is_file():
                 continue
             preds = load_predictions(path)
-            full = score(preds, dataset).summary()
+            report = score(preds, dataset)
+            full = report.summary()
             check_preds = {k: v for k, v in preds.items() if parse_key(k)[0] in CHECK_FOLDS}
             part = score(check_preds, dataset, folds=CHECK_FOLDS).summary()
             f = figures.setdefault(model, {"top1": [], "top3": [], "check": []})
@@ -67,7 +68,7 @@ def check(run: Path) -> str:
             f["top3"].append(full["top3_macro_f1"])
             f["check"].append(part["top1_macro_f1"])
             if model == "reference":
-                agreement.append(table_i_agreement(score(preds, dataset)))
+                agreement.append(table_i_agreement(report))
     n = len(folders)
     rows = [
         "| model | top-1 (6 folds) | paper | within ±0.03 | top-3 | paper | within ±0.04 | top-1 folds 3–6 | "

@@ -32,13 +32,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from .. import vocab
 from ..perception.clustering import CLUSTER_TOLERANCE_MM
-from .noise import NOISE_PRESETS, SYSTEMATIC_TERMS, NoiseParams, Observed, observe
+from .noise import NOISE_PRESETS, NoiseParams, Observed, box_gaps, observe
 from .render import CLEAN, RenderParams, SimScene, sim_scene, table_box
-from .render_check import box_gaps, clip, iou_3d
+from .render_check import clip, iou_3d, match
 from .world import THIN_OBJECTS
 
 STATES: tuple[str, ...] = (
@@ -59,10 +58,9 @@ HAND_IDS = (vocab.OBJECT_ID["RightHand"], vocab.OBJECT_ID["LeftHand"])
 
 
 def systematic(params: NoiseParams) -> NoiseParams:
-    """``params`` with every random term off and its systematic (geometric) terms kept: what stage 2 on a perfect
-    sensor and detector would show."""
-    keep = {name: getattr(params, name) for name in SYSTEMATIC_TERMS}
-    return replace(params.scaled(0.0), **keep)
+    """``params`` with every chance term off and its geometry terms kept (:meth:`NoiseParams.scaled` keeps them):
+    what stage 2 on a perfect sensor and detector would show."""
+    return params.scaled(0.0)
 
 
 def entity_states(scene: SimScene, frames: Sequence[int]) -> dict[str, np.ndarray]:
@@ -72,46 +70,30 @@ def entity_states(scene: SimScene, frames: Sequence[int]) -> dict[str, np.ndarra
     is_hand = np.isin(traj.class_ids, HAND_IDS)
     thin = np.array([scene.class_names[e] in THIN_OBJECTS for e in range(E)])
     torso, table = scene.body.torso, table_box(scene)
-    n = len(frames)
-    out = {s: np.zeros((E, n), dtype=bool) for s in STATES}
-    for i, t in enumerate(frames):
-        true = traj.boxes[:, t]
-        gaps = box_gaps(np.concatenate([true, torso[None], table[None]]))[:E]
-        gaps[~is_hand, -1] = np.inf  # the table is cropped out of object clouds
-        near = gaps <= CLUSTER_TOLERANCE_MM
-        alone = ~near.any(axis=1)
-        near_object = near[:, :E] & ~is_hand[None, :]
-        held = traj.held[:, t]
-        prev = traj.boxes[:, max(t - 1, 0)]
-        speed = np.linalg.norm(_centre(true) - _centre(prev), axis=1) * scene.fps
-        out["object alone"][:, i] = ~is_hand & alone
-        out["object held"][:, i] = ~is_hand & held
-        out["object touching"][:, i] = ~is_hand & ~held & near_object.any(axis=1)
-        out["thin object"][:, i] = thin
-        out["object moving fast"][:, i] = ~is_hand & (speed > FAST_MM_S)
-        out["hand alone"][:, i] = is_hand & alone
-        out["hand holding"][:, i] = is_hand & held
-    return out
+    t = np.asarray(frames, dtype=np.int64)
+    true = traj.boxes[:, t]  # [E, n, 6]
+    solids = np.broadcast_to(np.stack([torso, table])[:, None], (2, len(t), 6))
+    gaps = box_gaps(np.concatenate([true, solids]))[:E]  # [E, E + 2, n]
+    gaps[~is_hand, -1] = np.inf  # the table is cropped out of object clouds
+    near = gaps <= CLUSTER_TOLERANCE_MM
+    alone = ~near.any(axis=1)
+    near_object = (near[:, :E] & ~is_hand[None, :, None]).any(axis=1)
+    held = traj.held[:, t]
+    speed = np.linalg.norm(_centre(true) - _centre(traj.boxes[:, np.maximum(t - 1, 0)]), axis=-1) * scene.fps
+    obj = ~is_hand[:, None]
+    return {
+        "object alone": obj & alone,
+        "object held": obj & held,
+        "object touching": obj & ~held & near_object,
+        "thin object": np.repeat(thin[:, None], len(t), axis=1),
+        "object moving fast": obj & (speed > FAST_MM_S),
+        "hand alone": ~obj & alone,
+        "hand holding": ~obj & held,
+    }
 
 
 def _centre(b: np.ndarray) -> np.ndarray:
     return 0.5 * (b[..., 0::2] + b[..., 1::2])
-
-
-def match(true: np.ndarray, true_cls: np.ndarray, boxes: np.ndarray, cls: np.ndarray) -> np.ndarray:
-    """For each true box ``[E, 6]``, the index of its observed box (same class, one to one, maximal IoU), or -1."""
-    out = np.full(len(true), -1, dtype=np.int64)
-    for c in np.unique(true_cls):
-        es = np.flatnonzero(true_cls == c)
-        ks = np.flatnonzero(cls == c)
-        if len(ks) == 0:
-            continue
-        m = iou_3d(true[es][:, None], boxes[ks][None])
-        rows, cols = linear_sum_assignment(-m)
-        for r, k in zip(rows, cols):
-            if m[r, k] > 0:
-                out[es[r]] = ks[k]
-    return out
 
 
 @dataclass

@@ -411,12 +411,14 @@ def observe(
     )
 
 
-def _gaps(boxes: np.ndarray) -> np.ndarray:
-    """``[E, E, T]`` Euclidean gaps between the boxes ``[E, T, 6]`` (0 where they touch; the diagonal infinite)."""
-    lo, hi = boxes[..., 0::2], boxes[..., 1::2]
+def box_gaps(boxes: np.ndarray) -> np.ndarray:
+    """Euclidean gaps between axis-aligned boxes ``[N, ..., 6]`` as ``[N, N, ...]`` (0 where two touch or overlap;
+    a box against itself infinite), for any trailing axes (frames)."""
+    b = np.asarray(boxes, dtype=np.float64)
+    lo, hi = b[..., 0::2], b[..., 1::2]
     d = np.maximum(0.0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
     out = np.sqrt((d * d).sum(axis=-1))
-    out[np.arange(len(boxes)), np.arange(len(boxes))] = np.inf
+    out[np.arange(len(b)), np.arange(len(b))] = np.inf
     return out
 
 
@@ -443,7 +445,7 @@ def stage2_geometry(traj: Trajectories, body: Body, p: NoiseParams) -> np.ndarra
     E, T = true.shape[:2]
     is_hand = np.isin(traj.class_ids, (vocab.OBJECT_ID["RightHand"], vocab.OBJECT_ID["LeftHand"]))
     hands, objects = np.flatnonzero(is_hand), np.flatnonzero(~is_hand)
-    gaps = _gaps(true)
+    gaps = box_gaps(true)
     frames = np.arange(T)
     for o in objects:
         held = traj.held[o]
@@ -456,10 +458,9 @@ def stage2_geometry(traj: Trajectories, body: Body, p: NoiseParams) -> np.ndarra
             touch = (gaps[o][others] <= CLUSTER_TOLERANCE_MM) & ~held[None]  # [n_others, T]
             frames_touching = touch.any(axis=0)
             if frames_touching.any():
-                inf = np.where(touch[..., None], true[others], np.nan)  # [n_others, T, 6]
-                other = np.empty((T, 6))
-                other[:, 0::2] = np.nanmin(np.where(touch[..., None], inf[..., 0::2], np.inf), axis=0)
-                other[:, 1::2] = np.nanmax(np.where(touch[..., None], inf[..., 1::2], -np.inf), axis=0)
+                other = np.empty((T, 6))  # the bounding box of the objects it touches, frame by frame
+                other[:, 0::2] = np.where(touch[..., None], true[others][..., 0::2], np.inf).min(axis=0)
+                other[:, 1::2] = np.where(touch[..., None], true[others][..., 1::2], -np.inf).max(axis=0)
                 m = frames_touching
                 boxes[o, m] = _toward(true[o, m], other[m], p.contact_merge)
     if tuple(p.hand_visible) != (1.0, 1.0, 1.0):

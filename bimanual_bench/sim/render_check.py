@@ -55,6 +55,7 @@ from ..perception.clustering import CLUSTER_TOLERANCE_MM
 from ..perception.pipeline import extract_recording
 from ..perception.relations import compute_relation_bits
 from ..recording import Recording
+from .noise import box_gaps
 from .render import Frame, RenderParams, SimScene, render_recording, sim_scene, table_box
 from .world import THIN_OBJECTS
 
@@ -138,14 +139,19 @@ class Tally:
     frames: int = 0
 
 
-def box_gaps(boxes: np.ndarray) -> np.ndarray:
-    """``[N, N]`` Euclidean distances between axis-aligned boxes ``[N, 6]`` (0 where they touch or overlap; the
-    diagonal is infinite)."""
-    b = np.asarray(boxes, dtype=np.float64)
-    lo, hi = b[:, 0::2], b[:, 1::2]
-    d = np.maximum(0.0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
-    out = np.sqrt((d * d).sum(axis=-1))
-    np.fill_diagonal(out, np.inf)
+def match(true: np.ndarray, true_cls: np.ndarray, boxes: np.ndarray, cls: np.ndarray) -> np.ndarray:
+    """For each true box ``[E, 6]``, the index of its observed box (same class, one to one, maximal IoU), or -1."""
+    out = np.full(len(true), -1, dtype=np.int64)
+    for c in np.unique(true_cls):
+        es = np.flatnonzero(true_cls == c)
+        ks = np.flatnonzero(cls == c)
+        if len(ks) == 0:
+            continue
+        m = iou_3d(true[es][:, None], boxes[ks][None])
+        rows, cols = linear_sum_assignment(-m)
+        for r, k in zip(rows, cols):
+            if m[r, k] > 0:
+                out[es[r]] = ks[k]
     return out
 
 
@@ -189,15 +195,12 @@ def compare(
         alone = gaps.min(axis=1) > CLUSTER_TOLERANCE_MM
         s = rec.frame_slice(n)
         ext_cls, ext_box, ext_past = rec.class_ids[s], rec.boxes[s], rec.past_boxes[s]
-        pairs: list[tuple[int, int]] = []
-        for cid in sorted({int(scene.traj.class_ids[e]) for e in in_view}):
-            es = [e for e in in_view if scene.traj.class_ids[e] == cid]
-            ks = np.flatnonzero(ext_cls == cid)
-            if len(ks):
-                m = iou_3d(ref[es][:, None], ext_box[ks][None])
-                rows, cols = linear_sum_assignment(-m)
-                pairs += [(es[r], int(ks[c])) for r, c in zip(rows, cols) if m[r, c] > 0]
-        matched = {e: k for e, k in pairs}
+        view = np.array(in_view, dtype=np.int64)
+        found_k = match(ref[view], scene.traj.class_ids[view], ext_box, ext_cls) if len(view) else view
+        pairs = [(int(e), int(k)) for e, k in zip(view, found_k) if k >= 0]
+        pairs.sort(key=lambda ek: (int(scene.traj.class_ids[ek[0]]), ek[0]))  # class by class: kit relations are
+        # order-dependent (pipeline.md: rules run over i < j), so the pairs keep the order the check always used
+        matched = dict(pairs)
         for e in in_view:
             lab = class_label(scene, e)
             found = e in matched
