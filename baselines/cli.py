@@ -47,6 +47,7 @@ COMMANDS: tuple[str, ...] = (
     "baselines.commands.frame",
     "baselines.commands.submit",
     "baselines.commands.study",
+    "baselines.commands.robustness",
     "baselines.bench_inference",
 )
 """Modules that contribute sub-commands."""

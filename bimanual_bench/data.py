@@ -36,6 +36,8 @@ from .registry import (
     SPECS,
     DatasetError,
     DatasetSpec,
+    check_severity,
+    get_corruption,
     get_spec,
     real_dataset_id,
 )
@@ -55,6 +57,9 @@ class Dataset:
     """The registered spec of ``id`` (filled from the registry when not given; None for an unregistered id)."""
     root: Path | None = None
     """The KIT folder the recordings were read from (the KIT ids), else None."""
+    corruption: tuple[str, int] | None = None
+    """``(corruption, severity)`` of a robustness-track version of a simulated id (:func:`load_dataset`), else None:
+    its labels and keys are the id's own, its perception (and :attr:`content_hash`) differ."""
     _index: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -234,7 +239,77 @@ def prepare(
     return report, dataset
 
 
-def load_dataset(name: str = DEFAULT_DATASET, *, root: str | Path | None = None, progress: bool = True) -> Dataset:
+_CORRUPTED: dict[tuple[str, str, int], Dataset] = {}
+"""The last corrupted dataset generated in this process (one: each holds about 0.5 GB)."""
+
+
+def load_corrupted(
+    name: str, corruption: str, severity: int, *, progress: bool = True, processes: int | None = None
+) -> Dataset:
+    """The version of simulated id ``name`` with ``corruption`` at ``severity`` (the robustness track,
+    :data:`bimanual_bench.registry.CORRUPTIONS`), generated on demand and kept in memory until the next one.
+
+    Deterministic: the same content hash every time, its own for each (corruption, severity). ``processes``
+    generates in a process pool (default: up to 4, the machine's cores); the output is the same either way.
+    """
+    spec = get_spec(name)
+    if not spec.corruptions:
+        have = [i for i, s in SPECS.items() if s.corruptions]
+        raise DatasetError(f"{name} has no corrupted versions (the robustness track's datasets: {have})")
+    cspec = get_corruption(corruption)
+    severity = check_severity(severity)
+    key = (name, cspec.name, severity)
+    if key in _CORRUPTED:
+        return _CORRUPTED[key]
+    from . import sim
+    from .scoring.robustness import cell_name
+    from .sim.corruptions import corrupt
+    from .sim.noise import NOISE_PRESETS
+
+    _CORRUPTED.clear()
+    cell = cell_name(cspec.name, severity)
+    params = corrupt(NOISE_PRESETS[spec.sim.noise], cspec, severity)
+    if processes is None:
+        processes = max(1, min(4, os.cpu_count() or 1))
+    recordings = sim.generate_dataset(
+        name, noise=params, progress=progress, processes=processes, desc=f"simulating {name} {cell}"
+    )
+    digest = cache.content_hash(*cache.pack(recordings))
+    out = Dataset(name, tuple(recordings), digest, source=f"generated: {name} {cell}", spec=spec, corruption=key[1:])
+    _CORRUPTED[key] = out
+    return out
+
+
+def resolve_dataset(
+    dataset: str | Dataset,
+    *,
+    root: str | Path | None = None,
+    corruption: str | None = None,
+    severity: int | None = None,
+    progress: bool = True,
+) -> Dataset:
+    """``dataset`` (an id or a loaded :class:`Dataset`) as a :class:`Dataset`, in its version with ``corruption``
+    at ``severity`` if given: what the environment and :func:`bimanual_bench.evaluate` accept."""
+    if not isinstance(dataset, Dataset):
+        return load_dataset(dataset, root=root, corruption=corruption, severity=severity, progress=progress)
+    if corruption is None and severity is None:
+        return dataset
+    wanted = (corruption, severity)
+    if dataset.corruption is not None and dataset.corruption != wanted:
+        raise DatasetError(f"{dataset.id} is already corrupted with {dataset.corruption}; asked for {wanted}")
+    if dataset.corruption == wanted:
+        return dataset
+    return load_dataset(dataset.id, corruption=corruption, severity=severity, progress=progress)
+
+
+def load_dataset(
+    name: str = DEFAULT_DATASET,
+    *,
+    root: str | Path | None = None,
+    progress: bool = True,
+    corruption: str | None = None,
+    severity: int | None = None,
+) -> Dataset:
     """Load a dataset by id, from the cache when it holds a valid copy, else built and cached.
 
     The ids and what each is are :data:`bimanual_bench.registry.SPECS`. The simulated ones (``kind="sim"``:
@@ -244,8 +319,17 @@ def load_dataset(name: str = DEFAULT_DATASET, *, root: str | Path | None = None,
     parsed; ``bimanual-bench prepare --root DIR`` does that ahead and prints the anomaly report). A partial tree
     loads: its complete recordings are used and a warning says what was left out, or which frame rates were
     inferred.
+
+    ``corruption`` and ``severity`` (both or neither) give the robustness track's version of a v2 id
+    (:func:`load_corrupted`; generated, not cached).
     """
     spec = get_spec(name)
+    if corruption is not None or severity is not None:
+        if corruption is None or severity is None:
+            raise DatasetError(f"{name}: corruption and severity go together (got {corruption!r}, {severity!r})")
+        if root is not None:
+            raise DatasetError(f"{name}: corrupted versions are simulated and take no root (got {root})")
+        return load_corrupted(name, corruption, severity, progress=progress)
     root = _check_root(spec, root)
     if spec.kind == KIT:
         dataset, report = prepare_dataset(name, root, progress=progress)
@@ -287,6 +371,8 @@ __all__ = [
     "SIM_DATASETS",
     "Dataset",
     "DatasetError",
+    "load_corrupted",
+    "resolve_dataset",
     "load_dataset",
     "prepare",
     "prepare_dataset",

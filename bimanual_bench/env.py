@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import vocab
-from .data import Dataset, load_dataset
+from .data import Dataset, resolve_dataset
 from .graphs import (
     INSTANCE_BOX_FEATURES,
     MIRRORING,
@@ -138,8 +138,10 @@ class BimanualActionsEnv(gym.Env):
     real dataset ``BimanualBench/Bimacs-v1`` also needs ``root=<KIT folder>`` (also for its context nodes).
     ``dataset`` may also be a loaded :class:`~bimanual_bench.data.Dataset`. ``window`` is the temporal window in
     frames (default 1). ``context=("table", "head")`` adds the context nodes (:mod:`bimanual_bench.graphs`; the
-    paper's future work). All are fixed for the environment's life: each recording's observations are built once,
-    as one flat batch (:meth:`~bimanual_bench.graphs.GraphBatch.instances`).
+    paper's future work). ``corruption`` and ``severity`` (the robustness track,
+    :data:`bimanual_bench.registry.CORRUPTIONS`) serve a v2 id's recordings with that failure of perception
+    raised; labels and keys stay the id's. All are fixed for the environment's life: each recording's observations
+    are built once, as one flat batch (:meth:`~bimanual_bench.graphs.GraphBatch.instances`).
 
     ## Version History
 
@@ -161,13 +163,15 @@ class BimanualActionsEnv(gym.Env):
         include_boxes: bool = False,
         context: tuple[str, ...] | list[str] = (),
         window: int = 1,
+        corruption: str | None = None,
+        severity: int | None = None,
     ) -> None:
         if split not in SPLITS:
             raise SplitError(f"unknown split {split!r}; expected one of {list(SPLITS)}")
         self._window = check_window(window)
         if not isinstance(include_boxes, bool | np.bool_):  # 'no' is truthy: it turned the boxes on
             raise TypeError(f"include_boxes must be True or False, got {include_boxes!r}")
-        self.dataset = dataset if isinstance(dataset, Dataset) else load_dataset(dataset, root=root)
+        self.dataset = resolve_dataset(dataset, root=root, corruption=corruption, severity=severity)
         self.fold = check_fold(fold)
         self.split = split
         self.root = root if root is not None else self.dataset.root  # the KIT folder, if any

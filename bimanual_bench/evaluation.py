@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from .agents import Agent, check_agent
 from .atomic import atomic_write
-from .data import Dataset, load_dataset
+from .data import Dataset, resolve_dataset
 from .env import BimanualActionsEnv, both_hands, check_window
 from .graphs import (
     BOX_FEATURE_MODES,
@@ -109,6 +109,8 @@ def evaluate(
     split: str = "test",
     root: str | None = None,
     progress: bool = True,
+    corruption: str | None = None,
+    severity: int | None = None,
 ) -> EvaluationResult:
     """Run ``agent`` through the test episodes of ``folds`` and collect its scores and latency.
 
@@ -120,10 +122,12 @@ def evaluate(
     ``split="validation"`` runs the folds' validation recordings instead (a submission's validation scores,
     :func:`bimanual_bench.scoring.recording_scores`); those are no fold's test set, so they are not scored by
     :func:`~bimanual_bench.scoring.score`.
+    ``corruption`` and ``severity`` run the test episodes of the robustness track's corrupted version of a v2 id
+    (:data:`bimanual_bench.registry.CORRUPTIONS`); score the predictions against the id's labels as usual
+    (:func:`bimanual_bench.scoring.robustness.score_cell`).
     """
     settings = check_agent(agent, batched=batched)
-    if not isinstance(dataset, Dataset):
-        dataset = load_dataset(dataset, root=root)
+    dataset = resolve_dataset(dataset, root=root, corruption=corruption, severity=severity)
     reset = getattr(agent, "reset", None)
     predictions: dict[str, np.ndarray] = {}
     latencies: list[float] = []

@@ -69,6 +69,9 @@ class DatasetSpec:
     content_hash: str | None = None
     """The content hash (:func:`bimanual_bench.cache.content_hash`) the generator makes for a simulated id: a cache
     that does not hash to it is rebuilt, and a generator that no longer makes it is an error. ``None``: not pinned."""
+    corruptions: bool = False
+    """Whether the robustness track's corrupted versions (:data:`CORRUPTIONS`) of this simulated id can be loaded:
+    ``load_dataset(id, corruption=..., severity=...)`` (the v2 ids)."""
 
     def __post_init__(self) -> None:
         if self.content_hash is not None and (
@@ -81,6 +84,8 @@ class DatasetSpec:
             raise ValueError(f"{self.id}: kind {self.kind!r}; expected {SIM!r} or {KIT!r}")
         if (self.kind == SIM) != (self.sim is not None):
             raise ValueError(f"{self.id}: a {self.kind} dataset {'needs' if self.kind == SIM else 'takes no'} sim=")
+        if self.corruptions and self.kind != SIM:
+            raise ValueError(f"{self.id}: corrupted versions exist of simulated datasets only")
         if self.label_fixes and self.kind != KIT:
             raise ValueError(f"{self.id}: label fixes apply to the KIT data only")
 
@@ -109,6 +114,8 @@ SPECS: dict[str, DatasetSpec] = {
                 "The simulated KIT Bimanual Actions dataset: 6 subjects x 9 tasks x 10 takes (540 recordings), "
                 "its perception as the real pipeline's (stage 2's geometry, noise calibrated to the paper's tables)."
             ),
+            content_hash="9a51ebea1e234d6977c7da6454a10455800204ee32028043e147a11ff4ff6123",
+            corruptions=True,
         ),
         DatasetSpec(
             id="bimacs-sim-mini-v2",
@@ -119,6 +126,8 @@ SPECS: dict[str, DatasetSpec] = {
                 "A 72-recording subset of bimacs-sim-v2 (all 6 subjects, tasks 1, 3, 6, 9, takes 0, 1, 7; "
                 "bit-identical to the same keys there) for tests and quick looks."
             ),
+            content_hash="30714f44f9ed6092a4fcddd188b387dfa57ab33b86c37c3eb6d82c3279fc0882",
+            corruptions=True,
         ),
         DatasetSpec(
             id="bimacs-sim-v1",
@@ -208,7 +217,151 @@ def real_dataset_id(*, fixed_labels: bool = False) -> str:
     return FIXED_LABELS_DATASET if fixed_labels else REAL_DATASET
 
 
+# -- the robustness track's corruptions ----------------------------------------------------------------------------
+SEVERITIES: tuple[int, ...] = (1, 2, 3, 4, 5)
+"""The severities of every corruption (ImageNet-C's five)."""
+
+
+@dataclass(frozen=True)
+class CorruptionSpec:
+    """One failure of the real pipeline, at five fixed severities: a corrupted dataset is a simulated id's
+    recordings regenerated with ``terms`` of its noise (:class:`bimanual_bench.sim.NoiseParams`) raised, every
+    other term as it is; scripts, true boxes and labels stay the id's own.
+
+    ``rule`` says how ``levels[severity - 1]`` raises a term: ``"scale"`` multiplies the id's value (a rate is then
+    capped at 0.95), ``"toward_one"`` moves each fraction that share of the way to 1 (``f + level * (1 - f)``),
+    ``"value"`` sets it (the id's own value is the no-effect one). ``validation`` corruptions are held out for model
+    selection and reported apart, never in the mCE.
+    """
+
+    name: str
+    terms: tuple[str, ...]
+    rule: Literal["scale", "toward_one", "value"]
+    levels: tuple[float, ...]
+    validation: bool
+    description: str
+
+    def __post_init__(self) -> None:
+        if len(self.levels) != len(SEVERITIES) or list(self.levels) != sorted(self.levels):
+            raise ValueError(f"corruption {self.name}: {len(SEVERITIES)} rising levels expected, got {self.levels}")
+        if self.rule not in ("scale", "toward_one", "value"):
+            raise ValueError(f"corruption {self.name}: unknown rule {self.rule!r}")
+
+    def level(self, severity: int) -> float:
+        """The level of ``severity`` (1..5)."""
+        return self.levels[check_severity(severity) - 1]
+
+
+_SCALE = (1.5, 2.0, 3.0, 4.0, 6.0)
+CORRUPTIONS: dict[str, CorruptionSpec] = {
+    c.name: c
+    for c in (
+        CorruptionSpec(
+            "depth-jitter",
+            ("jitter_mm",),
+            "scale",
+            _SCALE,
+            False,
+            "the depth sensor's frame-to-frame noise on every face of an object's box",
+        ),
+        CorruptionSpec(
+            "occlusion-drift",
+            ("drift_mm",),
+            "scale",
+            _SCALE,
+            False,
+            "the slow growing and shrinking of a box as hands occlude parts of the object",
+        ),
+        CorruptionSpec(
+            "missed-detections",
+            ("miss_rate",),
+            "scale",
+            _SCALE,
+            False,
+            "objects not detected (certainty below threshold, no depth cluster), in bursts",
+        ),
+        CorruptionSpec(
+            "lost-hands",
+            ("hand_miss_rate",),
+            "scale",
+            _SCALE,
+            False,
+            "OpenPose losing a hand (motion blur, occlusion by the other hand)",
+        ),
+        CorruptionSpec(
+            "false-positives",
+            ("spurious_per_s",),
+            "scale",
+            _SCALE,
+            False,
+            "detections of objects that are not there (on the body, the table, far behind) and duplicate hands",
+        ),
+        CorruptionSpec(
+            "class-confusion",
+            ("confusion_rate", "first_confusion_prob"),
+            "scale",
+            _SCALE,
+            False,
+            "objects detected as a similar class, for a burst or from their first detection on",
+        ),
+        CorruptionSpec(
+            "thin-swallowed",
+            ("thin_swallow_rate", "thin_swallow_held_rate"),
+            "scale",
+            _SCALE,
+            False,
+            "a thin object's box replaced by the subject's abdomen behind it (the paper's main failure)",
+        ),
+        CorruptionSpec(
+            "contact-merge",
+            ("contact_merge",),
+            "toward_one",
+            (0.2, 0.4, 0.6, 0.8, 1.0),
+            False,
+            "objects that touch merged into one depth cluster, each box toward their union",
+        ),
+        CorruptionSpec(
+            "camera-tilt",
+            ("camera_tilt_deg",),
+            "value",
+            (2.0, 4.0, 6.0, 8.0, 10.0),
+            True,
+            "a camera calibration error: every box rotated about the camera's x axis by this many degrees",
+        ),
+        CorruptionSpec(
+            "frame-rate",
+            ("perception_every",),
+            "value",
+            (2.0, 3.0, 4.0, 6.0, 8.0),
+            True,
+            "perception running on every k-th frame only, its output held in between (a slower pipeline)",
+        ),
+    )
+}
+"""The corruptions of the robustness track, by name: the test corruptions, then the two validation ones."""
+TEST_CORRUPTIONS: tuple[str, ...] = tuple(n for n, c in CORRUPTIONS.items() if not c.validation)
+"""The corruptions of the mCE."""
+VALIDATION_CORRUPTIONS: tuple[str, ...] = tuple(n for n, c in CORRUPTIONS.items() if c.validation)
+"""The held-out corruptions for model selection, reported apart."""
+
+
+def check_severity(severity: int) -> int:
+    """``severity`` as an int of :data:`SEVERITIES`; a ``DatasetError`` saying what was expected otherwise."""
+    if isinstance(severity, bool) or not isinstance(severity, int) or severity not in SEVERITIES:
+        raise DatasetError(f"severity must be one of {list(SEVERITIES)}, got {severity!r}")
+    return int(severity)
+
+
+def get_corruption(name: str) -> CorruptionSpec:
+    """The spec of a corruption; a ``DatasetError`` listing the known ones otherwise."""
+    try:
+        return CORRUPTIONS[name]
+    except (KeyError, TypeError):
+        raise DatasetError(f"unknown corruption {name!r}; expected one of {list(CORRUPTIONS)}") from None
+
+
 __all__ = [
+    "CORRUPTIONS",
     "DATASETS",
     "DEFAULT_DATASET",
     "DEFAULT_SEED",
@@ -222,10 +375,16 @@ __all__ = [
     "REAL_DATASETS",
     "SIM",
     "SIM_DATASETS",
+    "SEVERITIES",
     "SPECS",
+    "TEST_CORRUPTIONS",
+    "VALIDATION_CORRUPTIONS",
+    "CorruptionSpec",
     "DatasetError",
     "DatasetSpec",
     "SimParameters",
+    "check_severity",
+    "get_corruption",
     "get_spec",
     "real_dataset_id",
 ]

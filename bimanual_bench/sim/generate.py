@@ -153,7 +153,7 @@ def generate_recording(dataset_id: str, key: str, *, seed: int | None = None) ->
     return simulate(key, seed=ds.seed if seed is None else seed, noise=ds.noise)
 
 
-def _generate_one(args: tuple[str, int, str]) -> Recording:
+def _generate_one(args: tuple[str, int, str | NoiseParams]) -> Recording:
     key, seed, noise = args
     return simulate(key, seed=seed, noise=noise)
 
@@ -165,10 +165,13 @@ def iter_dataset(
     keys: Sequence[str] | None = None,
     processes: int = 1,
     progress: bool = False,
+    noise: NoiseParams | None = None,
+    desc: str | None = None,
 ) -> Iterator[Recording]:
     """The recordings of a simulated dataset one by one, in key order (optionally only ``keys``).
 
-    ``processes > 1`` generates in a process pool (the output is the same, bit for bit).
+    ``processes > 1`` generates in a process pool (the output is the same, bit for bit). ``noise`` replaces the
+    dataset's noise (a corrupted version of it: :mod:`.corruptions`); the scripts, scenes and motions stay its own.
     """
     from tqdm import tqdm
 
@@ -176,8 +179,8 @@ def iter_dataset(
     seed = ds.seed if seed is None else int(seed)
     keys = ds.keys if keys is None else tuple(keys)
     check_keys(dataset_id, keys)
-    jobs = [(k, seed, ds.noise) for k in keys]
-    bar = tqdm(total=len(jobs), desc=f"simulating {dataset_id}", unit="rec", disable=not progress)
+    jobs = [(k, seed, ds.noise if noise is None else noise) for k in keys]
+    bar = tqdm(total=len(jobs), desc=desc or f"simulating {dataset_id}", unit="rec", disable=not progress)
     try:
         if processes <= 1:
             for job in jobs:
@@ -193,7 +196,13 @@ def iter_dataset(
 
 
 def generate_dataset(
-    dataset_id: str, *, seed: int | None = None, progress: bool = False, processes: int = 1
+    dataset_id: str,
+    *,
+    seed: int | None = None,
+    progress: bool = False,
+    processes: int = 1,
+    noise: NoiseParams | None = None,
+    desc: str | None = None,
 ) -> list[Recording]:
-    """All recordings of a simulated dataset in memory, in key order."""
-    return list(iter_dataset(dataset_id, seed=seed, progress=progress, processes=processes))
+    """All recordings of a simulated dataset in memory, in key order (``noise``: as for :func:`iter_dataset`)."""
+    return list(iter_dataset(dataset_id, seed=seed, progress=progress, processes=processes, noise=noise, desc=desc))

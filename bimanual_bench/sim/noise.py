@@ -128,7 +128,22 @@ class NoiseParams:
     from above and in front, the palm and what the hand holds hide the rest, so the box keeps the faces the camera
     sees (top, front) and loses the far ones (in x, both sides alike)."""
 
+    # --- the pipeline's set-up: what the robustness track's validation corruptions change (no effect in v1, v2) -------
+    camera_tilt_deg: float = 0.0
+    """An error of the camera calibration (the cam-norm tilt): every raw box is rotated by this many degrees about
+    the camera's x axis (y toward z; each box then the bounding box of its rotated corners) before smoothing.
+    Relations are computed in the camera frame, so "above", "below", "in front of" and "behind" change."""
+    perception_every: int = 1
+    """Stage 2 runs on every k-th frame only and its output is held until the next run (a slower pipeline): the
+    instances, classes and boxes of frame ``t`` are those of frame ``k * (t // k)``."""
+
     def __post_init__(self) -> None:
+        if not 0.0 <= float(self.camera_tilt_deg) <= 45.0:
+            raise ValueError(f"NoiseParams.camera_tilt_deg: {self.camera_tilt_deg!r}; expected 0..45 degrees")
+        every = self.perception_every
+        if isinstance(every, bool) or float(every) != int(every) or not 1 <= int(every) <= 300:
+            raise ValueError(f"NoiseParams.perception_every: {every!r}; expected a whole number of frames, 1..300")
+        object.__setattr__(self, "perception_every", int(every))
         for name, n, lo in (("hold_merge", 6, 0.0), ("contact_merge", 6, 0.0), ("hand_visible", 3, 1e-9)):
             v = getattr(self, name)
             if len(v) != n or not all(lo <= float(x) <= 1.0 for x in v):
@@ -138,11 +153,11 @@ class NoiseParams:
 
     def scaled(self, factor: float) -> NoiseParams:
         """These parameters with every noise amplitude and rate multiplied by ``factor`` (the geometry terms,
-        :data:`SYSTEMATIC_TERMS`, stay: they are what stage 2 does, not chance)."""
+        :data:`SYSTEMATIC_TERMS`, and the set-up, :data:`PIPELINE_TERMS`, stay: they are not chance)."""
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name in SYSTEMATIC_TERMS:
+            if f.name in SYSTEMATIC_TERMS or f.name in PIPELINE_TERMS:
                 continue
             if f.name in (
                 "drift_tau_s",
@@ -184,6 +199,8 @@ class NoiseParams:
 
 SYSTEMATIC_TERMS: tuple[str, ...] = ("table_crop_mm", "hold_merge", "contact_merge", "hand_visible")
 """The terms of :class:`NoiseParams` that are geometry, not chance: what stage 2 does to every box in a state."""
+PIPELINE_TERMS: tuple[str, ...] = ("camera_tilt_deg", "perception_every")
+"""The terms of :class:`NoiseParams` that are the pipeline's set-up (calibration, rate), not chance."""
 
 DEFAULT_NOISE = NoiseParams()
 """The noise of bimacs-sim-v1 and bimacs-sim-mini-v1."""
@@ -373,6 +390,12 @@ def observe(
             dict(entity=-1, mask=mask, cls=cls, raw=raw, hand=False, base=rng.uniform(0.06, 0.45), spurious=True)
         )
 
+    # --- a slower pipeline: every frame shows the last frame stage 2 ran on ---------------------------------------
+    held = held_frames(T, p.perception_every)
+    if held is not None:
+        cols = [dict(c, mask=c["mask"][held], cls=c["cls"][held], raw=c["raw"][held]) for c in cols]
+        cols = [c for c in cols if c["mask"].any()]
+
     # --- creation order, names ----------------------------------------------------------------------------------
     firsts = [int(np.argmax(c["mask"])) for c in cols]
     order = sorted(range(len(cols)), key=lambda k: (firsts[k], k))
@@ -381,12 +404,16 @@ def observe(
     names = tuple(f"{vocab.OBJECTS[int(c['cls'][int(np.argmax(c['mask']))])]}_{i}" for i, c in enumerate(cols))
     present = np.stack([c["mask"] for c in cols], axis=1) if K else np.zeros((T, 0), bool)  # [T, K]
     raw = np.stack([c["raw"] for c in cols], axis=1) if K else np.zeros((T, 0, 6))  # [T, K, 6]
+    if p.camera_tilt_deg:
+        raw = tilt_boxes(raw, p.camera_tilt_deg)
     raw = np.where(present[..., None], raw, 0.0)
 
     # --- the pipeline's smoothing and past boxes ------------------------------------------------------------------
     smoothed = smooth_boxes(raw, present, fps)
     boxes = np.round(smoothed, 2)
     past = past_boxes(boxes, present, fps)
+    if held is not None:
+        boxes, past = boxes[held], past[held]
 
     # --- flatten in file order: frame by frame, instances in creation order -------------------------------------
     t_idx, k_idx = np.nonzero(present)
@@ -409,6 +436,28 @@ def observe(
         detector_class=DETECTOR_CLASS[classes],
         colours=CLASS_COLOUR[classes],
     )
+
+
+def held_frames(num_frames: int, every: int) -> np.ndarray | None:
+    """The frame each frame shows when stage 2 runs on every ``every``-th frame (None: every frame is its own)."""
+    if every <= 1:
+        return None
+    return (np.arange(num_frames) // every) * every
+
+
+def tilt_boxes(boxes: np.ndarray, degrees: float) -> np.ndarray:
+    """Boxes ``[..., 6]`` (x0, x1, y0, y1, z0, z1) rotated by ``degrees`` about the camera's x axis (y toward z),
+    each the axis-aligned bounding box of its four rotated (y, z) corners; x is unchanged."""
+    a = np.deg2rad(float(degrees))
+    c, s = np.cos(a), np.sin(a)
+    b = np.asarray(boxes, dtype=np.float64)
+    ys = np.stack([b[..., 2], b[..., 2], b[..., 3], b[..., 3]], axis=-1)
+    zs = np.stack([b[..., 4], b[..., 5], b[..., 4], b[..., 5]], axis=-1)
+    y, z = c * ys - s * zs, s * ys + c * zs
+    out = b.copy()
+    out[..., 2], out[..., 3] = y.min(axis=-1), y.max(axis=-1)
+    out[..., 4], out[..., 5] = z.min(axis=-1), z.max(axis=-1)
+    return out
 
 
 def box_gaps(boxes: np.ndarray) -> np.ndarray:

@@ -1,0 +1,148 @@
+"""The robustness track for the baselines: each fold's model predicts its test subject in every corrupted test set.
+
+``bimanual-bench-baselines robustness --run DIR`` takes the models of a ``reproduce`` run (the first seed of a
+``--seeds`` folder) and, with ``--models template,logistic``, the per-frame baselines, trained here on each fold's
+training recordings with ``submit``'s first seeds (``pair_seed(seed, fold)``). For every cell of the track
+(:data:`bimanual_bench.scoring.robustness.ALL_CELLS`: clean, then 10 corruptions x 5 severities) the corrupted
+dataset is generated once (:func:`bimanual_bench.data.load_corrupted`) and every model predicts it; each (model,
+cell) is one file ``<out>/<model>/<corruption>_s<k>.npz`` (:mod:`bimanual_bench.robustness`), written when done,
+so an interrupted run resumes where it stopped. ``<out>/timing.json`` keeps each cell's generation and prediction
+times (the track's cost).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from bimanual_bench import robustness as rb
+from bimanual_bench.atomic import write_text_atomic
+from bimanual_bench.data import load_corrupted, load_dataset
+from bimanual_bench.errors import UsageError
+from bimanual_bench.scoring.robustness import ALL_CELLS, parse_cell
+from bimanual_bench.splits import FOLDS
+
+from .checkpoints import load_checkpoint
+from .graph_network.config import ExperimentConfig
+from .reproduce import model_family, pair_seed
+from .submission import FRAME_BASELINES, frame_baseline
+
+
+def run_folder(run: str | Path) -> Path:
+    """The reproduce run of ``run``: itself, or the first ``seed_<s>/`` of a ``reproduce --seeds`` folder."""
+    run = Path(run)
+    if (run / "run.json").is_file():
+        return run
+    seeds = sorted((p for p in run.glob("seed_*") if (p / "run.json").is_file()), key=lambda p: int(p.name[5:]))
+    if not seeds:
+        raise UsageError(f"{run}: not a reproduce run folder (no run.json, no seed_<s>/run.json)")
+    return seeds[0]
+
+
+def run_models(run: Path) -> list[str]:
+    """The models of a run that finished every fold."""
+    out = []
+    for d in sorted((run / "models").glob("*")):
+        if all((d / f"fold_{f}" / "result.json").is_file() for f in FOLDS):
+            out.append(d.name)
+    return out
+
+
+class _Predictors:
+    """Each (model, fold)'s predictor, loaded (or, for a per-frame baseline, trained) once."""
+
+    def __init__(self, run: Path | None, base, seed: int, device: str) -> None:
+        self.run, self.base, self.seed, self.device = run, base, seed, device
+        self._memo: dict[tuple[str, int], Callable] = {}
+
+    def __call__(self, model: str, fold: int) -> Callable:
+        key = (model, fold)
+        if key not in self._memo:
+            if model in FRAME_BASELINES:
+                fit = frame_baseline(model)[0]
+                agent = fit(self.base, self.base.fold(fold).train, seed=pair_seed(self.seed, fold))
+                self._memo[key] = agent.predict
+            else:
+                pair = self.run / "models" / model / f"fold_{fold}"
+                net, meta = load_checkpoint(pair, dataset=self.base, model_name=model, fold=fold)
+                cfg = ExperimentConfig.from_dict(meta["config"])
+                family = model_family(model)
+
+                def predict(dataset, keys, net=net, cfg=cfg, family=family):
+                    return family.predict(net, dataset, keys, cfg, device=self.device, progress=False)
+
+                self._memo[key] = predict
+        return self._memo[key]
+
+
+def run_robustness(
+    run: str | Path | None,
+    models: Sequence[str],
+    *,
+    dataset: str = "bimacs-sim-v2",
+    out: str | Path | None = None,
+    cells: Sequence[str] = ALL_CELLS,
+    seed: int = 0,
+    device: str = "cpu",
+    processes: int | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> Path:
+    """Predict every cell of ``cells`` with every fold's model of each of ``models``; returns the output folder."""
+    from tqdm import tqdm
+
+    run = run_folder(run) if run is not None else None
+    base = load_dataset(dataset, progress=progress)
+    if run is not None:
+        record = json.loads((run / "run.json").read_text())
+        if record["dataset"]["id"] != base.id or record["dataset"]["content_hash"] != base.content_hash:
+            raise UsageError(f"{run}: a run on {record['dataset']['id']}, not on {base.id} as it is now")
+        have = run_models(run)
+    else:
+        have = []
+    unknown = [m for m in models if m not in FRAME_BASELINES and m not in have]
+    if unknown:
+        where = f"{run} has finished {have}" if run is not None else "no --run given"
+        raise UsageError(
+            f"models {unknown}: neither per-frame baselines {list(FRAME_BASELINES)} nor in the run ({where})"
+        )
+    for c in cells:
+        parse_cell(c)
+    if out is None:
+        if run is None:
+            raise UsageError("--out is needed without --run")
+        out = run / "robustness"
+    out = Path(out)
+    timing_path = out / "timing.json"
+    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
+    predictors = _Predictors(run, base, seed, device)
+    todo = [(c, [m for m in models if not rb.cell_file(out / m, c).exists()]) for c in cells]
+    bar = tqdm(total=sum(len(ms) for _, ms in todo), desc="robustness", unit="model-cell", disable=not progress)
+    try:
+        for cell, pending in todo:
+            if not pending:
+                continue
+            t0 = time.perf_counter()
+            which = parse_cell(cell)
+            ds = base if which is None else load_corrupted(dataset, *which, progress=False, processes=processes)
+            times = {"generate_s": round(time.perf_counter() - t0, 2)}
+            for model in pending:
+                bar.set_postfix_str(f"{cell} {model}")
+                t1 = time.perf_counter()
+                preds = {}
+                for fold in FOLDS:
+                    preds.update(predictors(model, fold)(ds, ds.fold(fold).test))
+                rb.save(rb.cell_file(out / model, cell), rb.from_predictions(preds, ds))
+                times[model] = round(time.perf_counter() - t1, 2)
+                bar.update(1)
+            timing[cell] = {**timing.get(cell, {}), **times}
+            write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
+    finally:
+        bar.close()
+    log(f"robustness predictions of {list(models)} in {out}")
+    return out
+
+
+__all__ = ["run_folder", "run_models", "run_robustness"]
