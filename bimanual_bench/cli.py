@@ -34,6 +34,7 @@ COMMANDS: tuple[str, ...] = (
     "bimanual_bench.prepare_cli",
     "bimanual_bench.sim.cli",
     "bimanual_bench.scoring.cli",
+    "bimanual_bench.scoring.robustness_cli",
     "bimanual_bench.perception.cli",
     "bimanual_bench.leaderboard.cli",
 )

@@ -23,6 +23,8 @@ def _submit_command(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         root=args.root,
         progress=True,
+        robustness=args.robustness,
+        augmentation=args.augmentation,
     )
     s = entry.scores
     runs = s.get("runs", 1)
@@ -48,6 +50,20 @@ def _verify_command(args: argparse.Namespace) -> int:
     if not report.ok:
         raise VerifyError(report.text())
     print(report.text())
+    return 0
+
+
+def _add_robustness_command(args: argparse.Namespace) -> int:
+    from ..data import load_dataset
+    from .meta import read_meta
+    from .robustness import add_robustness
+
+    entry = Path(args.entry)
+    meta = read_meta(entry / "meta.json")
+    dataset = load_dataset(meta["dataset"])
+    doc = add_robustness(entry, args.predictions, augmentation=args.augmentation, dataset=dataset)
+    clean = doc["cells"]["clean"]["top1_macro_f1"]
+    print(f"added the robustness track to {entry}: {len(doc['cells'])} cells, clean top-1 macro F1 {clean:.3f}")
     return 0
 
 
@@ -82,6 +98,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--meta", type=Path, required=True, metavar="META.json", help="the submission's metadata")
     p.add_argument("--entry", default=None, metavar="NAME", help="entry folder name (default: from the method name)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
+    p.add_argument(
+        "--robustness",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="the robustness track's predictions (.npz, or a folder of one per cell) to store with the entry",
+    )
+    p.add_argument(
+        "--augmentation",
+        default=None,
+        help="with --robustness: what of the simulator's noise model the method trained with ('none' for none)",
+    )
     _leaderboard_option(p)
     p.set_defaults(func=_submit_command)
 
@@ -95,6 +123,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     v = sub.add_parser("verify", help="re-score every entry; fail if a stored score differs or a file is missing")
     _leaderboard_option(v)
     v.set_defaults(func=_verify_command)
+    a = sub.add_parser(
+        "add-robustness",
+        help="add the robustness track's predictions (every cell) to an entry",
+        description="Validate a robustness predictions file, or a 'bimanual-bench-baselines robustness' folder of "
+        "one file per cell, against the entry's dataset (all 51 cells, the dataset's recordings and frames), score "
+        "it and add robustness.npz and robustness.json to the entry; then re-render the tables and figure.",
+    )
+    a.add_argument("entry", type=Path, metavar="ENTRY", help="the entry folder, e.g. leaderboards/bimacs-sim-v2/x")
+    a.add_argument("predictions", type=Path, metavar="PREDICTIONS", help="robustness .npz or a folder of them")
+    a.add_argument(
+        "--augmentation",
+        required=True,
+        help="what of the simulator's noise model the method trained with ('none': the dataset as it is)",
+    )
+    a.set_defaults(func=_add_robustness_command)
     return lb
 
 

@@ -60,6 +60,7 @@ from .predictions import (
     read_predictions,
 )
 from .render import render_files
+from .robustness import ROBUSTNESS_FILES, prepare_robustness, verify_robustness
 from .runs import MAX_RUNS, run_file, run_files, runs_problems, scores_for_runs
 
 META, PREDICTIONS, SCORES, README = "meta.json", "predictions.npz", "scores.json", "README.md"
@@ -230,8 +231,14 @@ def submit(
     root: str | Path | None = None,
     render: bool = True,
     progress: bool = False,
+    robustness: str | Path | None = None,
+    augmentation: str | None = None,
 ) -> Entry:
     """Validate, re-score and add a submission as ``<leaderboard>/<dataset-id>/<entry>/``; re-render the tables.
+
+    ``robustness``: the robustness track's predictions (a file, or a folder of one file per cell) stored with the
+    entry, with ``augmentation`` its declaration of what of the noise model it trained with
+    (:func:`.robustness.prepare_robustness`).
 
     ``predictions``: one file, or one per training run (seed); the entry's score is then the mean over runs
     (:mod:`.runs`). ``entry`` defaults to a slug of the method name. An existing entry is replaced only with
@@ -252,6 +259,16 @@ def submit(
     dataset_id, name, files = prepare_entry(
         predictions, meta_dict, entry=name, root=root, progress=progress, where=where
     )
+    if robustness is not None:
+        files.update(
+            prepare_robustness(
+                robustness,
+                _load(dataset_id, root, progress),
+                augmentation=augmentation,
+                board=leaderboard / dataset_id,
+                entry=name,
+            )
+        )
     with folder_lock(leaderboard):  # every writer of the leaderboard takes it: the check and the rename are one step
         _recover(leaderboard)
         if os.path.lexists(target) and not overwrite:  # another submit of this entry got here first
@@ -475,18 +492,20 @@ def _stored_predictions(path: Path, dataset, problems: list[str]):
     return None
 
 
-def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
-    """Check every file of an entry, reporting each problem by file and field; re-score it when all are sound."""
+def _verify_entry(e_dir: Path, dataset, problems: list[str], known_cells: dict | None = None) -> None:
+    """Check every file of an entry, reporting each problem by file and field; re-score it when all are sound
+    (its robustness files too, :func:`.robustness.verify_robustness`, with the board's cell hashes ``known_cells``)."""
     found: list[str] = []
     missing = [f for f in ENTRY_FILES if not os.path.lexists(e_dir / f)]
     if missing:
         found.append(f"{e_dir}: missing file(s) {missing}")
     runs_allowed = {run_file(i) for i in range(MAX_RUNS)}
     for path in sorted(e_dir.iterdir()):
-        if path.name not in ENTRY_FILES and path.name not in runs_allowed:
+        if path.name not in ENTRY_FILES and path.name not in runs_allowed and path.name not in ROBUSTNESS_FILES:
             found.append(
                 f"{path}: not an entry file; an entry folder holds exactly {list(ENTRY_FILES)} and, for an entry "
-                f"of several runs, predictions.2.npz ... predictions.{MAX_RUNS}.npz"
+                f"of several runs, predictions.2.npz ... predictions.{MAX_RUNS}.npz, and on the robustness track "
+                f"{list(ROBUSTNESS_FILES)}"
             )
         elif not stat.S_ISREG(path.lstat().st_mode):
             problems += [*found, f"{path}: not a regular file (a link, folder or FIFO); expected the entry's own file"]
@@ -507,6 +526,7 @@ def _verify_entry(e_dir: Path, dataset, problems: list[str]) -> None:
     legacy = len(runs) == 1 and isinstance(stored, dict) and "bootstrap" not in stored  # stored before intervals
     fresh = scores_for_runs(reports, compacts, shas, dataset, single, bootstrap=not legacy)
     problems += [f"{e_dir / SCORES}: {d}" for d in _differences(stored, fresh)]
+    verify_robustness(e_dir, dataset, problems, {} if known_cells is None else known_cells)
 
 
 def _same_arrays(compact: CompactPredictions, arrays: Mapping[str, np.ndarray]) -> bool:
@@ -551,7 +571,7 @@ def verify(
                 f"{list(LEADERBOARD_DATASETS)}"
             )
             continue
-        dataset = None
+        dataset, known_cells = None, {}
         for e_dir in e_dirs:
             out.entries.append(f"{ds_dir.name}/{e_dir.name}")
             if dataset is None:
@@ -560,7 +580,7 @@ def verify(
                 except BimanualBenchError as exc:
                     out.problems.append(f"{ds_dir}: cannot load the dataset to re-score: {exc}")
                     break
-            _verify_entry(e_dir, dataset, out.problems)
+            _verify_entry(e_dir, dataset, out.problems, known_cells)
     if any_entries or (leaderboard / "README.md").exists():
         try:
             files = render_files(leaderboard, load_entries(leaderboard))

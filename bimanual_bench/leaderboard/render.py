@@ -16,6 +16,7 @@ from tabulate import tabulate
 from ..registry import SPECS
 from ..scoring.bootstrap import comparable, paired_test
 from .meta import INPUT_LABELS, INPUTS, is_url, mirroring_of
+from .robustness import FIGURE, robustness_figure, robustness_section
 from .runs import n_runs
 
 GENERATED = (
@@ -334,6 +335,7 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
         fold_headers = ["entry", "top-1 macro F1", "top-3 macro F1", "training seeds", "description"]
         lines += [tabulate(fold_rows, headers=fold_headers, tablefmt="github", disable_numparse=True), ""]
         lines += [mirroring_note(entries), ""]
+        lines += robustness_section(dataset_id, entries)
     else:
         lines += ["No entries yet.", ""]
     return "\n".join(lines)
@@ -392,6 +394,9 @@ def render_files(root: Path, boards: dict[str, list]) -> dict[Path, str]:
     for dataset_id, entries in boards.items():
         if entries:
             files[root / dataset_id / "README.md"] = dataset_readme(dataset_id, entries)
+            figure = robustness_figure(dataset_id, entries)
+            if figure is not None:
+                files[root / dataset_id / FIGURE] = figure
     return files
 
 
