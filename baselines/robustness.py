@@ -118,17 +118,21 @@ def run_robustness(
     timing_path = out / "timing.json"
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
     predictors = _Predictors(run, base, seed, device)
-    todo = [(c, [m for m in models if not rb.cell_file(out / m, c).exists()]) for c in cells]
-    bar = tqdm(total=sum(len(ms) for _, ms in todo), desc="robustness", unit="model-cell", disable=not progress)
+
+    def pending(cell: str) -> list[str]:  # looked at when the cell comes: another run may have made it meanwhile
+        return [m for m in models if not rb.cell_file(out / m, cell).exists()]
+
+    bar = tqdm(total=sum(len(pending(c)) for c in cells), desc="robustness", unit="model-cell", disable=not progress)
     try:
-        for cell, pending in todo:
-            if not pending:
+        for cell in cells:
+            todo = pending(cell)
+            if not todo:
                 continue
             t0 = time.perf_counter()
             which = parse_cell(cell)
             ds = base if which is None else load_corrupted(dataset, *which, progress=False, processes=processes)
             times = {"generate_s": round(time.perf_counter() - t0, 2)}
-            for model in pending:
+            for model in todo:
                 bar.set_postfix_str(f"{cell} {model}")
                 t1 = time.perf_counter()
                 preds = {}
