@@ -116,7 +116,6 @@ def run_robustness(
         out = run / "robustness"
     out = Path(out)
     timing_path = out / "timing.json"
-    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
     predictors = _Predictors(run, base, seed, device)
 
     def pending(cell: str) -> list[str]:  # looked at when the cell comes: another run may have made it meanwhile
@@ -141,6 +140,7 @@ def run_robustness(
                 rb.save(rb.cell_file(out / model, cell), rb.from_predictions(preds, ds))
                 times[model] = round(time.perf_counter() - t1, 2)
                 bar.update(1)
+            timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}  # another run's too
             timing[cell] = {**timing.get(cell, {}), **times}
             write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
     finally:
