@@ -60,7 +60,7 @@ from .predictions import (
     read_predictions,
 )
 from .render import render_files
-from .robustness import ROBUSTNESS_FILES, prepare_robustness, verify_robustness
+from .robustness import ROBUSTNESS_FILES, check_augmentation, prepare_robustness, verify_robustness
 from .runs import MAX_RUNS, run_file, run_files, runs_problems, scores_for_runs
 
 META, PREDICTIONS, SCORES, README = "meta.json", "predictions.npz", "scores.json", "README.md"
@@ -237,8 +237,8 @@ def submit(
     """Validate, re-score and add a submission as ``<leaderboard>/<dataset-id>/<entry>/``; re-render the tables.
 
     ``robustness``: the robustness track's predictions (a file, or a folder of one file per cell) stored with the
-    entry, with ``augmentation`` its declaration of what of the noise model it trained with
-    (:func:`.robustness.prepare_robustness`).
+    entry (:func:`.robustness.prepare_robustness`); it then declares in ``meta.json`` its ``augmentation``, what of
+    the simulator's noise model it trained with (``augmentation=`` sets it).
 
     ``predictions``: one file, or one per training run (seed); the entry's score is then the mean over runs
     (:mod:`.runs`). ``entry`` defaults to a slug of the method name. An existing entry is replaced only with
@@ -260,15 +260,11 @@ def submit(
         predictions, meta_dict, entry=name, root=root, progress=progress, where=where
     )
     if robustness is not None:
-        files.update(
-            prepare_robustness(
-                robustness,
-                _load(dataset_id, root, progress),
-                augmentation=augmentation,
-                board=leaderboard / dataset_id,
-                entry=name,
-            )
-        )
+        meta_doc = json.loads(files[META])
+        meta_doc["augmentation"] = check_augmentation(augmentation if augmentation else meta_doc.get("augmentation"))
+        files[META] = _json_text(meta_doc).encode()
+        dataset = _load(dataset_id, root, progress)
+        files.update(prepare_robustness(robustness, dataset, board=leaderboard / dataset_id, entry=name))
     with folder_lock(leaderboard):  # every writer of the leaderboard takes it: the check and the rename are one step
         _recover(leaderboard)
         if os.path.lexists(target) and not overwrite:  # another submit of this entry got here first
@@ -526,7 +522,7 @@ def _verify_entry(e_dir: Path, dataset, problems: list[str], known_cells: dict |
     legacy = len(runs) == 1 and isinstance(stored, dict) and "bootstrap" not in stored  # stored before intervals
     fresh = scores_for_runs(reports, compacts, shas, dataset, single, bootstrap=not legacy)
     problems += [f"{e_dir / SCORES}: {d}" for d in _differences(stored, fresh)]
-    verify_robustness(e_dir, dataset, problems, {} if known_cells is None else known_cells)
+    verify_robustness(e_dir, dataset, problems, {} if known_cells is None else known_cells, meta)
 
 
 def _same_arrays(compact: CompactPredictions, arrays: Mapping[str, np.ndarray]) -> bool:

@@ -21,7 +21,8 @@ Optional: ``paper`` (http(s) link or null), ``authors`` (str), ``notes`` (str), 
 from ``evaluate(..., batched=True)``), ``preset`` (str: the named training recipe, e.g. the baselines' ``quick``,
 shown in the table), ``mirroring`` (how the left hand's view was made, one of
 :data:`bimanual_bench.graphs.MIRRORINGS`: ``"mirror-image"``, or ``"lateral-bits"``, v1's rule and the meaning of an
-entry without the field: :func:`mirroring_of`).
+entry without the field: :func:`mirroring_of`), ``augmentation`` (str: what of the simulator's noise model the method
+trained with, "none" for none; required of an entry on the robustness track, :mod:`.robustness`).
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ OPTIONAL: dict[str, str] = {
     "latency_batched": "bool",
     "preset": "str",
     "mirroring": "mirroring",
+    "augmentation": "str",
 }
 
 # whole-string patterns, always applied with ``fullmatch`` (``$`` would also match before a final newline)

@@ -3,9 +3,10 @@
 An entry of a dataset with corrupted versions (``bimacs-sim-v2``) may hold, beside its three files:
 
     robustness.npz    the top-1 actions of every cell (:mod:`bimanual_bench.robustness`, all 51 cells)
-    robustness.json   each cell's figures as the scorer computes them, the cells' content hashes, and the entry's
-                      declared augmentation (what of the simulator's noise model it trained with: "none" for
-                      none), which the table shows
+    robustness.json   each cell's figures as the scorer computes them, and the cells' content hashes
+
+and then declares in ``meta.json`` its ``augmentation``: what of the simulator's noise model (public, so usable
+for training) it trained with, "none" for none; the table shows it.
 
 ``add_robustness`` validates and adds both (``bimanual-bench leaderboard add-robustness``); ``verify`` re-scores
 them and checks that every entry's cells were generated from the same corrupted sets. The dataset's README gets
@@ -46,14 +47,13 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def robustness_document(rp: RobustnessPredictions, dataset, *, augmentation: str, npz: bytes) -> dict:
+def robustness_document(rp: RobustnessPredictions, dataset, *, npz: bytes) -> dict:
     """``robustness.json`` for ``rp`` scored against ``dataset``."""
     scores = rp.scores(dataset)
     return {
         "format": FORMAT,
         "dataset": rp.dataset,
         "content_hash": rp.content_hash,
-        "augmentation": augmentation,
         "predictions_sha256": _sha256(npz),
         "cells": {
             c: {**{k: round(v, _ROUND) for k, v in scores[c].items()}, "content_hash": rp.cells[c][0]} for c in scores
@@ -69,7 +69,7 @@ def _complete(rp: RobustnessPredictions, where: str) -> None:
         )
 
 
-def _check_augmentation(text) -> str:
+def check_augmentation(text) -> str:
     if not isinstance(text, str) or not text.strip() or len(text) > 500:
         raise RobustnessError(
             "augmentation: declare what of the simulator's noise model the entry trained with, in at most 500 "
@@ -99,9 +99,7 @@ def _hash_problems(doc: Mapping, known: Mapping[str, str], where: str) -> list[s
     ]
 
 
-def prepare_robustness(
-    predictions: str | Path, dataset, *, augmentation: str, board: Path, entry: str
-) -> dict[str, bytes]:
+def prepare_robustness(predictions: str | Path, dataset, *, board: Path, entry: str) -> dict[str, bytes]:
     """Validate a complete robustness predictions file (or a run's folder of cell files) against ``dataset`` and
     the board's other entries; returns the entry's two files as bytes (nothing is written here)."""
     if not SPECS[dataset.id].corruptions:
@@ -111,7 +109,7 @@ def prepare_robustness(
     check_base(rp, dataset, where=where)
     _complete(rp, where)
     npz = rp.to_bytes()
-    doc = robustness_document(rp, dataset, augmentation=_check_augmentation(augmentation), npz=npz)
+    doc = robustness_document(rp, dataset, npz=npz)
     known = other_cell_hashes(board, entry) if board.is_dir() else {}
     problems = _hash_problems(doc, known, where)
     if problems:
@@ -122,17 +120,18 @@ def prepare_robustness(
 def add_robustness(
     entry_dir: str | Path, predictions: str | Path, *, augmentation: str, dataset, render: bool = True
 ) -> dict:
-    """Add the robustness track to an existing entry (:func:`prepare_robustness`, then both files written under
-    the leaderboard's lock and the tables re-rendered); returns the ``robustness.json`` document."""
-    from .entries import META, _render, read_meta
+    """Add the robustness track to an existing entry (:func:`prepare_robustness`, then both files and the
+    ``augmentation`` declared in its ``meta.json`` written under the leaderboard's lock, and the tables
+    re-rendered); returns the ``robustness.json`` document."""
+    from .entries import META, _json_text, _render, read_meta
 
     entry_dir = Path(entry_dir)
     meta = read_meta(entry_dir / META)
     if meta["dataset"] != dataset.id or meta["content_hash"] != dataset.content_hash:
         raise RobustnessError(f"{entry_dir}: an entry of {meta['dataset']}, not of {dataset.id} as loaded")
-    files = prepare_robustness(
-        predictions, dataset, augmentation=augmentation, board=entry_dir.parent, entry=entry_dir.name
-    )
+    meta["augmentation"] = check_augmentation(augmentation)
+    files = prepare_robustness(predictions, dataset, board=entry_dir.parent, entry=entry_dir.name)
+    files[META] = _json_text(meta).encode()
     with folder_lock(entry_dir.parent.parent):
         for name, data in files.items():
             write_bytes_atomic(entry_dir / name, data)
@@ -153,13 +152,13 @@ def read_robustness(entry_dir: Path) -> dict:
     for c, v in cells.items():
         if not isinstance(v, dict) or set(v) != {"top1_macro_f1", "f1@50", "content_hash"}:
             raise RobustnessError(f"{path}: cell {c}: expected top1_macro_f1, f1@50 and content_hash")
-    _check_augmentation(doc.get("augmentation"))
     return doc
 
 
-def verify_robustness(e_dir: Path, dataset, problems: list[str], known: dict[str, str]) -> None:
+def verify_robustness(e_dir: Path, dataset, problems: list[str], known: dict[str, str], meta=None) -> None:
     """Re-score an entry's robustness files (when it has them) into ``problems``; ``known`` collects the board's
-    cell hashes, so entries made from different corrupted sets are reported."""
+    cell hashes, so entries made from different corrupted sets are reported; ``meta`` (its parsed meta.json) must
+    declare the ``augmentation``."""
     from .entries import _differences
 
     present = [f for f in ROBUSTNESS_FILES if os.path.lexists(e_dir / f)]
@@ -176,8 +175,10 @@ def verify_robustness(e_dir: Path, dataset, problems: list[str], known: dict[str
     except BimanualBenchError as exc:
         problems.append(str(exc))
         return
+    if isinstance(meta, dict) and "augmentation" not in meta:
+        problems.append(f"{e_dir / 'meta.json'}: an entry on the robustness track declares its 'augmentation'")
     raw = (e_dir / ROBUSTNESS_NPZ).read_bytes()
-    fresh = robustness_document(rp, dataset, augmentation=stored["augmentation"], npz=raw)
+    fresh = robustness_document(rp, dataset, npz=raw)
     problems += [f"{e_dir / ROBUSTNESS_JSON}: {d}" for d in _differences(stored, fresh)]
     problems += _hash_problems(stored, known, str(e_dir / ROBUSTNESS_JSON))
     for c, v in stored["cells"].items():
@@ -189,7 +190,7 @@ def _docs(entries: list) -> dict[str, dict]:
     out = {}
     for e in entries:
         if (Path(e.path) / ROBUSTNESS_JSON).is_file():
-            out[e.name] = read_robustness(Path(e.path))
+            out[e.name] = {**read_robustness(Path(e.path)), "augmentation": e.meta.get("augmentation", "–")}
     return out
 
 
@@ -285,6 +286,7 @@ __all__ = [
     "ROBUSTNESS_JSON",
     "ROBUSTNESS_NPZ",
     "add_robustness",
+    "check_augmentation",
     "prepare_robustness",
     "read_robustness",
     "robustness_figure",

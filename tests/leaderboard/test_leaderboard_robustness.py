@@ -146,3 +146,15 @@ def test_submit_stores_the_robustness_track_with_the_entry(board_template, tmp_p
     assert {p.name for p in entry.path.iterdir()} >= {"robustness.npz", "robustness.json"}
     assert "## Robustness" in (tmp_path / "lb" / MINI / "README.md").read_text()
     assert verify(tmp_path / "lb").ok
+
+
+def test_an_entry_on_the_track_declares_its_augmentation_in_meta(board):
+    lb, src, dataset = board
+    add_robustness(lb / MINI / "reference", src / "ref.npz", augmentation="none", dataset=dataset)
+    path = lb / MINI / "reference" / "meta.json"
+    meta = json.loads(path.read_text())
+    assert meta["augmentation"] == "none"
+    del meta["augmentation"]
+    path.write_text(json.dumps(meta, indent=2) + "\n")
+    report = verify(lb)
+    assert any("declares its 'augmentation'" in p for p in report.problems)
