@@ -71,6 +71,11 @@ RULES = """\
    95 % interval containing 0 is not separated from it and shares its rank (marked `=`); the interval and the
    replicates are stored in `scores.json` (`bootstrap`) and re-computed by `leaderboard verify`. Entries stored
    before intervals existed show none (`–`) and are never tied; re-submitting their files adds it.
+10. **The robustness track** (`bimacs-sim-v2`, [docs/robustness.md](../docs/robustness.md)): each fold's model
+   predicts its test subject in every corrupted test set (10 corruptions x 5 severities, regenerated perception,
+   the same labels). No training, tuning or selection on the 8 test corruptions; select on the 2 validation
+   corruptions. Training with the simulator's noise model (or anything imitating its failures) is augmentation:
+   allowed, and declared in `meta.json` (`augmentation`, "none" for none), shown in the table.
 """
 
 HOW_TO_SUBMIT = """\
