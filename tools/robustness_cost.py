@@ -16,7 +16,7 @@ from pathlib import Path
 from tabulate import tabulate
 
 from baselines.study import cpu_name
-from bimanual_bench.scoring.robustness import ALL_CELLS
+from bimanual_bench.scoring.robustness import ALL_CELLS, CLEAN
 
 
 def main() -> None:
@@ -25,17 +25,31 @@ def main() -> None:
     p.add_argument("--note", default="", help="a sentence on the conditions of the run")
     args = p.parse_args()
     timing = json.loads(args.timing.read_text())
-    missing = [c for c in ALL_CELLS if c not in timing]
-    if missing:
-        raise SystemExit(f"{args.timing}: {len(missing)} cells not timed yet, e.g. {missing[0]}")
-    generate = sum(timing[c]["generate_s"] for c in ALL_CELLS)
-    models = [m for m in timing[ALL_CELLS[0]] if m != "generate_s"]
+    corrupted = [c for c in ALL_CELLS[1:] if c in timing and "generate_s" in timing[c]]
+    if CLEAN not in timing or not corrupted:
+        raise SystemExit(f"{args.timing}: the clean cell and at least one corrupted cell must be timed")
+    n = len(ALL_CELLS) - 1
+    generate = n * sum(timing[c]["generate_s"] for c in corrupted) / len(corrupted)
+    models = [m for m in timing[CLEAN] if m != "generate_s"]
     rows = []
     for m in models:
-        predict = sum(timing[c][m] for c in ALL_CELLS)
-        rows.append([m, f"{predict / 60:.1f}", f"{generate / 60:.1f}", f"{(predict + generate) / 60:.1f}"])
-    headers = ["model", "predictions, 51 cells (min)", "generating 50 sets (min)", "whole track alone (min)"]
-    print(f"On {cpu_name()}, one thread each ({len(ALL_CELLS)} cells: clean and 10 corruptions x 5 severities):")
+        timed = [c for c in corrupted if m in timing[c]]
+        predict = timing[CLEAN][m] + n * sum(timing[c][m] for c in timed) / len(timed)
+        rows.append(
+            [m, len(timed), f"{timing[CLEAN][m]:.0f}", f"{predict / 60:.1f}", f"{(predict + generate) / 60:.1f}"]
+        )
+    headers = [
+        "model",
+        "corrupted cells timed",
+        "clean cell (s)",
+        "predictions, 51 cells (min)",
+        "whole track alone (min)",
+    ]
+    print(
+        f"On {cpu_name()}, one thread each: the clean cell as timed (the per-frame baselines' includes training them "
+        f"on the six folds), the {n} corrupted cells as {n} times the mean of those timed; generating the {n} sets: "
+        f"{generate / 60:.1f} min (shared by the models of a run)."
+    )
     print()
     print(tabulate(rows, headers=headers, tablefmt="github"))
     if args.note:
