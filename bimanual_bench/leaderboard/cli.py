@@ -55,8 +55,8 @@ def _verify_command(args: argparse.Namespace) -> int:
 
 def _add_robustness_command(args: argparse.Namespace) -> int:
     from ..data import load_dataset
+    from .entries import add_robustness
     from .meta import read_meta
-    from .robustness import add_robustness
 
     entry = Path(args.entry)
     meta = read_meta(entry / "meta.json")

@@ -60,7 +60,14 @@ from .predictions import (
     read_predictions,
 )
 from .render import render_files
-from .robustness import ROBUSTNESS_FILES, check_augmentation, prepare_robustness, verify_robustness
+from .robustness import (
+    ROBUSTNESS_FILES,
+    ROBUSTNESS_JSON,
+    RobustnessError,
+    check_augmentation,
+    prepare_robustness,
+    verify_robustness,
+)
 from .runs import MAX_RUNS, run_file, run_files, runs_problems, scores_for_runs
 
 META, PREDICTIONS, SCORES, README = "meta.json", "predictions.npz", "scores.json", "README.md"
@@ -280,6 +287,27 @@ def submit(
         if render:
             _render(leaderboard)
     return Entry(dataset_id, name, target, json.loads(files[META]), json.loads(files[SCORES]))
+
+
+def add_robustness(
+    entry_dir: str | Path, predictions: str | Path, *, augmentation: str, dataset, render: bool = True
+) -> dict:
+    """Add the robustness track to an existing entry (:func:`prepare_robustness`, then both files and the
+    ``augmentation`` declared in its ``meta.json`` written under the leaderboard's lock, and the tables
+    re-rendered); returns the ``robustness.json`` document."""
+    entry_dir = Path(entry_dir)
+    meta = read_meta(entry_dir / META)
+    if meta["dataset"] != dataset.id or meta["content_hash"] != dataset.content_hash:
+        raise RobustnessError(f"{entry_dir}: an entry of {meta['dataset']}, not of {dataset.id} as loaded")
+    meta["augmentation"] = check_augmentation(augmentation)
+    files = prepare_robustness(predictions, dataset, board=entry_dir.parent, entry=entry_dir.name)
+    files[META] = _json_text(meta).encode()
+    with folder_lock(entry_dir.parent.parent):
+        for name, data in files.items():
+            write_bytes_atomic(entry_dir / name, data)
+        if render:
+            _render(entry_dir.parent.parent)
+    return json.loads(files[ROBUSTNESS_JSON])
 
 
 def _visible_dirs(path: Path) -> list[Path]:
@@ -522,7 +550,7 @@ def _verify_entry(e_dir: Path, dataset, problems: list[str], known_cells: dict |
     legacy = len(runs) == 1 and isinstance(stored, dict) and "bootstrap" not in stored  # stored before intervals
     fresh = scores_for_runs(reports, compacts, shas, dataset, single, bootstrap=not legacy)
     problems += [f"{e_dir / SCORES}: {d}" for d in _differences(stored, fresh)]
-    verify_robustness(e_dir, dataset, problems, {} if known_cells is None else known_cells, meta)
+    verify_robustness(e_dir, dataset, problems, {} if known_cells is None else known_cells, meta, _differences)
 
 
 def _same_arrays(compact: CompactPredictions, arrays: Mapping[str, np.ndarray]) -> bool:

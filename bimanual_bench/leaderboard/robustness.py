@@ -8,7 +8,7 @@ An entry of a dataset with corrupted versions (``bimacs-sim-v2``) may hold, besi
 and then declares in ``meta.json`` its ``augmentation``: what of the simulator's noise model (public, so usable
 for training) it trained with, "none" for none; the table shows it.
 
-``add_robustness`` validates and adds both (``bimanual-bench leaderboard add-robustness``); ``verify`` re-scores
+``entries.add_robustness`` validates and adds both (``bimanual-bench leaderboard add-robustness``); ``verify`` re-scores
 them and checks that every entry's cells were generated from the same corrupted sets. The dataset's README gets
 the robustness table (mCE, relative mCE, the validation corruptions apart, per-corruption CE), normalised by the
 entry named :data:`NORMALISER`, and the figure ``robustness.svg`` (F1 against severity, one panel per corruption,
@@ -21,12 +21,11 @@ import hashlib
 import io
 import json
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from tabulate import tabulate
 
-from ..atomic import folder_lock, write_bytes_atomic
 from ..errors import BimanualBenchError
 from ..jsonread import read_json_file
 from ..registry import CORRUPTIONS, SEVERITIES, SPECS, TEST_CORRUPTIONS, VALIDATION_CORRUPTIONS
@@ -117,29 +116,6 @@ def prepare_robustness(predictions: str | Path, dataset, *, board: Path, entry: 
     return {ROBUSTNESS_NPZ: npz, ROBUSTNESS_JSON: (json.dumps(doc, indent=1) + "\n").encode()}
 
 
-def add_robustness(
-    entry_dir: str | Path, predictions: str | Path, *, augmentation: str, dataset, render: bool = True
-) -> dict:
-    """Add the robustness track to an existing entry (:func:`prepare_robustness`, then both files and the
-    ``augmentation`` declared in its ``meta.json`` written under the leaderboard's lock, and the tables
-    re-rendered); returns the ``robustness.json`` document."""
-    from .entries import META, _json_text, _render, read_meta
-
-    entry_dir = Path(entry_dir)
-    meta = read_meta(entry_dir / META)
-    if meta["dataset"] != dataset.id or meta["content_hash"] != dataset.content_hash:
-        raise RobustnessError(f"{entry_dir}: an entry of {meta['dataset']}, not of {dataset.id} as loaded")
-    meta["augmentation"] = check_augmentation(augmentation)
-    files = prepare_robustness(predictions, dataset, board=entry_dir.parent, entry=entry_dir.name)
-    files[META] = _json_text(meta).encode()
-    with folder_lock(entry_dir.parent.parent):
-        for name, data in files.items():
-            write_bytes_atomic(entry_dir / name, data)
-        if render:
-            _render(entry_dir.parent.parent)
-    return json.loads(files[ROBUSTNESS_JSON])
-
-
 def read_robustness(entry_dir: Path) -> dict:
     """An entry's parsed ``robustness.json``, its structure checked."""
     path = entry_dir / ROBUSTNESS_JSON
@@ -155,11 +131,12 @@ def read_robustness(entry_dir: Path) -> dict:
     return doc
 
 
-def verify_robustness(e_dir: Path, dataset, problems: list[str], known: dict[str, str], meta=None) -> None:
+def verify_robustness(
+    e_dir: Path, dataset, problems: list[str], known: dict[str, str], meta, differences: Callable
+) -> None:
     """Re-score an entry's robustness files (when it has them) into ``problems``; ``known`` collects the board's
     cell hashes, so entries made from different corrupted sets are reported; ``meta`` (its parsed meta.json) must
-    declare the ``augmentation``."""
-    from .entries import _differences
+    declare the ``augmentation``; ``differences(stored, fresh)`` lists where two documents differ (verify's)."""
 
     present = [f for f in ROBUSTNESS_FILES if os.path.lexists(e_dir / f)]
     if not present:
@@ -179,7 +156,7 @@ def verify_robustness(e_dir: Path, dataset, problems: list[str], known: dict[str
         problems.append(f"{e_dir / 'meta.json'}: an entry on the robustness track declares its 'augmentation'")
     raw = (e_dir / ROBUSTNESS_NPZ).read_bytes()
     fresh = robustness_document(rp, dataset, npz=raw)
-    problems += [f"{e_dir / ROBUSTNESS_JSON}: {d}" for d in _differences(stored, fresh)]
+    problems += [f"{e_dir / ROBUSTNESS_JSON}: {d}" for d in differences(stored, fresh)]
     problems += _hash_problems(stored, known, str(e_dir / ROBUSTNESS_JSON))
     for c, v in stored["cells"].items():
         known.setdefault(c, v["content_hash"])
@@ -285,7 +262,6 @@ __all__ = [
     "ROBUSTNESS_FILES",
     "ROBUSTNESS_JSON",
     "ROBUSTNESS_NPZ",
-    "add_robustness",
     "check_augmentation",
     "prepare_robustness",
     "read_robustness",

@@ -13,7 +13,8 @@ from bimanual_bench import evaluate, load_dataset
 from bimanual_bench import robustness as rb
 from bimanual_bench.cli import main
 from bimanual_bench.leaderboard import make_submission, submit, verify
-from bimanual_bench.leaderboard.robustness import FIGURE, add_robustness
+from bimanual_bench.leaderboard.entries import add_robustness
+from bimanual_bench.leaderboard.robustness import FIGURE
 from bimanual_bench.scoring.robustness import ALL_CELLS, CLEAN
 
 MINI = "bimacs-sim-mini-v2"
