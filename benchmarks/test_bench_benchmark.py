@@ -277,7 +277,9 @@ def _sklearn_framewise(ds, predictions, folds=(1, 2, 3, 4, 5, 6)):
         y_true, y_score = y_true[keep], y_score[keep]
         ranked = np.argsort(-y_score, axis=1, kind="stable")  # ties: lower action id first
         top1 = ranked[:, 0]
-        top3 = np.where((ranked[:, :3] == y_true[:, None]).any(axis=1), y_true, top1)
+        own = y_score[np.arange(len(y_true)), y_true]
+        fourth = -np.sort(-y_score, axis=1)[:, 3]  # top-3 credit only above the 4th score: no credit for a tie
+        top3 = np.where((top1 == y_true) | (own > fourth), y_true, top1)
         for k, pred in (("top1", top1), ("top3", top3)):
             averages = ("macro",) if name != "pooled" else (None, "micro", "macro", "weighted")
             out[name, k] = {

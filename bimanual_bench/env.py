@@ -98,7 +98,8 @@ class BimanualActionsEnv(gym.Env):
     ## Action Space
 
     ``Box(-inf, inf, (2, 14), float32)``: row 0 scores the subject's right hand, row 1 the left hand; higher = more
-    likely. Top-1 and top-3 predictions follow from the scores (ties go to the lower action id).
+    likely. Top-1 and top-3 predictions follow from the scores (the top-1 tie goes to the lower action id; a tie
+    across the third and fourth place gives no top-3 credit: :mod:`bimanual_bench.scoring.framewise`).
 
     ## Observation Space
 

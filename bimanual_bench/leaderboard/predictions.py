@@ -20,13 +20,15 @@ uncompressed sizes are checked against the dataset (:func:`load_arrays`): no arr
 per frame of the dataset allows (twice that, for a precise error on repeated rows), so a small file that declares
 or inflates to a huge array is refused, naming it.
 
-**Re-scoring top-3 predictions.** The official metrics depend on the scores only through the ranking of the three
-best actions: top-1 is the arg-max, the top-3 rule asks whether the true class ranks < 3, and segmental F1 uses the
-top-1 sequence (ties always go to the lower action id). The scorer is therefore fed the reconstructed scores
-``3, 2, 1`` for the submitted first, second and third action and ``0`` for the other eleven: the three are strictly
-above the rest, so both rules give exactly the submitted ranking. Full scores (float16 or an ``evaluate`` result)
-are reduced to their top 3 with the scorer's own tie rule before storing, so the stored entry scores exactly as the
-submitted scores did.
+**Re-scoring top-3 predictions.** The official metrics depend on the scores only through the top-1 class (the
+arg-max, ties to the lower action id; segmental F1 uses the top-1 sequence) and, for the top-3 rule, through which
+classes are in the first three under every ordering of tied scores (:mod:`bimanual_bench.scoring.framewise`). The
+scorer is therefore fed the reconstructed scores ``3, 2, 1`` for the submitted first, second and third action and
+``0`` for the other eleven. A second or third place may be :data:`NO_ACTION` (255): no action is safely there,
+because the scores tied across the third and fourth place; it gets no score, so the top-3 rule gives it no credit
+(``255`` only in places 2 and 3, and a place after a ``255`` is ``255`` too). Full scores (float16 or an
+``evaluate`` result) are reduced to their top 3 by that rule before storing (:func:`top3_from_scores`), so the
+stored entry scores exactly as the submitted scores did.
 """
 
 from __future__ import annotations
@@ -49,6 +51,8 @@ from ..vocab import NUM_ACTIONS
 
 FORMAT = "bimanual-bench-submission/1"
 TOP_K = 3
+NO_ACTION = 255
+"""A second or third place of ``top3`` that holds no action: its class tied with one below the top 3."""
 REQUIRED_ARRAYS = ("format", "dataset", "content_hash", "keys", "recording", "frame")
 
 
@@ -104,19 +108,28 @@ class CompactPredictions:
 
 
 def top3_from_scores(scores: np.ndarray) -> np.ndarray:
-    """The three best action ids per row of ``scores [..., 14]`` (ties: lower id first, as the scorer ranks)."""
+    """The three best action ids per row of ``scores [..., 14]``, best first (ties: lower id first); a second or
+    third place whose score equals the fourth-best score is :data:`NO_ACTION` (in the top 3 only under some
+    orderings of the ties, so the scorer gives it no top-3 credit)."""
     scores = np.asarray(scores)
     order = np.argsort(-scores, axis=-1, kind="stable")
-    return order[..., :TOP_K].astype(np.uint8)
+    top = order[..., :TOP_K].astype(np.uint8)
+    ranked = np.take_along_axis(scores, order[..., : TOP_K + 1], axis=-1)
+    tied = ranked[..., :TOP_K] == ranked[..., TOP_K : TOP_K + 1]  # tied with the 4th place
+    tied[..., 0] = False  # the top-1 class is the arg-max whatever its ties
+    top[tied] = NO_ACTION
+    return top
 
 
 def scores_from_top3(top3: np.ndarray) -> np.ndarray:
-    """Scores ``[..., 14]`` whose ranking starts with ``top3 [..., 3]``: 3, 2, 1 for the three, 0 elsewhere."""
+    """Scores ``[..., 14]`` whose ranking starts with ``top3 [..., 3]``: 3, 2, 1 for the three, 0 elsewhere
+    (:data:`NO_ACTION` places get nothing)."""
     top3 = np.asarray(top3, dtype=np.int64)
-    out = np.zeros((*top3.shape[:-1], NUM_ACTIONS), dtype=np.float32)
+    out = np.zeros((*top3.shape[:-1], NUM_ACTIONS + 1), dtype=np.float32)  # the extra column takes NO_ACTION
     for rank in range(TOP_K):
-        np.put_along_axis(out, top3[..., rank : rank + 1], float(TOP_K - rank), axis=-1)
-    return out
+        place = np.where(top3[..., rank : rank + 1] == NO_ACTION, NUM_ACTIONS, top3[..., rank : rank + 1])
+        np.put_along_axis(out, place, float(TOP_K - rank), axis=-1)
+    return np.ascontiguousarray(out[..., :NUM_ACTIONS])
 
 
 def labelled_mask(dataset, key: str) -> np.ndarray:
@@ -378,14 +391,23 @@ def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "pr
             f"{where}: row {i}: {row_name(i)} is out of range (the recording has {lengths[recording[i]]} frames)"
         )
     if has_top3:
-        bad = np.flatnonzero((top3 >= NUM_ACTIONS).any(axis=(1, 2)))
+        empty = top3 == NO_ACTION
+        wrong = (top3 >= NUM_ACTIONS) & ~empty
+        wrong[..., 0] |= empty[..., 0]
+        bad = np.flatnonzero(wrong.any(axis=(1, 2)))
         if len(bad):
             i = bad[0]
             raise SubmissionError(
-                f"{where}: out-of-range action id {int(top3[i].max())} at {row_name(i)} "
-                f"({len(bad)} rows); action ids are 0..{NUM_ACTIONS - 1}"
+                f"{where}: out-of-range action id {int(top3[i][wrong[i]].max())} at {row_name(i)} "
+                f"({len(bad)} rows); action ids are 0..{NUM_ACTIONS - 1} ({NO_ACTION}: none, in places 2-3 only)"
             )
-        t = top3.astype(np.int16)
+        bad = np.flatnonzero((empty[..., 1] & ~empty[..., 2]).any(axis=1))
+        if len(bad):
+            raise SubmissionError(
+                f"{where}: the top-3 action ids of {row_name(bad[0])} have an action after an empty place "
+                f"({NO_ACTION}); an empty second place needs an empty third"
+            )
+        t = np.where(empty, -np.arange(1, TOP_K + 1), top3.astype(np.int16))  # empty places never repeat
         repeated = (t[..., 0] == t[..., 1]) | (t[..., 0] == t[..., 2]) | (t[..., 1] == t[..., 2])
         bad = np.flatnonzero(repeated.any(axis=1))
         if len(bad):
@@ -462,6 +484,7 @@ __all__ = [
     "max_submission_bytes",
     "parse_compact",
     "read_predictions",
+    "NO_ACTION",
     "scores_from_top3",
     "top3_from_scores",
 ]

@@ -1,8 +1,13 @@
 """Framewise precision, recall and F1 with the paper's top-k rule (Table I of Dreher et al.).
 
 Top-k: if the true class is among the ``k`` highest scores the frame counts as predicted correctly, otherwise as its
-top-1 class. Ranks break ties by the lower action id, so a constant score vector ranks ``idle`` first. Frames whose
-label is ``-1`` (no action associated) are skipped, as in the paper's protocol.
+top-1 class. **Ties give no credit:** the true class is among the ``k`` highest only if it is there under every
+ordering of tied scores, i.e. when the number of classes scoring strictly higher than it, plus the number of other
+classes scoring exactly the same, is below ``k`` (:func:`true_class_rank`). So a constant agent (one-hot ``idle``)
+gets no top-3 credit for *approach* or *retreat* from the eleven classes tied at 0 behind ``idle``. The top-1 class
+itself is the arg-max with ties to the lower action id (a prediction must name one class), so a frame whose true
+class is its top-1 class always counts as correct, for every ``k``. Frames whose label is ``-1`` (no action
+associated) are skipped, as in the paper's protocol.
 
 Macro averages: the paper's mean over the 14 classes when every class has support (``"all-classes"``); on frames
 where some classes never occur (a subset such as ``bimacs-sim-mini-v1``, or a small fold) the mean over the classes
@@ -56,11 +61,10 @@ def check_scores(
 
 
 def true_class_rank(y_true: np.ndarray, y_score: np.ndarray) -> np.ndarray:
-    """0-based rank of the true class among the scores (ties: lower action id first). ``y_true`` must be ≥ 0."""
+    """0-based worst-case rank of the true class: classes scoring strictly higher plus the *other* classes scoring the
+    same (ties count against it, whatever their ids). ``y_true`` must be ≥ 0. The top-k rule credits rank < k."""
     s = y_score[np.arange(len(y_true)), y_true][:, None]
-    ids = np.arange(y_score.shape[1])[None, :]
-    higher = (y_score > s) | ((y_score == s) & (ids < y_true[:, None]))
-    return higher.sum(axis=1)
+    return (y_score >= s).sum(axis=1) - 1
 
 
 def top1(y_score: np.ndarray) -> np.ndarray:
@@ -69,7 +73,8 @@ def top1(y_score: np.ndarray) -> np.ndarray:
 
 
 def resolve_top_k(y_true: np.ndarray, y_score: np.ndarray, top_k: int = 1) -> np.ndarray:
-    """Per-frame predictions under the top-k rule: the true class when it ranks < k, else the top-1 class."""
+    """Per-frame predictions under the top-k rule: the true class when its worst-case rank (:func:`true_class_rank`)
+    is < k, else the top-1 class (arg-max, ties to the lower id)."""
     y_true = np.asarray(y_true)
     pred = top1(y_score)
     if top_k > 1:

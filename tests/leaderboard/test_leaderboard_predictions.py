@@ -13,8 +13,9 @@ from bimanual_bench.leaderboard import (
     scores_from_top3,
     top3_from_scores,
 )
+from bimanual_bench.leaderboard.predictions import NO_ACTION
 from bimanual_bench.scoring import score
-from bimanual_bench.scoring.framewise import top1, true_class_rank
+from bimanual_bench.scoring.framewise import resolve_top_k, top1
 
 
 def _random_scores(tiny, seed=0, ties=True):
@@ -36,8 +37,18 @@ def test_top3_reduction_keeps_the_scorers_ranking():
     assert np.array_equal(top1(rebuilt), top1(scores))
     for c in range(14):
         truth = np.full(500, c)
-        assert np.array_equal(true_class_rank(truth, scores) < 3, true_class_rank(truth, rebuilt) < 3)
+        assert np.array_equal(resolve_top_k(truth, scores, 3), resolve_top_k(truth, rebuilt, 3))
     assert np.array_equal(top3_from_scores(rebuilt), top3)
+    assert (top3 == NO_ACTION).any()  # ties across the 3rd and 4th place happened, and scored alike
+
+
+def test_top3_reduction_by_hand():
+    scores = np.full((3, 14), -1.0, dtype=np.float32)
+    scores[0, :5] = [5, 4, 3, 3, 0]  # 3rd place tied with the 4th: not safely in the top 3
+    scores[1, :5] = [5, 4, 4, 4, 0]  # 2nd to 4th tied
+    scores[2, :5] = [5, 4, 4, 3, 0]  # 2nd and 3rd tied, above the 4th: both safe
+    assert top3_from_scores(scores).tolist() == [[0, 1, NO_ACTION], [0, NO_ACTION, NO_ACTION], [0, 1, 2]]
+    assert scores_from_top3(np.array([[0, NO_ACTION, NO_ACTION]], np.uint8))[0].tolist() == [3.0] + [0.0] * 13
 
 
 def test_compact_scores_exactly_like_the_full_scores(tiny):

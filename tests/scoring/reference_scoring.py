@@ -3,7 +3,8 @@ sequence by sequence in Python, rankings by ``np.argsort``, framewise figures by
 scorer (and the ``score`` command's printout) with these.
 
 Conventions restated here: labelled (frame, hand) pairs are pooled over the test recordings; top-3 counts a frame
-as its true class when that class ranks in the first three (ties: lower action id first), else as its top-1 class;
+as its true class when that class is its top-1 class (arg-max, ties to the lower id) or scores strictly above the
+fourth-highest score (in the first three under every ordering of ties), else as its top-1 class;
 macro F1 averages over the classes with support (all 14 when every class occurs); the per-fold figure is the
 macro F1 of each fold's test recordings, summarised by the mean and the population standard deviation. Segmental
 F1@k per sequence: each (recording, hand) with its unlabelled frames removed, segments as maximal runs, MS-TCN's
@@ -25,8 +26,12 @@ def ranking(scores: np.ndarray) -> np.ndarray:
 
 
 def resolve(y_true: np.ndarray, y_score: np.ndarray, k: int) -> np.ndarray:
+    """Top-k: credit when the true class is the top-1 class or beats the (k+1)-th highest score strictly."""
     ranked = ranking(y_score)
-    return np.where((ranked[:, :k] == y_true[:, None]).any(axis=1), y_true, ranked[:, 0])
+    y_score = np.asarray(y_score)
+    own = y_score[np.arange(len(y_true)), y_true]
+    beyond = -np.sort(-y_score, axis=1)[:, k] if k < y_score.shape[1] else np.full(len(y_true), -np.inf)
+    return np.where((ranked[:, 0] == y_true) | (own > beyond), y_true, ranked[:, 0])
 
 
 def labelled_pairs(dataset, predictions, keys) -> tuple[np.ndarray, np.ndarray]:

@@ -16,6 +16,7 @@ from bimanual_bench.scoring import (
     segmental_f1,
     segments,
 )
+from bimanual_bench.scoring.framewise import true_class_rank
 
 
 def _scores(rows):
@@ -76,11 +77,34 @@ def test_macro_average_over_absent_classes():
     assert full["macro"]["f1"] == 1.0
 
 
-def test_ties_break_by_lower_action_id():
+def test_top1_ties_go_to_the_lower_id_and_top3_ties_give_no_credit():
     flat = np.zeros((3, 14))
     assert resolve_top_k(np.array([0, 2, 5]), flat, 1).tolist() == [0, 0, 0]
-    # with all scores tied, ids 0, 1, 2 are the top 3: retreat (2) is in, hold (5) is not
-    assert resolve_top_k(np.array([0, 2, 5]), flat, 3).tolist() == [0, 2, 0]
+    # all 14 tied: retreat (2) is in the top 3 only under some orderings, so no credit; idle is the top-1 class
+    assert resolve_top_k(np.array([0, 2, 5]), flat, 3).tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize(
+    ("row", "truth", "expected"),
+    [
+        # scores of ids 0..4 (the rest -1); truth; top-3 resolved prediction, by hand:
+        ([5, 4, 3, 3, 0], 2, 0),  # id 2: 2 higher + 1 tied (id 3) = 3, not < 3: no credit, top-1 is 0
+        ([5, 4, 3, 3, 0], 3, 0),  # id 3: the same, whichever of the tied two has the lower id
+        ([5, 4, 3, 2, 0], 2, 2),  # id 2: 2 higher, no tie: credit
+        ([5, 4, 4, 3, 0], 2, 2),  # id 2: 1 higher + 1 tied = 2 < 3: both tied ones are in under every order
+        ([5, 4, 4, 4, 0], 1, 0),  # id 1: 1 higher + 2 tied = 3: no credit
+        ([5, 5, 5, 5, 0], 0, 0),  # id 0 is the top-1 class (lower id): correct at top-1, hence at top-3
+        ([5, 5, 5, 5, 0], 1, 0),  # id 1: 0 higher + 3 tied = 3: no credit
+        ([5, 5, 5, 0, 0], 2, 2),  # id 2: 0 higher + 2 tied = 2 < 3: credit
+    ],
+)
+def test_top3_tie_rule_by_hand(row, truth, expected):
+    scores = np.full((1, 14), -1.0)
+    scores[0, : len(row)] = row
+    assert resolve_top_k(np.array([truth]), scores, 3).tolist() == [expected]
+    assert true_class_rank(np.array([truth]), scores).tolist() == [
+        sum(v > row[truth] for v in row) + row.count(row[truth]) - 1
+    ]
 
 
 @pytest.mark.parametrize("top_k", [1, 3])
@@ -122,8 +146,12 @@ def test_top_k_rank_matches_argsort():
     y_score = rng.random((500, 14)).round(1)
     y_true = rng.integers(0, 14, size=500)
     order = np.argsort(-y_score, axis=1, kind="stable")
-    expected = np.where((order[:, :3] == y_true[:, None]).any(axis=1), y_true, order[:, 0])
+    fourth = -np.sort(-y_score, axis=1)[:, 3]  # credit: the top-1 class, or strictly above the 4th-best score
+    own = y_score[np.arange(500), y_true]
+    expected = np.where((order[:, 0] == y_true) | (own > fourth), y_true, order[:, 0])
     assert resolve_top_k(y_true, y_score, 3).tolist() == expected.tolist()
+    lenient = np.where((order[:, :3] == y_true[:, None]).any(axis=1), y_true, order[:, 0])
+    assert (expected != lenient).sum() > 20  # the ties of rounded scores: the old rule credited these
 
 
 def test_confusion_matrix_rows_normalised():

@@ -73,14 +73,31 @@ def test_score_matches_the_plain_computation(tiny, seed):
     assert report.segmental["per-sequence"]["f1@10"] != pytest.approx(report.segmental["pooled"]["f1@10"])
 
 
-def test_top3_of_constant_scores_is_idle_approach_retreat(tiny):
-    """Every score tied: the ranking is the action ids in order, so top-3 hits exactly idle, approach and retreat."""
-    report = score({k: np.zeros((tiny[k].num_frames, 2, 14), np.float32) for k in tiny.keys}, tiny)
-    recall = {a: v["recall"] for a, v in report.top3["per_class"].items()}
-    assert recall == {a: 1.0 if a in ("idle", "approach", "retreat") else 0.0 for a in vocab.ACTIONS}
-    assert {a: v["recall"] for a, v in report.top1["per_class"].items()} == {
-        a: 1.0 if a == "idle" else 0.0 for a in vocab.ACTIONS
+def _constant(tiny, row) -> dict:
+    return {k: np.broadcast_to(np.float32(row), (tiny[k].num_frames, 2, 14)).copy() for k in tiny.keys}
+
+
+def test_top3_of_constant_scores_credits_only_the_top1_class(tiny):
+    """Every score tied: approach and retreat are in the top 3 only under some orderings of the ties, so no top-3
+    credit; idle, the top-1 class (ties to the lower id), is right at top-1 and so at top-3."""
+    report = score(_constant(tiny, np.zeros(14)), tiny)
+    only_idle = {a: 1.0 if a == "idle" else 0.0 for a in vocab.ACTIONS}
+    assert {a: v["recall"] for a, v in report.top3["per_class"].items()} == only_idle
+    assert {a: v["recall"] for a, v in report.top1["per_class"].items()} == only_idle
+
+
+def test_the_always_idle_agent_gets_top3_credit_only_where_deserved(tiny):
+    """The README's agent (one-hot idle): P@3 = R@3 = 0 on approach and retreat (eleven classes tie behind idle);
+    an agent that really ranks idle, approach, retreat first (3, 2, 1) gets top-3 recall 1 on exactly those three."""
+    one_hot = score(_constant(tiny, np.eye(14)[vocab.ACTION_ID["idle"]]), tiny).top3["per_class"]
+    for action in ("approach", "retreat"):
+        assert (one_hot[action]["precision"], one_hot[action]["recall"]) == (0.0, 0.0)
+    assert one_hot["idle"]["recall"] == 1.0
+    ranked = score(_constant(tiny, [3, 2, 1] + [0] * 11), tiny).top3["per_class"]
+    assert {a: v["recall"] for a, v in ranked.items()} == {
+        a: 1.0 if a in ("idle", "approach", "retreat") else 0.0 for a in vocab.ACTIONS
     }
+    assert ranked["approach"]["precision"] == 1.0 and ranked["approach"]["support"] > 0
 
 
 def test_the_per_sequence_convention_averages_sequences_not_segments(tiny):
