@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 import time
 
 import torch
@@ -54,6 +55,7 @@ class EarlyStopping:
         self.checks_without_gain, self.stopped_early = 0, False
         self.history: list[dict] = []
         self._window_loss, self._window_n, self._window_t = 0.0, 0, time.perf_counter()
+        self.progress, self.desc = progress, desc
         self._bar = tqdm(total=max_iterations, desc=desc, unit="it", disable=not progress, leave=False)
 
     @property
@@ -110,8 +112,28 @@ class EarlyStopping:
                 self.stopped_early = True
         return self.stopped_early
 
+    @property
+    def reason(self) -> str:
+        """Why training ended (or that it has not), in words: the bar counts to the cap, so a stop by the rule
+        before it needs saying."""
+        if self.stopped_early:
+            return (
+                f"stopped early at iteration {self.iteration} of at most {self.max_iterations}: no new best "
+                f"validation loss in {self.patience} checks (every {self.eval_every} iterations); best "
+                f"{self.best_loss:.3f} at iteration {self.best_iteration}"
+            )
+        if self.iteration >= self.max_iterations:
+            return (
+                f"stopped at the cap of {self.max_iterations} iterations; best validation loss "
+                f"{self.best_loss:.3f} at iteration {self.best_iteration}"
+            )
+        return f"running: iteration {self.iteration} of at most {self.max_iterations}"
+
     def finish(self) -> None:
-        """Close the bar and load the best state into the model (in eval mode)."""
+        """Close the bar, say why training stopped (with ``progress``) and load the best state into the model (in
+        eval mode)."""
         self._bar.close()
+        if self.progress:
+            print(f"{self.desc}: {self.reason}", file=sys.stderr)
         self.model.load_state_dict(self.best_state)
         self.model.eval()

@@ -36,6 +36,7 @@ COMMANDS: tuple[str, ...] = (
     "bimanual_bench.scoring.cli",
     "bimanual_bench.perception.cli",
     "bimanual_bench.leaderboard.cli",
+    "bimanual_bench.datasets_cli",
 )
 """Modules that contribute sub-commands."""
 

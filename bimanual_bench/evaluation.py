@@ -66,8 +66,9 @@ class EvaluationResult:
 
 def save_predictions(path: str | Path, predictions: dict[str, np.ndarray]) -> Path:
     """Write predictions (key → scores ``[T, 2, 14]``) to a compressed ``.npz``, atomically (a reader never sees a
-    partial file; :mod:`bimanual_bench.atomic`); float32 is kept as is."""
+    partial file; :mod:`bimanual_bench.atomic`; its folder is created); float32 is kept as is."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path) as fh:
         np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in predictions.items()})
     return path

@@ -99,4 +99,16 @@ def test_the_readme_snippet_runs_as_written(tmp_path, monkeypatch, sim_mini, cap
     monkeypatch.chdir(tmp_path)
     exec(compile(_readme_snippet(), str(README), "exec"), {})
     assert "macro avg" in capsys.readouterr().out
-    assert (tmp_path / "predictions.npz").is_file()
+    assert (tmp_path / "runs" / "always-idle.npz").is_file()
+
+
+def test_the_readme_snippet_writes_only_where_git_ignores():
+    """Run from the repository root, the snippet's files (the predictions, the score command's report folder) land
+    in an ignored folder, not beside README.md."""
+    import re
+    import subprocess
+
+    paths = re.findall(r'save\("([^"]+)"\)', _readme_snippet())
+    assert paths == ["runs/always-idle.npz"]
+    for path in [paths[0], paths[0].replace(".npz", "_report/report.json")]:
+        assert subprocess.run(["git", "check-ignore", "-q", path], cwd=REPO).returncode == 0, path

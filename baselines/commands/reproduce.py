@@ -138,7 +138,8 @@ def cmd_presets(args) -> int:
     for name, preset in PRESETS.items():
         print(f"{name}: {preset.description}")
         for model in ALL_MODELS:
-            print(f"  {model}: {json.dumps(experiment(model, name).to_dict())}")
+            body = json.dumps(experiment(model, name).to_dict(), indent=2).replace("\n", "\n    ")
+            print(f"  {model}: {body}")
     return 0
 
 
@@ -150,7 +151,7 @@ def add_parser(subparsers) -> None:
     r.add_argument(
         "--models",
         default=",".join(MODELS),
-        help=f"comma-separated, from {list(ALL_MODELS)} (default: the paper's four, {','.join(MODELS)})",
+        help=f"comma-separated, from {list(ALL_MODELS)} (default: Table II's {len(MODELS)}, {','.join(MODELS)})",
     )
     r.add_argument("--folds", default="1-6", help="folds as a range or list: 1-6, 1,3, 2 (default: 1-6)")
     r.add_argument("--out", default=None, help="output folder (default: baselines-results/<dataset>-<preset>)")

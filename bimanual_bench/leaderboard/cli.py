@@ -3,7 +3,10 @@
 ``submit PREDICTIONS [MORE ...] --meta META.json [--leaderboard leaderboards/] [--entry NAME] [--overwrite]`` validates,
 re-scores and adds an entry, then re-renders the tables; ``leaderboard render`` regenerates the READMEs;
 ``leaderboard verify`` re-scores every entry and exits 1 when a stored score differs, a file is missing or a table
-is out of date. Problems raise a :class:`~bimanual_bench.errors.BimanualBenchError`, printed as one line.
+is out of date; ``leaderboard rescore`` rewrites the stored scores that differ (after a scorer change) and lists
+what moved; ``leaderboard list`` and ``leaderboard show ENTRY`` read the boards; ``leaderboard check-meta META.json``
+checks metadata before the run. ``submit`` prints every fold's score beside its validation score, flagging a fold
+far below it. Problems raise a :class:`~bimanual_bench.errors.BimanualBenchError`, printed as one line.
 """
 
 from __future__ import annotations
@@ -11,10 +14,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .entries import DEFAULT_LEADERBOARD, VerifyError, render_leaderboard, submit, verify
+from .entries import DEFAULT_LEADERBOARD, VerifyError, _load, render_leaderboard, submit, verify
+from .meta import read_meta, validate_meta
+from .official import is_practice, practice_note
 
 
 def _submit_command(args: argparse.Namespace) -> int:
+    from .inspect import fold_table, fold_warning, per_fold_scores
+
+    probe = validate_meta(read_meta(args.meta), where=str(args.meta))
+    new_board = not (args.leaderboard / probe["dataset"]).is_dir()
     entry = submit(
         args.predictions,
         args.meta,
@@ -34,6 +43,51 @@ def _submit_command(args: argparse.Namespace) -> int:
         f"top-3 macro F1 {s['top3_macro_f1']:.3f}, F1@{{10,25,50}} (per-sequence) {s['f1@10']:.3f} / "
         f"{s['f1@25']:.3f} / {s['f1@50']:.3f}, latency {s['latency_ms_median']:.3g} ms median"
     )
+    table, flagged = fold_table(entry, per_fold_scores(entry, _load(entry.dataset_id, args.root, False)))
+    print("per fold (first run):\n" + table)
+    if fold_warning(flagged):
+        print(fold_warning(flagged))
+    if new_board:
+        print(f"note: started a new board {args.leaderboard / entry.dataset_id}/")
+    if is_practice(entry.dataset_id):
+        print(f"note: {practice_note(entry.dataset_id)}")
+    return 0
+
+
+def _rescore_command(args: argparse.Namespace) -> int:
+    from .rescore import rescore
+
+    print(rescore(args.leaderboard, root=args.root, dry_run=args.dry_run, progress=True).text())
+    return 0
+
+
+def _list_command(args: argparse.Namespace) -> int:
+    from .inspect import list_text
+
+    print(list_text(args.leaderboard))
+    return 0
+
+
+def _show_command(args: argparse.Namespace) -> int:
+    from .inspect import find_entry, show_text
+
+    entry = find_entry(args.entry, args.leaderboard)
+    print(show_text(entry, _load(entry.dataset_id, args.root, False)))
+    return 0
+
+
+def _check_meta_command(args: argparse.Namespace) -> int:
+    from ..submission import FILLED_IN, check_meta
+
+    meta = read_meta(args.meta)
+    dataset_id = args.dataset or meta.get("dataset")
+    if not dataset_id:
+        raise VerifyError(f"{args.meta}: no 'dataset' field; pass --dataset ID")
+    check_meta(meta, _load(dataset_id, args.root, True), where=str(args.meta))
+    filled = ", ".join(f for f in FILLED_IN if f not in meta)
+    print(f"{args.meta}: metadata fine for {dataset_id}" + (f" (filled in by the run: {filled})" if filled else ""))
+    if is_practice(dataset_id):
+        print(f"note: {practice_note(dataset_id)}")
     return 0
 
 
@@ -95,6 +149,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     v = sub.add_parser("verify", help="re-score every entry; fail if a stored score differs or a file is missing")
     _leaderboard_option(v)
     v.set_defaults(func=_verify_command)
+    rs = sub.add_parser(
+        "rescore",
+        help="re-score every entry from its predictions and rewrite the stored scores that differ (a scorer change)",
+    )
+    rs.add_argument("--dry-run", action="store_true", help="list what would move, write nothing")
+    _leaderboard_option(rs)
+    rs.set_defaults(func=_rescore_command)
+    ls = sub.add_parser("list", help="every board and its entries, best first")
+    _leaderboard_option(ls)
+    ls.set_defaults(func=_list_command)
+    sh = sub.add_parser("show", help="one entry: metadata, scores, each fold beside its validation score")
+    sh.add_argument("entry", metavar="ENTRY", help="DATASET/ENTRY, e.g. bimacs-sim-v2/reference (or ENTRY alone)")
+    _leaderboard_option(sh)
+    sh.set_defaults(func=_show_command)
+    cm = sub.add_parser(
+        "check-meta",
+        help="check a meta.json before the expensive run (fields the run fills in may be absent)",
+    )
+    cm.add_argument("meta", type=Path, metavar="META.json")
+    cm.add_argument("--dataset", default=None, metavar="ID", help="dataset id (default: the file's 'dataset')")
+    _leaderboard_option(cm)
+    cm.set_defaults(func=_check_meta_command)
     return lb
 
 

@@ -16,6 +16,7 @@ from tabulate import tabulate
 from ..registry import SPECS
 from ..scoring.bootstrap import comparable, paired_test
 from .meta import INPUT_LABELS, INPUTS, is_url, mirroring_of
+from .official import is_practice, practice_of
 from .runs import n_runs
 
 GENERATED = (
@@ -361,28 +362,39 @@ def index_readme(boards: dict[str, list]) -> str:
         "## Leaderboards",
         "",
     ]
-    rows = []
+    rows, practice = [], []
     for dataset_id in sorted(boards):
         entries = boards[dataset_id]
         if not entries:
             continue
         best = ranked(entries)[0]
         newer = superseded_by(dataset_id)
-        rows.append(
+        (practice if is_practice(dataset_id) else rows).append(
             [
                 f"[{_code(dataset_id)}]({md_url(dataset_id + '/README.md')})"
-                + (f" (superseded by {newer})" if newer else ""),
+                + (f" (superseded by {newer})" if newer else "")
+                + (f" (practice: a subset of {practice_of(dataset_id)})" if is_practice(dataset_id) else ""),
                 len(entries),
                 f"{md_text(best.name)} ({md_text(best.meta['method'])})",
                 _fmt(best.scores["top1_macro_f1"]),
                 _fmt(best.scores["top3_macro_f1"]),
             ]
         )
+    headers = ["dataset", "entries", "best entry", "top-1 macro F1", "top-3 macro F1"]
     if rows:
-        headers = ["dataset", "entries", "best entry", "top-1 macro F1", "top-3 macro F1"]
         lines += [tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True), ""]
     else:
         lines += ["No entries yet.", ""]
+    if practice:
+        lines += [
+            "## Practice boards",
+            "",
+            "Subsets of a dataset (the mini datasets), for trying the submission path in minutes: a few recordings "
+            "per subject, so their numbers are not comparable with any board above.",
+            "",
+            tabulate(practice, headers=headers, tablefmt="github", disable_numparse=True),
+            "",
+        ]
     return "\n".join(lines)
 
 

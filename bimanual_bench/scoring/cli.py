@@ -3,7 +3,7 @@
 Prints Table I (per class, top-1 | top-3, and which classes the macro averages cover), the Table II row, the
 segmental table (F1@{10,25,50} under both named conventions, and the edit score) and the per-fold macro F1 with
 its mean ± std; writes ``report.json``
-(:meth:`Report.to_dict`), ``confusion_top1.png``, ``confusion_top3.png`` and ``timeline.png`` (the first test
+(:meth:`Report.to_dict`), ``confusion_top1.png``, ``confusion_top3.png`` and ``timeline.png`` (``--timeline KEY``; default: the first test
 recording) to ``--out`` (default: ``<predictions stem>_report/`` beside the predictions).
 
 Bad input (a missing or unreadable file, an unknown dataset id, a missing recording, NaN scores) raises a
@@ -69,6 +69,7 @@ def run_score(
     folds: Sequence[int] = FOLDS,
     out: str | Path | None = None,
     progress: bool = True,
+    timeline: str | None = None,
 ) -> tuple[str, Path]:
     """Score a predictions file and write the report folder; returns the text to print and the folder."""
     from ..leaderboard.predictions import load_arrays, parse_compact
@@ -83,7 +84,12 @@ def run_score(
         preds = parse_compact(preds, dataset, where=str(predictions)).scores(dataset)
     report = score(preds, dataset, folds)
     out = default_out(predictions) if out is None else Path(out)
-    first_key = dataset.fold(report.folds[0]).test[0]
+    first_key = dataset.fold(report.folds[0]).test[0] if timeline is None else timeline
+    scored = [k for f in report.folds for k in dataset.fold(f).test]
+    if first_key not in scored:
+        raise BimanualBenchError(
+            f"--timeline {first_key!r} is not a test recording of folds {list(report.folds)}; e.g. {scored[0]}"
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2) + "\n")
@@ -112,7 +118,9 @@ def run_score(
 def _score_command(args: argparse.Namespace) -> int:
     with option_errors("--folds"):
         folds = parse_folds(args.folds)
-    text, _ = run_score(args.predictions, args.dataset, root=args.root, folds=folds, out=args.out)
+    text, _ = run_score(
+        args.predictions, args.dataset, root=args.root, folds=folds, out=args.out, timeline=args.timeline
+    )
     print(text)
     return 0
 
@@ -132,6 +140,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--folds", default="1-6", help="test folds: '1-6' (default), '1,3', '2'")
     p.add_argument(
         "--out", type=Path, default=None, help="report folder (default: <predictions stem>_report beside it)"
+    )
+    p.add_argument(
+        "--timeline",
+        default=None,
+        metavar="KEY",
+        help="recording whose timeline.png is drawn (default: the first test recording of the first fold)",
     )
     p.set_defaults(func=_score_command)
     return p

@@ -51,9 +51,21 @@ def check_predictions(predictions: Mapping[str, np.ndarray], dataset, folds: Ite
             raise PredictionsError(f"predictions for {key!r}, which is not a recording of {dataset.id}")
         if key not in wanted:
             raise PredictionsError(f"predictions for {key!r}, which is not a test recording of folds {list(folds)}")
+    missing = [k for k in keys if k not in predictions]
+    if missing:
+        covered = [f for f in folds if all(k in predictions for k in dataset.fold(f).test)]
+        hint = (
+            f"; the predictions cover fold(s) {covered} only: score those (--folds {','.join(map(str, covered))}, "
+            f"or folds={covered})"
+            if covered
+            else ""
+        )
+        fold = next(f for f in folds if missing[0] in dataset.fold(f).test)
+        raise PredictionsError(
+            f"no predictions for recording {missing[0]} (test subject of fold {fold}; {len(missing)} test "
+            f"recording(s) of folds {list(folds)} missing){hint}"
+        )
     for key in keys:
-        if key not in predictions:
-            raise PredictionsError(f"no predictions for recording {key} (test subject of its fold)")
         scores = np.asarray(predictions[key])
         n = dataset[key].num_frames
         if scores.shape != (n, 2, NUM_ACTIONS):
