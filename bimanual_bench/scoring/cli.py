@@ -3,8 +3,8 @@
 Prints Table I (per class, top-1 | top-3, and which classes the macro averages cover), the Table II row, the
 segmental table (F1@{10,25,50} under both named conventions, and the edit score) and the per-fold macro F1 with
 its mean ± std; writes ``report.json``
-(:meth:`Report.to_dict`), ``confusion_top1.png``, ``confusion_top3.png`` and ``timeline.png`` (``--timeline KEY``; default: the first test
-recording) to ``--out`` (default: ``<predictions stem>_report/`` beside the predictions).
+(:meth:`Report.to_dict`), ``confusion_top1.png``, ``confusion_top3.png`` and ``timeline.png`` (``--timeline KEY``;
+default: the first test recording) to ``--out`` (default: ``<predictions stem>_report/`` beside the predictions).
 
 Bad input (a missing or unreadable file, an unknown dataset id, a missing recording, NaN scores) raises a
 :class:`~bimanual_bench.errors.BimanualBenchError`, which the main command line prints as one line (exit code 1); a
