@@ -16,11 +16,8 @@ from bimanual_bench.cli import main
 from bimanual_bench.env import BimanualActionsEnv
 from bimanual_bench.graphs import CONTEXT_NODES, INSTANCE_BOX_FEATURES
 from bimanual_bench.leaderboard import MetadataError, make_submission, submit, verify
-from bimanual_bench.leaderboard.inspect import FOLD_GAP
-from bimanual_bench.leaderboard.official import practice_of
 from bimanual_bench.registry import SPECS
 from bimanual_bench.splits import FOLDS
-from bimanual_bench.submission import check_meta, run_folds
 
 CLASSIFIER = REPO / "docs" / "classifier.md"
 DATASET = "bimacs-sim-mini-v1"
@@ -132,6 +129,8 @@ def test_the_per_fold_snippet_runs_to_a_verified_entry(tmp_path, monkeypatch, ca
 
 
 def test_check_meta_fails_before_any_training(sim_mini):
+    from bimanual_bench.submission import check_meta, run_folds
+
     calls = []
 
     def train(dataset, fold):
@@ -161,6 +160,8 @@ def test_check_meta_command(tmp_path, capsys):
 
 
 def test_run_folds_saves_each_fold_and_resumes(sim_mini, tmp_path):
+    from bimanual_bench.submission import run_folds
+
     class Idle:
         def act(self, obs, info):
             return np.eye(14, dtype=np.float32)[[0, 0]]
@@ -197,6 +198,7 @@ def collapsed(sim_mini, tmp_path_factory):
 
 
 def test_item5_submit_prints_every_fold_and_flags_a_collapsed_one(collapsed, capsys):
+    gap = 0.15  # bimanual_bench.leaderboard.inspect.FOLD_GAP
     sub, tmp = collapsed
     lb = tmp / "lb5"
     assert main(["submit", str(sub.predictions), "--meta", str(sub.meta), "--leaderboard", str(lb)]) == 0
@@ -205,7 +207,7 @@ def test_item5_submit_prints_every_fold_and_flags_a_collapsed_one(collapsed, cap
     assert list(rows) == [f"fold {f}" for f in FOLDS]
     assert "far below validation" in rows["fold 2"] and "far below" not in rows["fold 1"]
     assert "| 1.000 " in rows["fold 1"]
-    assert f"warning: fold(s) [2] score {FOLD_GAP:g} or more below" in out
+    assert f"warning: fold(s) [2] score {gap:g} or more below" in out
 
 
 def test_item3_a_practice_board_is_announced_and_listed_apart(collapsed, capsys):
@@ -219,6 +221,8 @@ def test_item3_a_practice_board_is_announced_and_listed_apart(collapsed, capsys)
     main_table, practice = index.split("## Leaderboards", 1)[1].split("## Practice boards")
     assert DATASET not in main_table and "No entries yet." in main_table
     assert f"[`{DATASET}`]({DATASET}/README.md) (superseded by bimacs-sim-mini-v2) (practice: a subset of" in practice
+    from bimanual_bench.leaderboard.official import practice_of
+
     assert practice_of("bimacs-sim-mini-v2") == "bimacs-sim-v2" and practice_of("bimacs-sim-v2") is None
 
 
