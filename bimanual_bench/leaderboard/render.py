@@ -76,8 +76,11 @@ RULES = """\
 HOW_TO_SUBMIT = """\
 ## How to submit
 
-From a classifier (an object with `act(observation, info) -> scores [2, 14]`) to an entry in two commands. First
-evaluate it on all 6 folds and write the submission, e.g. with `python make_submission.py`:
+From a classifier (an object with `act(observation, info) -> scores [2, 14]`) to an entry in two commands. A model
+trained per fold (one per fold, the usual case) goes through `bimanual_bench.submission`: `check_meta` before the
+training, `run_folds` (train, predict, validation scores and latency per fold, each fold saved as it is done) and
+`.submission(meta, path)`; see [docs/classifier.md](../docs/classifier.md#train-per-fold-and-submit). One agent for
+all folds: evaluate it on all 6 folds and write the submission, e.g. with `python make_submission.py`:
 
 ```python
 from bimanual_bench import evaluate
@@ -123,7 +126,10 @@ The predictions file is either full scores (`evaluate(...).save(path)`, float re
 the compact format: the top-3 action ids (uint8) or float16 scores of every labelled frame; see
 `bimanual_bench/leaderboard/predictions.py`. Entries always store the top-3 ids: the official metrics depend only on
 them, and they are re-scored as scores 3, 2, 1 for the submitted first, second and third action and 0 for the rest,
-which gives exactly the submitted ranking under both the top-1 and the top-3 rule.
+which gives exactly the submitted ranking under both the top-1 and the top-3 rule. A tie gives no top-3 credit: the
+true class counts as in the top 3 only when the classes scoring strictly higher plus the others tied with it are
+fewer than 3 (the top-1 class is the arg-max, ties to the lower id); a second or third place tied with the fourth is
+stored as 255, no action.
 
 Check the committed leaderboards with `bimanual-bench leaderboard verify` (re-scores every entry).
 """
