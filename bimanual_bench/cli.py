@@ -14,12 +14,15 @@ Exit codes (the same for ``bimanual-bench-baselines``, which runs its commands t
   and :class:`~bimanual_bench.errors.UsageError` for option values the parser cannot check (a ``--folds`` list),
   printed as one line;
 - ``130``: interrupted (Ctrl-C).
+
+Output piped into a reader that closes early (``bimanual-bench datasets | head``) ends the command quietly (exit 0).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -72,6 +75,12 @@ def run_command(
     except KeyboardInterrupt:
         print(f"{parser.prog}: {interrupted}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (``| head``): stop quietly, as a Unix tool does
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python flushes stdout at exit; this one cannot fail
+        except OSError:
+            pass
+        return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:

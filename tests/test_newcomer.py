@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -320,3 +321,19 @@ def test_item10_early_stopping_says_why_it_stopped(capsys):
 def test_item10_docs_say_what_the_code_does():
     text = " ".join((REPO / "baselines" / "README.md").read_text().split())
     assert "the environment has no context nodes" not in text and "environment's `context=` option" in text
+
+
+def test_output_piped_into_head_ends_quietly(monkeypatch):
+    """``bimanual-bench datasets | head -2`` printed a BrokenPipeError traceback (when head closed first)."""
+    import argparse
+    import io
+
+    from bimanual_bench.cli import run_command
+
+    def closed(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    parser = argparse.ArgumentParser(prog="bimanual-bench")
+    parser.set_defaults(func=closed)
+    monkeypatch.setattr(sys, "stdout", io.StringIO())
+    assert run_command(parser, []) == 0
