@@ -43,7 +43,7 @@ def _submit_command(args: argparse.Namespace) -> int:
         f"top-3 macro F1 {s['top3_macro_f1']:.3f}, F1@{{10,25,50}} (per-sequence) {s['f1@10']:.3f} / "
         f"{s['f1@25']:.3f} / {s['f1@50']:.3f}, latency {s['latency_ms_median']:.3g} ms median"
     )
-    table, flagged = fold_table(entry, per_fold_scores(entry, _load(entry.dataset_id, args.root, False)))
+    table, flagged = fold_table(entry, per_fold_scores(entry))  # from the scores submit wrote, not re-read
     print("per fold (first run):\n" + table)
     if fold_warning(flagged):
         print(fold_warning(flagged))
@@ -72,7 +72,7 @@ def _show_command(args: argparse.Namespace) -> int:
     from .inspect import find_entry, show_text
 
     entry = find_entry(args.entry, args.leaderboard)
-    print(show_text(entry, _load(entry.dataset_id, args.root, False)))
+    print(show_text(entry))
     return 0
 
 

@@ -8,11 +8,8 @@ from pathlib import Path
 from tabulate import tabulate
 
 from ..errors import BimanualBenchError
-from ..scoring import score
-from ..splits import FOLDS
-from .entries import DEFAULT_LEADERBOARD, PREDICTIONS, Entry, load_entries
+from .entries import DEFAULT_LEADERBOARD, Entry, load_entries
 from .official import is_practice, practice_of
-from .predictions import read_predictions
 from .render import ranked
 
 FOLD_GAP = 0.15
@@ -24,10 +21,12 @@ class EntryNotFound(BimanualBenchError, LookupError):
     """``leaderboard show`` of an entry that is not there; the message lists the entries."""
 
 
-def per_fold_scores(entry: Entry, dataset) -> dict[int, dict[str, float]]:
-    """Each fold's test top-1 and top-3 macro F1 of the entry's first run (re-scored from its predictions)."""
-    report = score(read_predictions(entry.path / PREDICTIONS, dataset).scores(dataset), dataset, FOLDS)
-    return {f: {k: v[k] for k in ("top1_macro_f1", "top3_macro_f1")} for f, v in report.per_fold.items()}
+def per_fold_scores(entry: Entry) -> dict[int, dict[str, float]]:
+    """Each fold's test top-1 and top-3 macro F1 of the entry's first run, as stored in its ``scores.json`` (the
+    official scorer's per-fold figures, which ``verify`` re-computes)."""
+    s = entry.scores
+    per_fold = s["seed_runs"][0]["per_fold"] if isinstance(s.get("seed_runs"), list) else s["per_fold"]
+    return {int(f): {k: v[k] for k in ("top1_macro_f1", "top3_macro_f1")} for f, v in per_fold.items()}
 
 
 def fold_table(entry: Entry, per_fold: dict[int, dict[str, float]]) -> tuple[str, list[int]]:
@@ -103,7 +102,7 @@ def find_entry(name: str, leaderboard: str | Path = DEFAULT_LEADERBOARD) -> Entr
     raise EntryNotFound(f"no entry {name!r} in {leaderboard}; entries: {known}")
 
 
-def show_text(entry: Entry, dataset) -> str:
+def show_text(entry: Entry) -> str:
     """One entry: what it is, its headline numbers, and its per-fold table beside the validation scores."""
     m, s = entry.meta, entry.scores
     lines = [f"{entry.dataset_id}/{entry.name}: {m['method']}", f"  {m['description']}"]
@@ -121,7 +120,7 @@ def show_text(entry: Entry, dataset) -> str:
         "",
         "Per fold (first run):",
     ]
-    table, flagged = fold_table(entry, per_fold_scores(entry, dataset))
+    table, flagged = fold_table(entry, per_fold_scores(entry))
     lines.append(table)
     warning = fold_warning(flagged)
     return "\n".join(lines + ([warning] if warning else []))

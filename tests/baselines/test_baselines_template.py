@@ -124,14 +124,19 @@ def test_presets_command_lists_every_preset_and_model_with_its_configuration(cap
     assert main(["presets"]) == 0
     lines = capsys.readouterr().out.splitlines()
     tables: dict[str, dict[str, dict]] = {}
+    body: list[str] = []
     for line in lines:
         if not line.startswith("  "):
             name, description = line.split(": ", 1)
             assert description == PRESETS[name].description
             tables[name] = {}
+        elif not line.startswith("   "):  # "  model: {" then the configuration, indented JSON (#28 item 10)
+            model, first = line.strip().split(": ", 1)
+            body = [first]
+            tables[name][model] = body
         else:
-            model, config = line.strip().split(": ", 1)
-            tables[name][model] = json.loads(config)
+            body.append(line)
+    tables = {p: {m: json.loads("\n".join(b)) for m, b in t.items()} for p, t in tables.items()}
     assert list(tables) == list(PRESETS) and all(list(t) == list(ALL_MODELS) for t in tables.values())
     quick = tables["quick"]["reference"]
     assert quick["preset"] == "quick" and quick["model_name"] == "reference"

@@ -86,7 +86,8 @@ def test_replaced_predictions_fail(board):
     path = board / DATASET / "counting" / "predictions.npz"
     with np.load(path) as z:
         arrays = {k: z[k].copy() for k in z.files}
-    arrays["top3"][:50, 0] = arrays["top3"][:50, 0, ::-1]
+    arrays["top3"][:50, 0, 0] = (arrays["top3"][:50, 0, 0] + 1) % 14  # still valid: its places 2-3 are empty (ties)
+    assert (arrays["top3"][:50, 0, 1:] == 255).all()
     np.savez_compressed(path, **arrays)
     report = verify(board)
     assert not report.ok and any("predictions_sha256" in p for p in report.problems)
