@@ -16,6 +16,7 @@ from tabulate import tabulate
 from ..registry import SPECS
 from ..scoring.bootstrap import comparable, paired_test
 from .meta import INPUT_LABELS, INPUTS, is_url, mirroring_of
+from .official import is_practice, practice_of
 from .robustness import FIGURE, robustness_figure, robustness_section
 from .runs import n_runs
 
@@ -81,8 +82,11 @@ RULES = """\
 HOW_TO_SUBMIT = """\
 ## How to submit
 
-From a classifier (an object with `act(observation, info) -> scores [2, 14]`) to an entry in two commands. First
-evaluate it on all 6 folds and write the submission, e.g. with `python make_submission.py`:
+From a classifier (an object with `act(observation, info) -> scores [2, 14]`) to an entry in two commands. A model
+trained per fold (one per fold, the usual case) goes through `bimanual_bench.submission`: `check_meta` before the
+training, `run_folds` (train, predict, validation scores and latency per fold, each fold saved as it is done) and
+`.submission(meta, path)`; see [docs/classifier.md](../docs/classifier.md#train-per-fold-and-submit). One agent for
+all folds: evaluate it on all 6 folds and write the submission, e.g. with `python make_submission.py`:
 
 ```python
 from bimanual_bench import evaluate
@@ -128,7 +132,10 @@ The predictions file is either full scores (`evaluate(...).save(path)`, float re
 the compact format: the top-3 action ids (uint8) or float16 scores of every labelled frame; see
 `bimanual_bench/leaderboard/predictions.py`. Entries always store the top-3 ids: the official metrics depend only on
 them, and they are re-scored as scores 3, 2, 1 for the submitted first, second and third action and 0 for the rest,
-which gives exactly the submitted ranking under both the top-1 and the top-3 rule.
+which gives exactly the submitted ranking under both the top-1 and the top-3 rule. A tie gives no top-3 credit: the
+true class counts as in the top 3 only when the classes scoring strictly higher plus the others tied with it are
+fewer than 3 (the top-1 class is the arg-max, ties to the lower id); a second or third place tied with the fourth is
+stored as 255, no action.
 
 Check the committed leaderboards with `bimanual-bench leaderboard verify` (re-scores every entry).
 """
@@ -368,28 +375,39 @@ def index_readme(boards: dict[str, list]) -> str:
         "## Leaderboards",
         "",
     ]
-    rows = []
+    rows, practice = [], []
     for dataset_id in sorted(boards):
         entries = boards[dataset_id]
         if not entries:
             continue
         best = ranked(entries)[0]
         newer = superseded_by(dataset_id)
-        rows.append(
+        (practice if is_practice(dataset_id) else rows).append(
             [
                 f"[{_code(dataset_id)}]({md_url(dataset_id + '/README.md')})"
-                + (f" (superseded by {newer})" if newer else ""),
+                + (f" (superseded by {newer})" if newer else "")
+                + (f" (practice: a subset of {practice_of(dataset_id)})" if is_practice(dataset_id) else ""),
                 len(entries),
                 f"{md_text(best.name)} ({md_text(best.meta['method'])})",
                 _fmt(best.scores["top1_macro_f1"]),
                 _fmt(best.scores["top3_macro_f1"]),
             ]
         )
+    headers = ["dataset", "entries", "best entry", "top-1 macro F1", "top-3 macro F1"]
     if rows:
-        headers = ["dataset", "entries", "best entry", "top-1 macro F1", "top-3 macro F1"]
         lines += [tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True), ""]
     else:
         lines += ["No entries yet.", ""]
+    if practice:
+        lines += [
+            "## Practice boards",
+            "",
+            "Subsets of a dataset (the mini datasets), for trying the submission path in minutes: a few recordings "
+            "per subject, so their numbers are not comparable with any board above.",
+            "",
+            tabulate(practice, headers=headers, tablefmt="github", disable_numparse=True),
+            "",
+        ]
     return "\n".join(lines)
 
 
