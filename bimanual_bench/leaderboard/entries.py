@@ -50,6 +50,7 @@ from ..jsonread import read_json_file
 from ..registry import DEFAULT_DATASET, LEADERBOARD_DATASETS, SPECS
 from ..scoring import score
 from ..splits import FOLDS
+from .figures import FIGURES, FIGURES_DIR, made_with
 from .meta import _SHOWN, MetadataError, _number, meta_problems, read_meta, validate_meta
 from .predictions import (
     CompactPredictions,
@@ -368,11 +369,12 @@ def load_entries(leaderboard: str | Path = DEFAULT_LEADERBOARD) -> dict[str, lis
 
 
 def _leftovers(leaderboard: Path) -> list[Path]:
-    """What an interrupted ``submit`` or ``render`` left (hidden ``.tmp-*``/``.old-*`` entry folders, README
-    temporary files); call it under the leaderboard's lock."""
+    """What an interrupted ``submit`` or ``render`` left (hidden ``.tmp-*``/``.old-*`` entry folders, README and
+    figure temporary files); call it under the leaderboard's lock."""
     found = leftovers(leaderboard, temp_files_of=(README,))
     for ds_dir in _visible_dirs(leaderboard):
         found += leftovers(ds_dir, temp_files_of=(README,))
+        found += leftovers(ds_dir / FIGURES_DIR, temp_files_of=tuple(FIGURES))
     return found
 
 
@@ -382,6 +384,8 @@ def _recover(leaderboard: Path) -> list[str]:
     if leaderboard.is_dir():
         for ds_dir in _visible_dirs(leaderboard):
             actions += recover_folders(ds_dir, temp_files_of=(README,))
+            if (ds_dir / FIGURES_DIR).is_dir():
+                actions += recover_folders(ds_dir / FIGURES_DIR, temp_files_of=tuple(FIGURES))
     return actions
 
 
@@ -405,7 +409,38 @@ def _render(leaderboard: Path) -> list[Path]:
         if not path.exists() or path.read_text(encoding="utf-8") != text:
             write_text_atomic(path, text)
         written.append(path)
+    for path in _stale_figures(leaderboard, files):
+        path.unlink()
     return written
+
+
+def _stale_figures(leaderboard: Path, files: Mapping[Path, str]) -> list[Path]:
+    """The files in a dataset's ``_figures/`` that ``render`` does not make (a figure no longer drawn); a dataset
+    whose figures it makes no more (no entry left, or all hidden by an interrupted write) is left as it is, as its
+    README is."""
+    out = []
+    for ds_dir in _visible_dirs(leaderboard):
+        folder = ds_dir / FIGURES_DIR
+        if folder.is_dir() and any(p.parent == folder for p in files):
+            out += [p for p in sorted(folder.iterdir()) if p not in files and not p.name.startswith(".")]
+    return out
+
+
+def _stale_file(path: Path, text: str) -> str | None:
+    """Why a rendered file on disk is not ``text`` (missing, out of date, or a figure of another matplotlib), or
+    None when it is."""
+    if not path.is_file():
+        return f"{path}: missing; run 'bimanual-bench leaderboard render'"
+    stored = path.read_bytes()
+    if stored == text.encode("utf-8"):
+        return None
+    if path.suffix == ".svg" and made_with(stored) != made_with(text):
+        return (
+            f"{path}: made with Matplotlib {made_with(stored)}, this machine has {made_with(text)}: the SVG bytes "
+            "differ between versions; run 'bimanual-bench leaderboard render' with the one the figures are "
+            "committed with, or commit the re-rendered figures"
+        )
+    return f"{path}: out of date; run 'bimanual-bench leaderboard render'"
 
 
 def _differences(stored, fresh, path: str = "") -> list[str]:
@@ -539,7 +574,8 @@ def verify(
 
     An empty leaderboard folder verifies with nothing to check; an absent path or a file is a problem. An entry
     folder holds exactly its three regular files (no other file, folder, link or FIFO). The rendered READMEs are
-    compared with what ``render`` would write whenever there is an entry or an index README.
+    compared with what ``render`` would write whenever there is an entry or an index README, and so are the figures
+    (``<dataset-id>/_figures/*.svg``, byte for byte).
     """
     leaderboard = Path(leaderboard)
     out = VerifyReport()
@@ -583,10 +619,15 @@ def verify(
         except VerifyError:
             files = {}  # an entry's file is missing, unreadable or malformed: already reported above
         for path, text in files.items():
-            if not path.is_file():
-                out.problems.append(f"{path}: missing; run 'bimanual-bench leaderboard render'")
-            elif path.read_text(encoding="utf-8") != text:
-                out.problems.append(f"{path}: out of date; run 'bimanual-bench leaderboard render'")
+            problem = _stale_file(path, text)
+            if problem:
+                out.problems.append(problem)
+        if files:
+            out.problems += [
+                f"{p}: not made by 'bimanual-bench leaderboard render' (a figure it no longer draws); run it to "
+                "remove the file"
+                for p in _stale_figures(leaderboard, files)
+            ]
     return out
 
 

@@ -15,6 +15,7 @@ from tabulate import tabulate
 
 from ..registry import SPECS
 from ..scoring.bootstrap import comparable, paired_test
+from .figures import FIGURES, FIGURES_DIR, figure_files
 from .meta import INPUT_LABELS, INPUTS, is_url, mirroring_of
 from .robustness import FIGURE, robustness_figure, robustness_section
 from .runs import n_runs
@@ -341,9 +342,25 @@ def dataset_readme(dataset_id: str, entries: list) -> str:
         lines += [tabulate(fold_rows, headers=fold_headers, tablefmt="github", disable_numparse=True), ""]
         lines += [mirroring_note(entries), ""]
         lines += robustness_section(dataset_id, entries)
+        lines += figures_section()
     else:
         lines += ["No entries yet.", ""]
     return "\n".join(lines)
+
+
+def figures_section() -> list[str]:
+    """The dataset README's figures (SVG, made by ``render`` beside it in ``_figures/``), as Markdown lines."""
+    lines = [
+        "## Figures",
+        "",
+        "Made by `bimanual-bench leaderboard render` from the scores above; the same figures, the sortable table "
+        "and a page per entry are in the leaderboard site (`bimanual-bench leaderboard site --out DIR`, "
+        "[docs/leaderboard.md](../../docs/leaderboard.md)).",
+        "",
+    ]
+    for name, caption in FIGURES.items():
+        lines += [f"![{caption}]({FIGURES_DIR}/{name})", ""]
+    return lines
 
 
 def superseded_by(dataset_id: str) -> str | None:
@@ -388,13 +405,21 @@ def index_readme(boards: dict[str, list]) -> str:
     if rows:
         headers = ["dataset", "entries", "best entry", "top-1 macro F1", "top-3 macro F1"]
         lines += [tabulate(rows, headers=headers, tablefmt="github", disable_numparse=True), ""]
+        lines += [
+            "Each dataset's README ends with its figures (F1 against latency, per-class F1 beside the paper's "
+            "Table I, segmental against framewise F1). The same as a web page, with tables sortable by every "
+            "numeric column and a page per entry: `bimanual-bench leaderboard site --out site/`, then open "
+            "`site/index.html` ([docs/leaderboard.md](../docs/leaderboard.md)).",
+            "",
+        ]
     else:
         lines += ["No entries yet.", ""]
     return "\n".join(lines)
 
 
 def render_files(root: Path, boards: dict[str, list]) -> dict[Path, str]:
-    """The files ``render`` writes under ``root`` and their text (datasets without entries get no table)."""
+    """The files ``render`` writes under ``root`` and their text: the READMEs and each dataset's figures (datasets
+    without entries get neither)."""
     files = {root / "README.md": index_readme(boards)}
     for dataset_id, entries in boards.items():
         if entries:
@@ -402,6 +427,7 @@ def render_files(root: Path, boards: dict[str, list]) -> dict[Path, str]:
             figure = robustness_figure(dataset_id, entries)
             if figure is not None:
                 files[root / dataset_id / FIGURE] = figure
+    files.update(figure_files(root, boards, ranked))
     return files
 
 

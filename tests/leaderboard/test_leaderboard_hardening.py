@@ -255,6 +255,7 @@ def _cells(line: str) -> list[str]:
 
 
 def test_no_field_reaches_the_tables_as_markdown(sub, tmp_path, capsys):
+    from bimanual_bench.leaderboard.figures import FIGURES, FIGURES_DIR
     from bimanual_bench.leaderboard.render import HEADERS
 
     lb = tmp_path / "lb"
@@ -262,7 +263,9 @@ def test_no_field_reaches_the_tables_as_markdown(sub, tmp_path, capsys):
     assert rc == 0, text
     table = (lb / DATASET / "README.md").read_text()
     index = (lb / "README.md").read_text()
-    assert "![" not in table + index  # no image, anywhere
+    # no image anywhere but the figures render made (under _figures/)
+    images = [line for line in (table + index).splitlines() if "![" in line]
+    assert images == [f"![{caption}]({FIGURES_DIR}/{name})" for name, caption in FIGURES.items()]
     rows = [line for line in (table + index).splitlines() if "evil" in line or "Evil" in line]
     assert len(rows) == 3, rows  # the ranked table, the per-fold table, the index: one line each
     ranked, fold_row, index_row = rows
