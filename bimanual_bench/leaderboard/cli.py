@@ -1,7 +1,8 @@
 """``bimanual-bench submit`` and ``bimanual-bench leaderboard render|verify``.
 
 ``submit PREDICTIONS [MORE ...] --meta META.json [--leaderboard leaderboards/] [--entry NAME] [--overwrite]`` validates,
-re-scores and adds an entry, then re-renders the tables; ``leaderboard render`` regenerates the READMEs;
+re-scores and adds an entry, then re-renders the tables; ``leaderboard render`` regenerates the READMEs and the figures;
+``leaderboard site --out DIR`` builds the static web site;
 ``leaderboard verify`` re-scores every entry and exits 1 when a stored score differs, a file is missing or a table
 is out of date. Problems raise a :class:`~bimanual_bench.errors.BimanualBenchError`, printed as one line.
 """
@@ -9,6 +10,7 @@ is out of date. Problems raise a :class:`~bimanual_bench.errors.BimanualBenchErr
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 from .entries import DEFAULT_LEADERBOARD, VerifyError, render_leaderboard, submit, verify
@@ -42,6 +44,20 @@ def _submit_command(args: argparse.Namespace) -> int:
 def _render_command(args: argparse.Namespace) -> int:
     for path in render_leaderboard(args.leaderboard):
         print(f"wrote {path}")
+    return 0
+
+
+def _site_command(args: argparse.Namespace) -> int:
+    from .site import build_site  # jinja2 and the templates only for this command
+
+    start = time.perf_counter()
+    files = build_site(args.out, args.leaderboard)
+    pages = sum(1 for name in files if name.endswith(".html"))
+    figures = sum(1 for name in files if name.endswith(".svg"))
+    print(
+        f"wrote {args.out}/: {pages} pages, {figures} figures in {time.perf_counter() - start:.1f} s; "
+        f"open {args.out / 'index.html'}"
+    )
     return 0
 
 
@@ -117,10 +133,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "leaderboard", help="render or verify the leaderboards", description="Render or verify the leaderboards."
     )
     sub = lb.add_subparsers(dest="leaderboard_command", metavar="ACTION", required=True)
-    r = sub.add_parser("render", help="regenerate leaderboards/README.md and <dataset-id>/README.md")
+    r = sub.add_parser(
+        "render", help="regenerate leaderboards/README.md, <dataset-id>/README.md and <dataset-id>/_figures/*.svg"
+    )
     _leaderboard_option(r)
     r.set_defaults(func=_render_command)
-    v = sub.add_parser("verify", help="re-score every entry; fail if a stored score differs or a file is missing")
+    v = sub.add_parser(
+        "verify", help="re-score every entry; fail if a stored score, a table or a figure differs or a file is missing"
+    )
     _leaderboard_option(v)
     v.set_defaults(func=_verify_command)
     a = sub.add_parser(
@@ -138,6 +158,24 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="what of the simulator's noise model the method trained with ('none': the dataset as it is)",
     )
     a.set_defaults(func=_add_robustness_command)
+
+    s = sub.add_parser(
+        "site",
+        help="build the leaderboards as a static web site (opens from disk, offline)",
+        description="Build the leaderboards as a static web site from the committed entries: an index of the "
+        "datasets, per dataset the ranked table (sortable by every numeric column) and its figures, per entry a "
+        "page with its Table I, per-fold scores, confusion matrix and metadata. DIR must be absent, empty or a "
+        "site built before; it is replaced whole.",
+    )
+    s.add_argument("--out", type=Path, required=True, metavar="DIR", help="the site's folder, e.g. site/")
+    s.add_argument(
+        "--leaderboard",
+        type=Path,
+        default=DEFAULT_LEADERBOARD,
+        metavar="DIR",
+        help="leaderboard folder (default: leaderboards/)",
+    )
+    s.set_defaults(func=_site_command)
     return lb
 
 
