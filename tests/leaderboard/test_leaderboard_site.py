@@ -172,3 +172,18 @@ def test_the_site_command_builds_and_replaces_only_its_own_folder(tmp_path, caps
     with pytest.raises(SiteError, match=rf"{re.escape(str(other))}: exists and is not a site built by"):
         build_site(other, lb)
     assert (other / "notes.txt").read_text() == "keep"
+
+
+def test_every_template_is_package_data():
+    """A wheel (not only an editable install) must carry the templates: pyproject's package-data covers each."""
+    import fnmatch
+
+    tomllib = pytest.importorskip("tomllib")
+    from builders import REPO
+
+    patterns = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    folder = REPO / "bimanual_bench" / "leaderboard"
+    files = [p.relative_to(folder).as_posix() for p in (folder / "templates").rglob("*") if p.is_file()]
+    assert len(files) >= 6 and "templates/static/sort.js" in files
+    for name in files:
+        assert any(fnmatch.fnmatch(name, pat) for pat in patterns["bimanual_bench.leaderboard"]), name
