@@ -491,7 +491,8 @@ class VerifyReport:
             return "\n".join([head, *(f"  - {p}" for p in self.problems)])
         if not self.entries:
             return "leaderboard verify: no entries, nothing to verify"
-        return f"leaderboard verify: {_entries(len(self.entries))} re-scored, all stored scores and tables match"
+        n = _entries(len(self.entries))
+        return f"leaderboard verify: {n} re-scored, all stored scores, tables and figures match"
 
 
 def _entries(n: int) -> str:

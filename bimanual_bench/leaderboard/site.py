@@ -255,8 +255,12 @@ def site_files(boards: dict[str, list[Entry]]) -> dict[str, bytes]:
 
 
 def _replaceable(out: Path) -> bool:
-    return not os.path.lexists(out) or (out.is_dir() and not out.is_symlink() and (
-        not any(out.iterdir()) or (out / MARKER).is_file()))  # fmt: skip
+    """``out`` is absent, an empty folder, or a site built before (a real folder holding :data:`MARKER`)."""
+    if not os.path.lexists(out):
+        return True
+    if out.is_symlink() or not out.is_dir():
+        return False
+    return (out / MARKER).is_file() or not any(out.iterdir())
 
 
 def build_site(

@@ -78,7 +78,10 @@ def _open(driver, path: Path) -> list[dict]:
     """Load ``path``; return the console messages of level SEVERE it logged."""
     driver.get_log("browser")  # drop what an earlier page left
     driver.get(path.as_uri())
-    assert driver.execute_script("return document.readyState") == "complete"
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    # get() returns at the load event; on a busy machine chromedriver has been seen to return at 'interactive'
+    WebDriverWait(driver, 30).until(lambda d: d.execute_script("return document.readyState") == "complete")
     return [m for m in driver.get_log("browser") if m["level"] == "SEVERE"]
 
 
