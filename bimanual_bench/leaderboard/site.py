@@ -6,6 +6,7 @@ Layout of ``DIR`` (it opens from disk, offline: no server, no CDN, one small scr
     assets/style.css, assets/sort.js     the look; sorting the tables (mouse and keyboard: a button per header)
     <dataset-id>/index.html              the ranked table, its figures
     <dataset-id>/_figures/*.svg          the figures (:mod:`.figures`, the same bytes ``render`` commits)
+    <dataset-id>/robustness.svg          the robustness track's figure, once an entry has its files
     <dataset-id>/entries/<entry>.html    one entry: Table I, per-fold scores, confusion matrix, its meta.json
 
 The pages are Jinja2 templates (``templates/``, package data) with autoescape on: every field of ``meta.json`` is
@@ -33,6 +34,8 @@ from .entries import DEFAULT_LEADERBOARD, Entry, load_entries
 from .figures import FIGURES, FIGURES_DIR, figure_svgs
 from .meta import is_url, mirroring_of
 from .render import inputs_text, interval_text, ranks, score_text, superseded_by, versus_text
+from .robustness import FIGURE as ROBUSTNESS_FIGURE
+from .robustness import robustness_figure
 from .runs import n_runs
 from .views import PER_CLASS_FIELDS, confusion, paper_f1, per_class, per_fold, run_reports
 
@@ -235,6 +238,11 @@ def site_files(boards: dict[str, list[Entry]]) -> dict[str, bytes]:
         )
         for name, svg in figure_svgs(dataset_id, order).items():
             files[f"{dataset_id}/{FIGURES_DIR}/{name}"] = svg.encode("utf-8")
+        figures = [(f"{FIGURES_DIR}/{quote(n)}", caption) for n, caption in FIGURES.items()]
+        robustness = robustness_figure(dataset_id, entries)  # once an entry holds the robustness track's files
+        if robustness is not None:
+            files[f"{dataset_id}/{ROBUSTNESS_FIGURE}"] = robustness.encode("utf-8")
+            figures.append((ROBUSTNESS_FIGURE, "Robustness track: top-1 macro F1 against severity, per corruption"))
         hashes = sorted({e.meta["content_hash"] for e in entries})
         page(
             f"{dataset_id}/index.html",
@@ -245,7 +253,7 @@ def site_files(boards: dict[str, list[Entry]]) -> dict[str, bytes]:
             hashes=hashes,
             superseded_by=superseded_by(dataset_id),
             successor_shown=superseded_by(dataset_id) in shown,
-            figures=[(f"{FIGURES_DIR}/{quote(n)}", caption) for n, caption in FIGURES.items()],
+            figures=figures,
         )
         for e in entries:
             page(f"{dataset_id}/entries/{e.name}.html", "entry.html", dataset_id=dataset_id, **entry_context(e))

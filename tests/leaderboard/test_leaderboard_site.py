@@ -82,8 +82,9 @@ def test_every_relative_link_and_image_is_a_file_of_the_site(committed):
     pages, entries = len([n for n in files if n.endswith(".html")]), sum(len(v) for v in committed.values())
     superseded = sum(1 for ds in committed if superseded_by(ds))
     # every page: style sheet, breadcrumb; the index: each dataset; a dataset: its entries, 3 figures, the script;
-    # an entry: its dataset in the breadcrumb; a superseded dataset: its successor
-    assert checked == 2 * pages + len(committed) + entries + 4 * len(committed) + entries + superseded
+    # an entry: its dataset in the breadcrumb; a superseded dataset: its successor; the robustness figure
+    robustness = sum(1 for n in files if n.endswith("/robustness.svg"))  # the track's figure, where it exists
+    assert checked == 2 * pages + len(committed) + entries + 4 * len(committed) + entries + superseded + robustness
 
 
 def test_the_ranked_table_shows_each_entry_with_its_numbers(committed):
@@ -187,3 +188,17 @@ def test_every_template_is_package_data():
     assert len(files) >= 6 and "templates/static/sort.js" in files
     for name in files:
         assert any(fnmatch.fnmatch(name, pat) for pat in patterns["bimanual_bench.leaderboard"]), name
+
+
+def test_the_robustness_figure_joins_the_dataset_page_once_it_exists(monkeypatch, tmp_path):
+    from bimanual_bench.leaderboard import site
+
+    lb = hostile_board(tmp_path)
+    boards = load_entries(lb)
+    assert site.robustness_figure(HOSTILE_DATASET, boards[HOSTILE_DATASET]) is None  # no entry has the track's files
+    assert f"{HOSTILE_DATASET}/robustness.svg" not in site_files(boards)
+    svg = '<svg xmlns="http://www.w3.org/2000/svg" width="200" height="200"/>'
+    monkeypatch.setattr(site, "robustness_figure", lambda dataset_id, entries: svg)
+    files = site_files(boards)
+    assert files[f"{HOSTILE_DATASET}/robustness.svg"] == svg.encode()
+    assert '<img src="robustness.svg" alt="Robustness track:' in files[f"{HOSTILE_DATASET}/index.html"].decode()
