@@ -18,7 +18,6 @@ one line per entry). Both are written by ``leaderboard render``.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 from collections.abc import Callable, Mapping
@@ -227,14 +226,16 @@ def robustness_figure(dataset_id: str, entries: list) -> str | None:
     docs = _docs(entries)
     if not docs:
         return None
-    import matplotlib
+    import matplotlib.style
+    from matplotlib import rc_context
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .figures import RC, _svg
 
     names = sorted(docs)
-    with plt.rc_context({"svg.hashsalt": "bimanual-bench", "svg.fonttype": "none", "font.size": 8}):
-        fig, axes = plt.subplots(2, 5, figsize=(13, 5.6), sharex=True, sharey=True)
+    with matplotlib.style.context("default"), rc_context(RC):
+        fig = Figure(figsize=(13, 5.6), layout="tight")
+        axes = fig.subplots(2, 5, sharex=True, sharey=True)
         for ax, c in zip(axes.ravel(), CORRUPTIONS):
             for n in names:
                 cells = docs[n]["cells"]
@@ -242,18 +243,13 @@ def robustness_figure(dataset_id: str, entries: list) -> str | None:
                 ax.plot(range(len(ys)), ys, marker="o", ms=3, lw=1.2, label=n)
             ax.set_title(c + (" (validation)" if c in VALIDATION_CORRUPTIONS else ""))
             ax.set_xticks(range(len(SEVERITIES) + 1))
-            ax.grid(alpha=0.3)
         for ax in axes[:, 0]:
             ax.set_ylabel("top-1 macro F1")
         for ax in axes[-1]:
             ax.set_xlabel("severity (0 = clean)")
         axes[0, 0].legend(loc="lower left", fontsize=7)
         fig.suptitle(f"{dataset_id}: robustness track")
-        fig.tight_layout()
-        buf = io.StringIO()
-        fig.savefig(buf, format="svg", metadata={"Date": None})
-        plt.close(fig)
-    return buf.getvalue()
+        return _svg(fig)
 
 
 __all__ = [
