@@ -3,6 +3,7 @@
 #   make reproduce    set up (once), then the main job: the paper's Tables I and II on bimacs-sim-v2
 #   make test         set up (once), then what CI runs: ruff, the tests and benchmarks, leaderboard verify
 #   make first-run    set up (once), then a one-minute run on bimacs-sim-mini-v2
+#   make mutate       set up (once), then mutation testing of the scorer and the data guards (~30 min; not in CI)
 #
 # Setting up makes the virtual environment .venv (or VENV=DIR) and installs the project into it; it runs again only
 # when pyproject.toml is newer than the environment's stamp file (.venv/.installed).
@@ -22,10 +23,10 @@ STAMP := $(VENV)/.installed
 export PATH := $(abspath $(BIN)):$(PATH)
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: help setup test reproduce first-run
+.PHONY: help setup test reproduce first-run mutate
 
 help:
-	@sed -n '1,8s/^# \{0,1\}//p' Makefile
+	@sed -n '1,9s/^# \{0,1\}//p' Makefile
 
 setup: $(STAMP)
 
@@ -57,3 +58,9 @@ reproduce: $(STAMP)
 first-run: $(STAMP)
 	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-mini-v2 --preset quick --folds 1 \
 	    --models reference,no-temporal --out runs/first --threads 1
+
+# Mutation testing (docs/setup.md): each mutant against its own package's tests, one worker; the table of the run
+# goes into docs/setup.md's block "mutation". By hand before a release, not in CI.
+mutate: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/python tools/mutate.py run --max-children 1
+	$(BIN)/python tools/readme_tables.py --block mutation=mutants/kill_rates.md
