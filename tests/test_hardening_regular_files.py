@@ -123,3 +123,42 @@ def test_a_file_of_exactly_the_bound_is_read_one_byte_more_is_refused(tmp_path):
     for read in (read_regular_file, read_json_file):
         with pytest.raises(ValueError, match=f"^{re.escape(str(path))}: larger than the 0.00 MB a record may hold$"):
             read(path, what="record", max_bytes=99)
+
+
+class _RecordError(Exception):
+    """A caller's own error kind: the readers raise it, not ``ValueError``."""
+
+
+def _open_fds() -> int:
+    return len(os.listdir("/proc/self/fd"))
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="counts open files through /proc")
+def test_a_fifo_is_refused_in_process_and_its_descriptor_closed(tmp_path):
+    # In this process (the subprocess checks above are invisible to mutation testing's test selection): opening a
+    # FIFO without blocking succeeds, so the refusal must close the descriptor it opened.
+    path = tmp_path / "r.json"
+    os.mkfifo(path)
+    before = _open_fds()
+    for _ in range(3):
+        with pytest.raises(
+            _RecordError, match=f"^{re.escape(str(path))}: not a regular file; a record is a regular file$"
+        ):
+            read_json_file(path, what="record", max_bytes=100, error=_RecordError)
+    assert _open_fds() == before
+
+
+def test_a_folder_a_link_loop_and_a_missing_file_are_refused_with_the_callers_error(tmp_path):
+    for read in (read_regular_file, read_json_file):  # on Linux a folder opens read-only: fstat refuses it
+        with pytest.raises(
+            _RecordError, match=f"^{re.escape(str(tmp_path))}: not a regular file; a record is a regular file$"
+        ):
+            read(tmp_path, what="record", max_bytes=100, error=_RecordError)
+    loop = tmp_path / "loop.json"
+    loop.symlink_to(loop)  # os.open fails with ELOOP: the reason is the system's message, not "a folder"
+    with pytest.raises(
+        _RecordError, match=f"^{re.escape(str(loop))}: cannot read the record \\(Too many levels of symbolic links\\)$"
+    ):
+        read_regular_file(loop, what="record", max_bytes=100, error=_RecordError)
+    with pytest.raises(_RecordError, match=f"^{re.escape(str(tmp_path / 'none.json'))}: no such record file$"):
+        read_regular_file(tmp_path / "none.json", what="record", max_bytes=100, error=_RecordError)

@@ -73,8 +73,9 @@ def restrict(tests_by_function: dict[str, set[str]]) -> None:
         tests_by_function[name] = {t for t in tests if t.startswith(paths)}
 
 
-def run(resume: bool, max_children: int) -> int:
-    """``mutmut run`` with :func:`restrict` applied to its test selection; its exit status."""
+def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> int:
+    """``mutmut run`` with :func:`restrict` applied to its test selection; ``patterns``: only the mutants whose
+    names match (``bimanual_bench.splits.*``), run again even where they have a result."""
     import mutmut.__main__ as mm
     from mutmut.state import state
 
@@ -87,12 +88,40 @@ def run(resume: bool, max_children: int) -> int:
         restrict(state().tests_by_mangled_function_name)
 
     mm.collect_or_load_stats = collect_then_restrict
+
+    # A fresh stats run has just run every selected test on the unmutated code and stops the run if one fails
+    # (mutmut's run_stats_collection), so mutmut's "clean tests" run after it would only repeat it (~10 min here).
+    stats_ran = []
+    original_stats = mm.run_stats_collection
+
+    def stats_then_note(*args, **kwargs):
+        original_stats(*args, **kwargs)
+        stats_ran.append(kwargs.get("tests", args[1] if len(args) > 1 else None) is None)
+
+    original_runner = mm.get_mutant_runner
+
+    def runner_without_repeat(*args, **kwargs):
+        runner = original_runner(*args, **kwargs)
+        clean = runner.run_clean_tests
+        runner.run_clean_tests = lambda tests: 0 if stats_ran and all(stats_ran) else clean(tests)
+        return runner
+
+    mm.run_stats_collection = stats_then_note
+    mm.get_mutant_runner = runner_without_repeat
     start = time.monotonic()
     os.chdir(REPO)  # mutmut reads pyproject.toml and writes mutants/ in the working directory
-    mm.cli(["run", "--max-children", str(max_children)], standalone_mode=False)
+    mm.cli(["run", "--max-children", str(max_children), *(patterns or [])], standalone_mode=False)
     seconds = round(time.monotonic() - start)
     (MUTANTS / "run.json").write_text(
-        json.dumps({"seconds": seconds, "max_children": max_children, "cpu": cpu_name(), "resumed": resume})
+        json.dumps(
+            {
+                "seconds": seconds,
+                "max_children": max_children,
+                "cpu": cpu_name(),
+                "resumed": resume,
+                "patterns": patterns or [],
+            }
+        )
     )
     return 0
 
@@ -197,12 +226,13 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("run", help="mutmut run over MODULES (each mutant against its package's tests), then table")
     r.add_argument("--resume", action="store_true", help="keep the mutants/ folder of an earlier run")
     r.add_argument("--max-children", type=int, default=1, help="worker processes (default 1)")
+    r.add_argument("patterns", nargs="*", help="only these mutants (fnmatch on names; implies keeping mutants/)")
     r.add_argument("--out", type=Path, default=MUTANTS / "kill_rates.md", help="where the table goes")
     t = sub.add_parser("table", help="the table of the last run")
     t.add_argument("--out", type=Path, default=MUTANTS / "kill_rates.md", help="where the table goes")
     args = p.parse_args(argv)
     if args.command == "run":
-        run(args.resume, args.max_children)
+        run(args.resume or bool(args.patterns), args.max_children, args.patterns)
     info = MUTANTS / "run.json"
     text = table(verdicts(), load_survivors(), json.loads(info.read_text()) if info.exists() else None)
     args.out.parent.mkdir(parents=True, exist_ok=True)
