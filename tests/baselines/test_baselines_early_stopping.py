@@ -51,6 +51,28 @@ def test_a_start_check_and_no_improvement_keep_the_initial_state():
     assert math.isnan(stop.history[0]["loss"]) and stop.history[0]["iteration"] == 0
 
 
+def test_without_a_start_check_the_initial_state_is_kept_until_a_check_improves_on_it():
+    # NaN is never < the initial best (inf): no check improves, so the rule counts from 0 and the initial state is
+    # the one loaded back, a copy taken before training changed the weights
+    stop, weight = _run([math.nan, math.nan, 1.0], patience=2, max_iterations=10)
+    assert stop.stopped_early and stop.iteration == 2 and stop.checks_without_gain == 2
+    assert (stop.best_iteration, stop.best_loss, weight) == (0, math.inf, 0.0)
+
+
+def test_the_start_checks_entry_has_the_same_fields_as_the_others():
+    stop, _ = _run([4.0, 5.0], patience=2, max_iterations=10, start=3.0)
+    assert [sorted(h) for h in stop.history] == [["iteration", "loss", "val_loss"]] * 3
+    assert stop.history[0]["val_loss"] == 3.0
+
+
+def test_the_progress_bar_is_shown_by_default_and_counts_to_the_cap():
+    stop = EarlyStopping(torch.nn.Linear(1, 1), patience=1, max_iterations=7, eval_every=1)
+    try:
+        assert (stop._bar.disable, stop._bar.total, stop._bar.desc) == (False, 7, "train")
+    finally:
+        stop.finish()
+
+
 def test_trainers_refuse_a_fold_whose_test_recordings_are_trained_on(tiny):
     """The protocol's separation is an error (an ``assert`` would vanish under ``python -O``)."""
     from baselines import long_context
