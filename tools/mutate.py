@@ -192,10 +192,15 @@ def table(codes: dict[str, int | None], survivors: dict[str, dict], run_info: di
     out = []
     if run_info:
         minutes, seconds = divmod(run_info["seconds"], 60)
-        resumed = " (resumed: the time is the last part's)" if run_info.get("resumed") else ""
+        patterns = run_info.get("patterns") or []
+        if patterns or run_info.get("resumed"):
+            command = " ".join(["python tools/mutate.py run", *(["--resume"] if not patterns else []), *patterns])
+            scope = " (resumed: the time is this last part's; the counts are every part's)"
+        else:
+            command, scope = "make mutate", ""
         out += [
-            f"`make mutate`: {minutes} min {seconds:02d} s with {run_info['max_children']} worker on "
-            f"{run_info['cpu']}{resumed}.",
+            f"`{command}`: {minutes} min {seconds:02d} s with {run_info['max_children']} worker on "
+            f"{run_info['cpu']}{scope}.",
             "",
         ]
     out += [
