@@ -77,3 +77,12 @@ def test_parse_folds(text, folds):
 def test_parse_folds_refuses_duplicates_and_bad_items(text, message):
     with pytest.raises(SplitError, match=message):
         parse_folds(text)
+
+
+def test_a_fold_that_is_no_integer_is_unknown_and_the_list_is_quoted_as_given():
+    with pytest.raises(SplitError, match=r"^unknown fold 'x' in \['x'\]: there is no fold 'x'; folds are 1\.\.6 "):
+        parse_folds(["x"])
+    with pytest.raises(SplitError, match=r"^unknown fold 9 in '1,9': "):
+        parse_folds("1,9")
+    with pytest.raises(SplitError, match=r"^fold list \[2, 2\]: fold 2 is given twice$"):
+        parse_folds((2, 2))
