@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import bimanual_bench  # noqa: F401  (registers the ids)
 from bimanual_bench import vocab
 from bimanual_bench.env import BimanualActionsEnv, mirror_observation
-from bimanual_bench.graphs import scene_graph
+from bimanual_bench.graphs import GraphInstance, scene_graph
 from bimanual_bench.splits import SplitError
 from bimanual_bench.wrappers import Mirror, TemporalWindow
 
@@ -355,3 +355,41 @@ def test_temporal_window_is_an_alias_of_the_argument(tiny):
         TemporalWindow(gym.make("CartPole-v1"), frames=5)
     with pytest.raises(ValueError, match="at least 1 frame"):
         TemporalWindow(_env(tiny), frames=0)
+
+
+def test_an_observations_boxes_are_mirrored_and_a_row_without_a_box_stays_zero():
+    """Hand-computed: 16 class columns, then the box (x0, x1, y0, y1, z0, z1) and its valid flag."""
+    nodes = np.zeros((3, 16 + 7), np.float32)
+    nodes[0, 3] = nodes[1, 14] = nodes[2, 7] = 1.0  # an object, the right hand, an object without a box
+    nodes[0, 16:] = [0.1, 0.4, 1.0, 2.0, 3.0, 4.0, 1.0]
+    nodes[1, 16:] = [-0.5, 0.25, 0.0, 1.0, 0.0, 1.0, 1.0]
+    obs = GraphInstance(nodes, np.zeros((0, vocab.NUM_EDGE_FEATURES), np.float32), np.zeros((0, 2), np.int64))
+    mirrored = mirror_observation(obs)
+    expected = nodes.copy()
+    expected[0, 16:] = [-0.4, -0.1, 1.0, 2.0, 3.0, 4.0, 1.0]
+    expected[1, 14], expected[1, 15] = 0.0, 1.0  # the right hand is the left hand's
+    expected[1, 16:] = [-0.25, 0.5, 0.0, 1.0, 0.0, 1.0, 1.0]
+    assert np.array_equal(mirrored.nodes, expected)
+    assert np.array_equal(mirror_observation(obs, mirroring="lateral-bits").nodes[:, 16:], nodes[:, 16:])
+    with pytest.raises(ValueError, match="observation nodes: 22 columns"):
+        mirror_observation(GraphInstance(nodes[:, :-1], obs.edges, obs.edge_links))
+    with pytest.raises(ValueError, match="observation nodes: -1 columns"):  # not a matrix
+        mirror_observation(GraphInstance(nodes[0], obs.edges, obs.edge_links))
+
+
+def test_the_reward_counts_a_correct_idle_on_either_hand(tiny):
+    # idle is action 0: a hand whose label is 0 and whose best score is 0 counts, one without a label (-1) never
+    env = _env(tiny, fold=1, split="train")
+    rights, lefts = set(), set()
+    for key in tiny.fold(1).train:
+        _, info = env.reset(options={"recording": key})
+        rec, terminated = tiny[key], False
+        while not terminated:
+            right, left = rec.labels[:, info["frame"]].tolist()
+            scores = np.zeros((2, 14), np.float32)
+            scores[0, max(right, 0)] = scores[1, max(left, 0)] = 1.0
+            _, reward, terminated, _, info = env.step(scores)
+            assert reward == float((right >= 0) + (left >= 0))
+            rights.add(right)
+            lefts.add(left)
+    assert {0, -1} <= rights and {0, -1} <= lefts
