@@ -219,6 +219,12 @@ def table(codes: dict[str, int | None], survivors: dict[str, dict], run_info: di
         "| survivor | equivalent | reason |",
         "|---|---|---|",
     ]
+    later = sum(note.get("reason", "").startswith("killed by") for _, note in listed)
+    unjudged = sum("reason" not in note for _, note in listed)
+    out[-4] += (
+        f" {later} of the {len(listed)} survivors are killed by tests added after the run (not counted above),"
+        f" {unjudged} have no recorded reason yet."
+    )
     for name, note in sorted(listed):
         reason = note.get("reason", "**no reason recorded**").replace("|", "\\|")
         out.append(f"| `{name}` | {'yes' if note.get('equivalent') else 'no'} | {reason} |")
