@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 
 import pytest
 import torch
 
+from baselines import early_stopping
 from baselines.early_stopping import EarlyStopping, stopped_by
 from baselines.graph_network import experiment, train
 from bimanual_bench.splits import SplitError
@@ -68,9 +70,51 @@ def test_the_start_checks_entry_has_the_same_fields_as_the_others():
 def test_the_progress_bar_is_shown_by_default_and_counts_to_the_cap():
     stop = EarlyStopping(torch.nn.Linear(1, 1), patience=1, max_iterations=7, eval_every=1)
     try:
-        assert (stop._bar.disable, stop._bar.total, stop._bar.desc) == (False, 7, "train")
+        bar = stop._bar
+        assert (bar.disable, bar.total, bar.desc, bar.unit, bar.leave) == (False, 7, "train", "it", False)
     finally:
         stop.finish()
+    quiet = EarlyStopping(torch.nn.Linear(1, 1), patience=1, max_iterations=7, eval_every=3, progress=False)
+    assert quiet._bar.disable
+    quiet.step(loss=1.0, samples=4)  # without postfix_every the figures change only at a check
+    assert not getattr(quiet._bar, "postfix", None)
+
+
+def test_each_check_records_the_mean_loss_and_throughput_since_the_previous_one(monkeypatch):
+    """Hand-computed: a fake clock, eval_every=3, the bar's figures refreshed every iteration."""
+    clock = {"t": 100.0}
+    monkeypatch.setattr(early_stopping, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"]))
+    stop = EarlyStopping(
+        torch.nn.Linear(1, 1), patience=5, max_iterations=6, eval_every=3, throughput=True, postfix_every=1
+    )
+    bar = stop._bar
+    shown = []
+    for t, loss, samples, val_loss in [
+        (102, 1.0, 4, None),  # window: 4 samples, mean 1.0, 4 / 2 s
+        (104, 4.0, 1, None),  # (4 + 4) / 5 = 1.6; 5 / 4 s = 1.25
+        (110, 2.0, 5, 3.0),  # check: (4 + 4 + 10) / 10 = 1.8; 10 / 10 s
+        (112, 0.5, 2, None),  # a new window: 0.5; 2 / 2 s; val is the last check's
+        (114, 0.5, 2, None),
+        (120, 1.5, 4, 2.0),  # the cap: (1 + 1 + 6) / 8 = 1.0; 8 / 10 s
+    ]:
+        clock["t"] = t
+        due = stop.step(loss=loss, samples=samples)
+        assert due == (val_loss is not None)
+        if due:
+            stop.check(val_loss)
+        shown.append(bar.postfix)
+    stop.finish()
+    assert stop.history == [
+        {"iteration": 3, "loss": 1.8, "val_loss": 3.0, "samples_per_s": 1.0},
+        {"iteration": 6, "loss": 1.0, "val_loss": 2.0, "samples_per_s": 0.8},
+    ]
+    assert shown[:4] == [  # tqdm shows the figures in name order
+        "loss=1.000, sps=2, val=-",
+        "loss=1.600, sps=1, val=-",
+        "loss=1.800, sps=1, val=3.000",
+        "loss=0.500, sps=1, val=3.000",
+    ]
+    assert shown[5] == "loss=1.000, sps=1, val=2.000" and bar.n == 6 and stop.samples_seen == 18
 
 
 def test_trainers_refuse_a_fold_whose_test_recordings_are_trained_on(tiny):
