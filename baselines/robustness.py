@@ -77,6 +77,38 @@ class _Predictors:
         return self._memo[key]
 
 
+def _predict_cell(predictors: _Predictors, models, dataset: str, out: Path, cell: str, processes) -> dict:
+    """Generate one cell's dataset and write each of ``models``' predictions of it; the cell's times."""
+    t0 = time.perf_counter()
+    which = parse_cell(cell)
+    base = predictors.base
+    ds = base if which is None else load_corrupted(dataset, *which, progress=False, processes=processes)
+    times = {"generate_s": round(time.perf_counter() - t0, 2)}
+    for model in models:
+        t1 = time.perf_counter()
+        preds = {}
+        for fold in FOLDS:
+            preds.update(predictors(model, fold)(ds, ds.fold(fold).test))
+        rb.save(rb.cell_file(out / model, cell), rb.from_predictions(preds, ds))
+        times[model] = round(time.perf_counter() - t1, 2)
+    return times
+
+
+_WORKER: dict = {}
+"""A worker process's predictors, made on its first cell and kept for the next ones."""
+
+
+def _worker_cell(args: tuple) -> tuple[str, dict]:
+    run, models, dataset, out, cell, seed, device, threads = args
+    if "predictors" not in _WORKER:
+        import torch
+
+        torch.set_num_threads(threads)
+        base = load_dataset(dataset, progress=False)
+        _WORKER["predictors"] = _Predictors(run, base, seed, device)
+    return cell, _predict_cell(_WORKER["predictors"], models, dataset, out, cell, 1)
+
+
 def run_robustness(
     run: str | Path | None,
     models: Sequence[str],
@@ -87,10 +119,17 @@ def run_robustness(
     seed: int = 0,
     device: str = "cpu",
     processes: int | None = None,
+    jobs: int = 1,
     progress: bool = True,
     log: Callable[[str], None] = print,
 ) -> Path:
-    """Predict every cell of ``cells`` with every fold's model of each of ``models``; returns the output folder."""
+    """Predict every cell of ``cells`` with every fold's model of each of ``models``; returns the output folder.
+
+    ``jobs > 1`` works on that many cells at once, each in a worker process of one torch thread (on 2 cores, two
+    jobs halve the track's time: a cell's prediction barely gains from a second thread); each worker loads the
+    checkpoints, and trains the per-frame baselines, once. ``processes`` generates each corrupted set in a pool
+    (with ``jobs == 1``).
+    """
     from tqdm import tqdm
 
     run = run_folder(run) if run is not None else None
@@ -116,33 +155,38 @@ def run_robustness(
         out = run / "robustness"
     out = Path(out)
     timing_path = out / "timing.json"
-    predictors = _Predictors(run, base, seed, device)
 
     def pending(cell: str) -> list[str]:  # looked at when the cell comes: another run may have made it meanwhile
         return [m for m in models if not rb.cell_file(out / m, cell).exists()]
 
-    bar = tqdm(total=sum(len(pending(c)) for c in cells), desc="robustness", unit="model-cell", disable=not progress)
+    def record(cell: str, times: dict) -> None:
+        timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}  # another run's too
+        timing[cell] = {**timing.get(cell, {}), **times}
+        write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
+
+    if not isinstance(jobs, int) or jobs < 1:
+        raise UsageError(f"--jobs must be a positive number of worker processes, got {jobs!r}")
+    todo = [c for c in cells if pending(c)]
+    bar = tqdm(total=len(todo), desc="robustness", unit="cell", disable=not progress)
     try:
-        for cell in cells:
-            todo = pending(cell)
-            if not todo:
-                continue
-            t0 = time.perf_counter()
-            which = parse_cell(cell)
-            ds = base if which is None else load_corrupted(dataset, *which, progress=False, processes=processes)
-            times = {"generate_s": round(time.perf_counter() - t0, 2)}
-            for model in todo:
-                bar.set_postfix_str(f"{cell} {model}")
-                t1 = time.perf_counter()
-                preds = {}
-                for fold in FOLDS:
-                    preds.update(predictors(model, fold)(ds, ds.fold(fold).test))
-                rb.save(rb.cell_file(out / model, cell), rb.from_predictions(preds, ds))
-                times[model] = round(time.perf_counter() - t1, 2)
+        if jobs == 1:
+            predictors = _Predictors(run, base, seed, device)
+            for cell in todo:
+                bar.set_postfix_str(cell)
+                record(cell, _predict_cell(predictors, pending(cell), dataset, out, cell, processes))
                 bar.update(1)
-            timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}  # another run's too
-            timing[cell] = {**timing.get(cell, {}), **times}
-            write_text_atomic(timing_path, json.dumps(timing, indent=1) + "\n")
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            threads = 1
+            work = [(run, pending(c), dataset, out, c, seed, device, threads) for c in todo]
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+                for future in as_completed([pool.submit(_worker_cell, w) for w in work]):
+                    cell, times = future.result()
+                    record(cell, times)
+                    bar.set_postfix_str(cell)
+                    bar.update(1)
     finally:
         bar.close()
     log(f"robustness predictions of {list(models)} in {out}")

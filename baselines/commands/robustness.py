@@ -25,6 +25,7 @@ def cmd_robustness(args) -> int:
         seed=args.seed,
         device=args.device,
         processes=args.processes,
+        jobs=args.jobs,
         progress=not args.no_progress,
     )
     return 0
@@ -54,5 +55,11 @@ def add_parser(subparsers) -> None:
     u.add_argument("--device", default="cpu", choices=DEVICES, help="where the networks run (default: cpu)")
     u.add_argument(
         "--processes", type=int, default=None, help="processes that generate each corrupted set (default: up to 4)"
+    )
+    u.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="cells worked on at once, one worker process of one thread each (2 on 2 cores: about twice as fast)",
     )
     u.set_defaults(func=cmd_robustness)
