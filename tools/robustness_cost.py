@@ -23,6 +23,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("timing", type=Path)
     p.add_argument("--note", default="", help="a sentence on the conditions of the run")
+    p.add_argument("--wall", type=float, default=None, help="the whole command's wall time in seconds, if measured")
+    p.add_argument("--command", default="", help="the command that was timed")
     args = p.parse_args()
     timing = json.loads(args.timing.read_text())
     corrupted = [c for c in ALL_CELLS[1:] if c in timing and "generate_s" in timing[c]]
@@ -52,6 +54,11 @@ def main() -> None:
     )
     print()
     print(tabulate(rows, headers=headers, tablefmt="github"))
+    if args.wall is not None:
+        minutes, seconds = divmod(round(args.wall), 60)
+        print()
+        what = f"The whole command `{args.command}`" if args.command else "The whole command"
+        print(f"{what}: **{minutes} min {seconds:02d} s** wall time.")
     if args.note:
         print()
         print(args.note)
