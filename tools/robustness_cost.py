@@ -45,7 +45,7 @@ def main() -> None:
         "corrupted cells timed",
         "clean cell (s)",
         "predictions, 51 cells (min)",
-        "whole track alone (min)",
+        "one worker alone, serial sum (min)",
     ]
     print(
         f"On {cpu_name()}, one thread each: the clean cell as timed (the per-frame baselines' includes training them "
