@@ -26,7 +26,7 @@ def main() -> None:
     args = p.parse_args()
     entries = load_entries(args.leaderboard)[args.dataset]
     section = robustness_section(args.dataset, entries)
-    print("\n".join(line for line in section[2:] if not line.startswith("![")).strip())
+    print("\n".join(line for line in section if line.startswith("|")))  # the table (its text links the docs)
     print()
     rows = []
     for e in sorted(entries, key=lambda e: e.name):
