@@ -99,11 +99,11 @@ _WORKER: dict = {}
 
 
 def _worker_cell(args: tuple) -> tuple[str, dict]:
-    run, models, dataset, out, cell, seed, device, threads = args
+    run, models, dataset, out, cell, seed, device = args
     if "predictors" not in _WORKER:
         import torch
 
-        torch.set_num_threads(threads)
+        torch.set_num_threads(1)
         base = load_dataset(dataset, progress=False)
         _WORKER["predictors"] = _Predictors(run, base, seed, device)
     return cell, _predict_cell(_WORKER["predictors"], models, dataset, out, cell, 1)
@@ -179,8 +179,7 @@ def run_robustness(
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            threads = 1
-            work = [(run, pending(c), dataset, out, c, seed, device, threads) for c in todo]
+            work = [(run, pending(c), dataset, out, c, seed, device) for c in todo]
             with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
                 for future in as_completed([pool.submit(_worker_cell, w) for w in work]):
                     cell, times = future.result()

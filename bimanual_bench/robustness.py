@@ -172,11 +172,20 @@ def _text(arrays, name: str, where: str) -> str:
 def load(path: str | Path, *, max_bytes: int = MAX_FILE_BYTES) -> RobustnessPredictions:
     """Read a robustness predictions file, checking every field's type and shape (not yet against a dataset:
     :func:`check_base`)."""
-    where = str(path)
+    return parse(read_bytes(path, max_bytes=max_bytes), where=str(path), max_bytes=max_bytes)
+
+
+def read_bytes(path: str | Path, *, max_bytes: int = MAX_FILE_BYTES) -> bytes:
+    """A robustness file's bytes, refused when it is not a regular file or larger than ``max_bytes``."""
     with open_regular_file(path, what="robustness predictions", error=RobustnessError) as fh:
         raw = fh.read(max_bytes + 1)
     if len(raw) > max_bytes:
-        raise RobustnessError(f"{where}: larger than {max_bytes / 1e6:.0f} MB")
+        raise RobustnessError(f"{path}: larger than {max_bytes / 1e6:.0f} MB")
+    return raw
+
+
+def parse(raw: bytes, *, where: str, max_bytes: int = MAX_FILE_BYTES) -> RobustnessPredictions:
+    """A robustness file from its bytes (:func:`load`; ``where`` names it in errors)."""
     try:
         with zipfile.ZipFile(io.BytesIO(raw)) as zf:
             if sum(i.file_size for i in zf.infolist()) > 16 * max_bytes:
@@ -253,5 +262,7 @@ __all__ = [
     "load",
     "load_folder",
     "merge",
+    "parse",
+    "read_bytes",
     "save",
 ]

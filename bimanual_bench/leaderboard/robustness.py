@@ -28,7 +28,7 @@ from tabulate import tabulate
 from ..errors import BimanualBenchError
 from ..jsonread import read_json_file
 from ..registry import CORRUPTIONS, SEVERITIES, SPECS, TEST_CORRUPTIONS, VALIDATION_CORRUPTIONS
-from ..robustness import RobustnessError, RobustnessPredictions, check_base, load, load_folder
+from ..robustness import RobustnessError, RobustnessPredictions, check_base, load, load_folder, parse, read_bytes
 from ..scoring.robustness import ALL_CELLS, CLEAN, cell_name, corruption_errors
 
 ROBUSTNESS_NPZ, ROBUSTNESS_JSON = "robustness.npz", "robustness.json"
@@ -145,7 +145,8 @@ def verify_robustness(
         return
     try:
         stored = read_robustness(e_dir)
-        rp = load(e_dir / ROBUSTNESS_NPZ)
+        raw = read_bytes(e_dir / ROBUSTNESS_NPZ)
+        rp = parse(raw, where=str(e_dir / ROBUSTNESS_NPZ))
         check_base(rp, dataset, where=str(e_dir / ROBUSTNESS_NPZ))
         _complete(rp, str(e_dir / ROBUSTNESS_NPZ))
     except BimanualBenchError as exc:
@@ -153,7 +154,6 @@ def verify_robustness(
         return
     if isinstance(meta, dict) and "augmentation" not in meta:
         problems.append(f"{e_dir / 'meta.json'}: an entry on the robustness track declares its 'augmentation'")
-    raw = (e_dir / ROBUSTNESS_NPZ).read_bytes()
     fresh = robustness_document(rp, dataset, npz=raw)
     problems += [f"{e_dir / ROBUSTNESS_JSON}: {d}" for d in differences(stored, fresh)]
     problems += _hash_problems(stored, known, str(e_dir / ROBUSTNESS_JSON))
