@@ -61,6 +61,7 @@ class Dataset:
     """``(corruption, severity)`` of a robustness-track version of a simulated id (:func:`load_dataset`), else None:
     its labels and keys are the id's own, its perception (and :attr:`content_hash`) differ."""
     _index: dict = field(default_factory=dict, repr=False)
+    _keys: tuple = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.spec is None:
@@ -70,6 +71,7 @@ class Dataset:
         if self.root is not None:
             object.__setattr__(self, "root", Path(self.root))
         self._index.update({r.key: i for i, r in enumerate(self.recordings)})
+        object.__setattr__(self, "_keys", tuple(r.key for r in self.recordings))  # read in every scoring loop
 
     def __len__(self) -> int:
         return len(self.recordings)
@@ -92,7 +94,7 @@ class Dataset:
 
     @property
     def keys(self) -> tuple[str, ...]:
-        return tuple(r.key for r in self.recordings)
+        return self._keys
 
     @property
     def fps(self) -> np.ndarray:

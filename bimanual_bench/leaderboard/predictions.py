@@ -101,10 +101,19 @@ class CompactPredictions:
         """
         out = {k: np.zeros((dataset[k].num_frames, 2, NUM_ACTIONS), dtype=np.float32) for k in dataset.keys}
         full = scores_from_top3(self.top3)
-        for r in np.unique(self.recording):
-            rows = self.recording == r
-            out[self.keys[int(r)]][self.frame[rows]] = full[rows]
+        for r, rows in _groups(self.recording):
+            out[self.keys[r]][self.frame[rows]] = full[rows]
         return out
+
+
+def _groups(ids: np.ndarray):
+    """``(id, rows)`` for every distinct value of ``ids``, ascending, with the rows holding it in their order: one
+    stable sort, not one full scan per value."""
+    order = np.argsort(ids, kind="stable")
+    ordered = ids[order]
+    bounds = np.flatnonzero(ordered[1:] != ordered[:-1]) + 1
+    for rows in np.split(order, bounds) if len(order) else ():
+        yield int(ids[rows[0]]), rows
 
 
 def top3_from_scores(scores: np.ndarray) -> np.ndarray:
@@ -450,9 +459,9 @@ def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "pr
     keep = labelled[sorted_glob]
     rows, rec_of = order[keep], np.searchsorted(offsets, sorted_glob[keep], side="right") - 1
     per_key = {}
-    for a in np.unique(rec_of):
-        sel = rows[rec_of == a]
-        per_key[dataset.keys[int(a)]] = (frame[sel].astype(np.uint32), top3[sel])
+    for a, at in _groups(rec_of):
+        sel = rows[at]
+        per_key[dataset.keys[a]] = (frame[sel].astype(np.uint32), top3[sel])
     return _canonical(dataset, per_key)
 
 

@@ -24,7 +24,7 @@ import numpy as np
 from ..registry import CORRUPTIONS, SEVERITIES, TEST_CORRUPTIONS, VALIDATION_CORRUPTIONS
 from .framewise import report_from_predictions
 from .report import PredictionsError
-from .segmental import segmental_report
+from .segmental import segmental_f1
 
 CLEAN = "clean"
 """The cell of the uncorrupted dataset."""
@@ -76,7 +76,7 @@ def cell_scores(dataset, top1: Mapping[str, np.ndarray], keys: Sequence[str] | N
     p = np.concatenate(p_all).astype(np.int64)
     labelled = t >= 0
     f1 = report_from_predictions(t[labelled], p[labelled], top_k=1)["macro"]["f1"]
-    seg = segmental_report(true_seqs, pred_seqs, overlaps=(0.5,), background=0)["per-sequence"]["f1@50"]
+    seg = segmental_f1(true_seqs, pred_seqs, overlap=0.5, convention="per-sequence")  # no edit score: not a cell figure
     return {"top1_macro_f1": float(f1), "f1@50": float(seg)}
 
 

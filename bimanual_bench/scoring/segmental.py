@@ -41,19 +41,38 @@ def segments(labels: np.ndarray, *, background: int | None = None) -> tuple[np.n
     return seg_labels.astype(np.int64), starts.astype(np.int64), ends.astype(np.int64)
 
 
-def _pairs(true_seqs: Sequence[np.ndarray], pred_seqs: Sequence[np.ndarray]):
+def _concatenated(
+    true_seqs: Sequence[np.ndarray], pred_seqs: Sequence[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(true, pred, lengths)``: the sequences validated and concatenated (int64), unlabelled frames dropped, with
+    each sequence's remaining length. The range checks run once over all sequences together (a scoring pass has
+    thousands) and name the first sequence that fails."""
     if len(true_seqs) != len(pred_seqs):
         raise ScoringError(f"got {len(true_seqs)} true sequences but {len(pred_seqs)} predicted ones")
+    ts, ps = [], []
     for k, (t, p) in enumerate(zip(true_seqs, pred_seqs)):
         t, p = np.asarray(t), np.asarray(p)
         if t.shape != p.shape or t.ndim != 1:
             raise ScoringError(f"sequence {k}: true labels {t.shape} and predictions {p.shape} must be equal 1-D")
-        if np.any((p < 0) | (p >= NUM_ACTIONS)):
-            raise ScoringError(f"sequence {k}: predicted action ids must be in 0..{NUM_ACTIONS - 1}")
-        if np.any((t < -1) | (t >= NUM_ACTIONS)):
-            raise ScoringError(f"sequence {k}: true labels must be -1 or an action id 0..{NUM_ACTIONS - 1}")
-        keep = t >= 0
-        yield t[keep], p[keep]
+        ts.append(t)
+        ps.append(p)
+    if not ts:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty, empty
+    lengths = np.array([len(t) for t in ts], dtype=np.int64)
+    t_all, p_all = np.concatenate(ts), np.concatenate(ps)
+    bad_p = (p_all < 0) | (p_all >= NUM_ACTIONS)
+    bad_t = (t_all < -1) | (t_all >= NUM_ACTIONS)
+    if bad_p.any() or bad_t.any():
+        ends = np.cumsum(lengths)
+        first_p = np.searchsorted(ends, np.argmax(bad_p), side="right") if bad_p.any() else len(ts)
+        first_t = np.searchsorted(ends, np.argmax(bad_t), side="right") if bad_t.any() else len(ts)
+        if first_p <= first_t:  # the first failing sequence, its predictions checked before its labels
+            raise ScoringError(f"sequence {first_p}: predicted action ids must be in 0..{NUM_ACTIONS - 1}")
+        raise ScoringError(f"sequence {first_t}: true labels must be -1 or an action id 0..{NUM_ACTIONS - 1}")
+    keep = t_all >= 0
+    kept_lengths = np.bincount(np.repeat(np.arange(len(ts)), lengths)[keep], minlength=len(ts))
+    return t_all[keep].astype(np.int64), p_all[keep].astype(np.int64), kept_lengths.astype(np.int64)
 
 
 class _Batch:
@@ -64,16 +83,10 @@ class _Batch:
     """
 
     def __init__(self, true_seqs: Sequence[np.ndarray], pred_seqs: Sequence[np.ndarray]) -> None:
-        kept = list(_pairs(true_seqs, pred_seqs))
-        self.num_sequences = len(kept)
-        lengths = np.array([len(t) for t, _ in kept], dtype=np.int64)
-        self.starts = np.zeros(len(kept) + 1, dtype=np.int64)
+        self.true, self.pred, lengths = _concatenated(true_seqs, pred_seqs)
+        self.num_sequences = len(lengths)
+        self.starts = np.zeros(len(lengths) + 1, dtype=np.int64)
         np.cumsum(lengths, out=self.starts[1:])
-        if kept:
-            self.true = np.concatenate([t for t, _ in kept]).astype(np.int64, copy=False)
-            self.pred = np.concatenate([p for _, p in kept]).astype(np.int64, copy=False)
-        else:
-            self.true = self.pred = np.zeros(0, dtype=np.int64)
         self._segments: dict[tuple[str, int | None], tuple[np.ndarray, ...]] = {}
 
     def segments(self, which: str, background: int | None) -> tuple[np.ndarray, ...]:
