@@ -1,6 +1,6 @@
 """``pyg-gine``: a PyTorch Geometric graph network (GINEConv layers with edge attributes, pooled), under the paper's
 protocol, built only on the benchmark's adapters (:mod:`bimanual_bench.torch`, :mod:`bimanual_bench.pyg`,
-:class:`bimanual_bench.evaluation.TorchAgent`), as a new user's PyG model would be.
+:class:`bimanual_bench.torch.TorchAgent`), as a new user's PyG model would be.
 
 Model (:class:`GINEClassifier`): a linear embedding of the node features, ``num_steps`` ``GINEConv`` layers (each
 with an MLP of ``num_layers`` Linear layers of ``latent_size`` units; the 16-wide edge multi-hot projected per
@@ -18,7 +18,7 @@ fold's validation take (take 7 of the training subjects) under the same filters,
 The test subject's recordings are never read by :func:`train`.
 
 Prediction (:func:`predict`): softmax of the logits for both hands of every frame, edgeless graphs included (the
-model pools over the nodes; :class:`~bimanual_bench.evaluation.TorchAgent`, the online agent, gives the same scores).
+model pools over the nodes; :class:`~bimanual_bench.torch.TorchAgent`, the online agent, gives the same scores).
 """
 
 from __future__ import annotations
@@ -31,10 +31,9 @@ from torch import nn
 from torch.nn import functional as F
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.evaluation import TorchAgent
 from bimanual_bench.samples import LEFT, hand_samples
 from bimanual_bench.splits import check_disjoint
-from bimanual_bench.torch import HandSamples, graph_tensors
+from bimanual_bench.torch import HandSamples, TorchAgent, graph_tensors
 
 from .graph_network.config import ExperimentConfig
 from .graph_network.model import NUM_ACTIONS
@@ -87,7 +86,7 @@ def build_model(config: ExperimentConfig) -> GINEClassifier:
 
 
 def agent(model: GINEClassifier, config: ExperimentConfig, device: str = "cpu") -> TorchAgent:
-    """The online agent of a trained model: :class:`~bimanual_bench.evaluation.TorchAgent` on PyG batches."""
+    """The online agent of a trained model: :class:`~bimanual_bench.torch.TorchAgent` on PyG batches."""
     _, to_pyg = _pyg()
     m = config.model
     return TorchAgent(model, window=m.window, context=m.context, features=m.features, to_input=to_pyg, device=device)

@@ -54,8 +54,8 @@ import torch
 
 from bimanual_bench.atomic import atomic_path, write_json_atomic, write_text_atomic
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.evaluation import load_predictions, save_predictions
 from bimanual_bench.jsonread import read_json_file
+from bimanual_bench.predictions import load_predictions, save_predictions
 from bimanual_bench.registry import DATASETS, SPECS
 from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score, table_ii
 from bimanual_bench.splits import FOLDS, SplitError, parse_folds

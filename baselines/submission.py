@@ -25,10 +25,11 @@ import numpy as np
 import torch
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.evaluation import evaluate, load_predictions
+from bimanual_bench.evaluation import evaluate
 from bimanual_bench.graphs import MIRRORING
 from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.leaderboard import make_submission, submit
+from bimanual_bench.predictions import load_predictions
 from bimanual_bench.scoring import recording_scores
 from bimanual_bench.splits import FOLDS
 

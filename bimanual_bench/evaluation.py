@@ -15,30 +15,18 @@ path it is the episode's call time divided by its frames. The leaderboard record
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from .agents import Agent, check_agent
-from .atomic import atomic_write
 from .data import Dataset, resolve_dataset
-from .env import BimanualActionsEnv, both_hands, check_window
-from .graphs import (
-    BOX_FEATURE_MODES,
-    FEATURE_MODES,
-    MIRRORING,
-    GraphBatch,
-    check_context,
-    check_mirroring,
-    class_count,
-)
-from .jsonread import open_regular_file
+from .env import BimanualActionsEnv
+from .predictions import PredictionsError, save_predictions
 from .registry import DEFAULT_DATASET
-from .scoring.report import PredictionsError
 from .splits import FOLDS, check_fold
 from .vocab import NUM_ACTIONS
 
@@ -60,37 +48,8 @@ class EvaluationResult:
         return float(np.percentile(self.latencies_ms, 95)) if len(self.latencies_ms) else float("nan")
 
     def save(self, path: str | Path) -> Path:
-        """Save the predictions as one compressed ``.npz`` (see :func:`save_predictions`)."""
+        """Save the predictions as one compressed ``.npz`` (:func:`bimanual_bench.predictions.save_predictions`)."""
         return save_predictions(path, self.predictions)
-
-
-def save_predictions(path: str | Path, predictions: dict[str, np.ndarray]) -> Path:
-    """Write predictions (key → scores ``[T, 2, 14]``) to a compressed ``.npz``, atomically (a reader never sees a
-    partial file; :mod:`bimanual_bench.atomic`; its folder is created); float32 is kept as is."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(path) as fh:
-        np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in predictions.items()})
-    return path
-
-
-def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
-    """Read predictions written by :func:`save_predictions`; a damaged file raises :class:`PredictionsError`."""
-    path = Path(path)
-    try:
-        with (
-            open_regular_file(path, what="predictions .npz", error=PredictionsError) as fh,
-            np.load(fh, allow_pickle=False) as z,
-        ):
-            names = z.zip.namelist()
-            if len(set(names)) != len(names):  # np.load keeps the last of them: submit's rule, refuse
-                dup = next(n for n in names if names.count(n) > 1)
-                raise PredictionsError(f"{path}: member {dup!r} appears more than once in the archive")
-            return {k: z[k] for k in z.files}
-    except PredictionsError:
-        raise
-    except Exception as exc:
-        raise PredictionsError(f"{path}: not a readable predictions .npz ({type(exc).__name__}: {exc})") from None
 
 
 def _folds(folds: Iterable[int]) -> tuple[int, ...]:
@@ -194,76 +153,4 @@ def evaluate(
     return EvaluationResult(predictions, np.asarray(latencies), batched)
 
 
-class TorchAgent:
-    """Any ``torch.nn.Module`` that maps a batch of graphs to logits ``[num_graphs, 14]`` as an agent of
-    :func:`evaluate`, online (``act``) and batched (``act_batch``).
-
-    Both hands of a frame are one batch of two graphs, the observation (right hand) and its mirror image (left
-    hand, :func:`bimanual_bench.env.both_hands`), as in the paper and the training samples of
-    :class:`bimanual_bench.torch.HandSamples`; ``to_input`` turns that :class:`~bimanual_bench.graphs.GraphBatch`
-    into the model's input: :func:`bimanual_bench.torch.graph_tensors` by default (the tensors ``HandSamples``
-    batches carry), :func:`bimanual_bench.pyg.to_pyg` for a PyTorch Geometric model, or any callable. ``window``,
-    ``context`` and ``features`` say which graphs the model was trained on (the runner makes the environment with
-    them; a box feature mode asks it for the boxes); ``mirroring`` is the rule the left hand's view was made by in
-    training (:data:`bimanual_bench.graphs.MIRRORINGS`: the mirror image by default). The scores are the softmax
-    of the logits, computed without autograd in evaluation mode on ``device``, at most ``chunk`` frames per forward
-    pass (memory only). torch is imported when the agent is used, not when this module is.
-    """
-
-    def __init__(
-        self,
-        model,
-        *,
-        window: int = 10,
-        context: Sequence[str] = (),
-        features: str = "all",
-        to_input: Callable[[GraphBatch], Any] | None = None,
-        device: str = "cpu",
-        chunk: int = 256,
-        mirroring: str = MIRRORING,
-    ) -> None:
-        self.mirroring = check_mirroring(mirroring)
-        if features not in FEATURE_MODES:
-            raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
-        if chunk < 1:
-            raise ValueError(f"chunk must be at least 1 frame, got {chunk}")
-        self.window = check_window(window)
-        self.context = check_context(context)
-        self.features = features
-        self.include_boxes = features in BOX_FEATURE_MODES
-        self.num_classes = class_count(self.context)
-        if to_input is None:
-            from .torch import graph_tensors as to_input
-        self.to_input = to_input
-        self.device, self.chunk = device, chunk
-        self.model = model.to(device).eval()
-
-    def _scores(self, observations: Sequence) -> np.ndarray:
-        import torch
-
-        batch = both_hands(
-            observations,
-            features=self.features,
-            num_classes=self.num_classes,
-            include_boxes=self.include_boxes,
-            mirroring=self.mirroring,
-        )
-        inputs = self.to_input(batch)
-        if hasattr(inputs, "to"):
-            inputs = inputs.to(self.device)
-        with torch.no_grad():
-            logits = self.model(inputs)
-        if tuple(logits.shape) != (batch.num_graphs, NUM_ACTIONS):
-            raise PredictionsError(
-                f"{type(self.model).__name__} returned logits of shape {tuple(logits.shape)}, expected "
-                f"[{batch.num_graphs}, {NUM_ACTIONS}] (one row per graph: both hands of {len(observations)} frames)"
-            )
-        scores = torch.softmax(logits.float(), dim=-1).cpu().numpy()
-        return scores.reshape(len(observations), 2, NUM_ACTIONS)
-
-    def act_batch(self, observations: Sequence, infos: Sequence[dict]) -> np.ndarray:
-        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
-        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
-
-    def act(self, observation, info: dict) -> np.ndarray:
-        return self._scores([observation])[0]
+__all__ = ["EvaluationResult", "evaluate"]

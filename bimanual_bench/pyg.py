@@ -12,7 +12,7 @@ import it, and this module imports it on first use, so the package imports witho
 - :func:`from_pyg`: a ``Batch`` (or ``Data``) back to a ``GraphBatch`` (classes, edges, mirrored flags), through
   :meth:`GraphBatch.from_instances`, so it is checked like an observation.
 - :func:`to_data`: one observation of the environment (:data:`~bimanual_bench.graphs.GraphInstance`) as a ``Data``,
-  encoded exactly as training graphs are (online use: :class:`bimanual_bench.evaluation.TorchAgent` with
+  encoded exactly as training graphs are (online use: :class:`bimanual_bench.torch.TorchAgent` with
   ``to_input=to_pyg``).
 
 Why no ``InMemoryDataset`` of a fold: its graphs would be materialised once per sample, and a sample is a 10-frame

@@ -31,9 +31,10 @@ from .agents import Agent
 from .atomic import write_text_atomic
 from .data import Dataset, load_dataset
 from .errors import BimanualBenchError
-from .evaluation import evaluate, load_predictions, save_predictions
+from .evaluation import evaluate
 from .leaderboard.entries import Submission, _load, default_hardware, make_submission
 from .leaderboard.meta import MetadataError, validate_meta
+from .predictions import load_predictions, save_predictions
 from .scoring import recording_scores
 from .splits import FOLDS
 

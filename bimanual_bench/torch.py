@@ -15,14 +15,16 @@ node and edge features, ``senders``/``receivers`` into the batch's nodes, each n
         loss = F.cross_entropy(logits, batch.labels)
 
 :func:`graph_tensors` converts any :class:`~bimanual_bench.graphs.GraphBatch` the same way (the input of
-:class:`bimanual_bench.evaluation.TorchAgent` by default); :mod:`bimanual_bench.pyg` converts to PyTorch Geometric.
+:class:`TorchAgent` by default: any ``nn.Module`` over such batches as an agent of :func:`bimanual_bench.evaluate`);
+:mod:`bimanual_bench.pyg` converts to PyTorch Geometric.
 This module imports torch; ``import bimanual_bench`` does not import it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 import torch
@@ -30,9 +32,20 @@ from torch.utils.data import DataLoader
 from torch.utils.data import Dataset as TorchDataset
 
 from . import samples as _rule
-from .graphs import FEATURE_MODES, MIRRORING, GraphBatch, check_mirroring
+from .env import both_hands, check_window
+from .graphs import (
+    BOX_FEATURE_MODES,
+    FEATURE_MODES,
+    MIRRORING,
+    GraphBatch,
+    check_context,
+    check_mirroring,
+    class_count,
+)
+from .predictions import PredictionsError
 from .samples import KEEP_ONE_IN, LEFT, SUBSAMPLED_ACTIONS, Samples, action_ids, hand_samples
 from .splits import SPLITS, Fold, check_fold
+from .vocab import NUM_ACTIONS
 
 EDGE_COUNT_CHUNK = 4096
 """Samples per batch when counting the edges of every sample (to drop edgeless graphs): memory only."""
@@ -180,4 +193,75 @@ class HandSamples(TorchDataset):
         )
 
 
-__all__ = ["GraphTensors", "HandSamples", "graph_tensors"]
+class TorchAgent:
+    """Any ``torch.nn.Module`` that maps a batch of graphs to logits ``[num_graphs, 14]`` as an agent of
+    :func:`bimanual_bench.evaluate`, online (``act``) and batched (``act_batch``).
+
+    Both hands of a frame are one batch of two graphs, the observation (right hand) and its mirror image (left
+    hand, :func:`bimanual_bench.env.both_hands`), as in the paper and the training samples of
+    :class:`HandSamples`; ``to_input`` turns that :class:`~bimanual_bench.graphs.GraphBatch`
+    into the model's input: :func:`graph_tensors` by default (the tensors ``HandSamples``
+    batches carry), :func:`bimanual_bench.pyg.to_pyg` for a PyTorch Geometric model, or any callable. ``window``,
+    ``context`` and ``features`` say which graphs the model was trained on (the runner makes the environment with
+    them; a box feature mode asks it for the boxes); ``mirroring`` is the rule the left hand's view was made by in
+    training (:data:`bimanual_bench.graphs.MIRRORINGS`: the mirror image by default). The scores are the softmax
+    of the logits, computed without autograd in evaluation mode on ``device``, at most ``chunk`` frames per forward
+    pass (memory only).
+    """
+
+    def __init__(
+        self,
+        model,
+        *,
+        window: int = 10,
+        context: Sequence[str] = (),
+        features: str = "all",
+        to_input: Callable[[GraphBatch], Any] | None = None,
+        device: str = "cpu",
+        chunk: int = 256,
+        mirroring: str = MIRRORING,
+    ) -> None:
+        self.mirroring = check_mirroring(mirroring)
+        if features not in FEATURE_MODES:
+            raise ValueError(f"unknown feature mode {features!r}; expected one of {list(FEATURE_MODES)}")
+        if chunk < 1:
+            raise ValueError(f"chunk must be at least 1 frame, got {chunk}")
+        self.window = check_window(window)
+        self.context = check_context(context)
+        self.features = features
+        self.include_boxes = features in BOX_FEATURE_MODES
+        self.num_classes = class_count(self.context)
+        self.to_input = graph_tensors if to_input is None else to_input
+        self.device, self.chunk = device, chunk
+        self.model = model.to(device).eval()
+
+    def _scores(self, observations: Sequence) -> np.ndarray:
+        batch = both_hands(
+            observations,
+            features=self.features,
+            num_classes=self.num_classes,
+            include_boxes=self.include_boxes,
+            mirroring=self.mirroring,
+        )
+        inputs = self.to_input(batch)
+        if hasattr(inputs, "to"):
+            inputs = inputs.to(self.device)
+        with torch.no_grad():
+            logits = self.model(inputs)
+        if tuple(logits.shape) != (batch.num_graphs, NUM_ACTIONS):
+            raise PredictionsError(
+                f"{type(self.model).__name__} returned logits of shape {tuple(logits.shape)}, expected "
+                f"[{batch.num_graphs}, {NUM_ACTIONS}] (one row per graph: both hands of {len(observations)} frames)"
+            )
+        scores = torch.softmax(logits.float(), dim=-1).cpu().numpy()
+        return scores.reshape(len(observations), 2, NUM_ACTIONS)
+
+    def act_batch(self, observations: Sequence, infos: Sequence[dict]) -> np.ndarray:
+        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
+        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
+
+    def act(self, observation, info: dict) -> np.ndarray:
+        return self._scores([observation])[0]
+
+
+__all__ = ["GraphTensors", "HandSamples", "TorchAgent", "graph_tensors"]

@@ -7,10 +7,9 @@ from torch import nn
 from torch_geometric.nn import GINEConv, global_add_pool
 
 import bimanual_bench
-from bimanual_bench.evaluation import TorchAgent
 from bimanual_bench.pyg import to_pyg
 from bimanual_bench.scoring import score
-from bimanual_bench.torch import HandSamples
+from bimanual_bench.torch import HandSamples, TorchAgent
 
 
 class GINE(nn.Module):

@@ -29,12 +29,12 @@ CASES = {
     ),
     "predictions (score)": (
         "p.npz",
-        "from bimanual_bench.evaluation import load_predictions\nload_predictions(path)",
+        "from bimanual_bench.predictions import load_predictions\nload_predictions(path)",
         "PredictionsError {path}: not a regular file; a predictions .npz is a regular file",
     ),
     "predictions (submit)": (
         "p.npz",
-        "from bimanual_bench.leaderboard.predictions import load_arrays\nload_arrays(path, None)",
+        "from bimanual_bench.predictions import load_arrays\nload_arrays(path, None)",
         "SubmissionError {path}: not a regular file; a predictions .npz is a regular file",
     ),
     "cache": (

@@ -1,5 +1,5 @@
 """Re-reduce a leaderboard entry's stored top-3 ids from the full scores it was made from, under the scorer's current
-tie rule (#28: a 2nd/3rd place tied with the 4th holds no action, :data:`~bimanual_bench.leaderboard.predictions.
+tie rule (#28: a 2nd/3rd place tied with the 4th holds no action, :data:`~bimanual_bench.predictions.
 NO_ACTION`), then ``bimanual-bench leaderboard rescore`` rewrites its scores.
 
     python tools/retop3.py leaderboards/bimacs-sim-v2/contact RUN_DIR/seed_0/models/contact [RUN_DIR/seed_1/...]
@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from bimanual_bench import load_dataset
-from bimanual_bench.evaluation import load_predictions
 from bimanual_bench.leaderboard.entries import _npz_bytes
-from bimanual_bench.leaderboard.predictions import NO_ACTION, compact_from_scores, read_predictions
 from bimanual_bench.leaderboard.runs import run_file
+from bimanual_bench.predictions import NO_ACTION, compact_from_scores, load_predictions, read_predictions
 
 
 def main(argv: list[str] | None = None) -> int:

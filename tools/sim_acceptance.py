@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bimanual_bench import load_dataset  # noqa: E402
-from bimanual_bench.evaluation import load_predictions  # noqa: E402
+from bimanual_bench.predictions import load_predictions  # noqa: E402
 from bimanual_bench.recording import parse_key  # noqa: E402
 from bimanual_bench.scoring import score  # noqa: E402
 from bimanual_bench.scoring.report import PAPER_TABLE_II, table_i_agreement  # noqa: E402

@@ -10,7 +10,8 @@ from . import add_common, check_out_file, load, set_threads
 
 def cmd_frame_baseline(args) -> int:
     """One per-frame agent per fold, through the evaluation runner, scored."""
-    from bimanual_bench.evaluation import evaluate, save_predictions
+    from bimanual_bench.evaluation import evaluate
+    from bimanual_bench.predictions import save_predictions
     from bimanual_bench.scoring import score
 
     from ..reproduce import pair_seed

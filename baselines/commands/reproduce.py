@@ -116,7 +116,7 @@ def _reproduce_seeds(args, dataset, out, overrides, executor, t0) -> int:
 
 
 def cmd_predict(args) -> int:
-    from bimanual_bench.evaluation import save_predictions
+    from bimanual_bench.predictions import save_predictions
 
     from ..checkpoints import load_checkpoint
     from ..graph_network.config import ExperimentConfig

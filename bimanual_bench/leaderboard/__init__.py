@@ -10,6 +10,16 @@ From a classifier to an entry::
     # bimanual-bench submit submission.npz --meta submission.meta.json
 """
 
+from ..predictions import (
+    FORMAT,
+    CompactPredictions,
+    SubmissionError,
+    compact_from_scores,
+    parse_compact,
+    read_predictions,
+    scores_from_top3,
+    top3_from_scores,
+)
 from .entries import (
     DEFAULT_LEADERBOARD,
     ENTRY_FILES,
@@ -31,16 +41,6 @@ from .entries import (
     verify,
 )
 from .meta import INPUTS, MetadataError, read_meta, validate_meta
-from .predictions import (
-    FORMAT,
-    CompactPredictions,
-    SubmissionError,
-    compact_from_scores,
-    parse_compact,
-    read_predictions,
-    scores_from_top3,
-    top3_from_scores,
-)
 from .render import RULES
 
 __all__ = [

@@ -47,12 +47,7 @@ from ..atomic import (
 from ..data import Dataset, load_dataset
 from ..errors import BimanualBenchError
 from ..jsonread import read_json_file
-from ..registry import DEFAULT_DATASET, LEADERBOARD_DATASETS, SPECS
-from ..scoring import score
-from ..splits import FOLDS
-from .figures import FIGURES, FIGURES_DIR, made_with
-from .meta import _SHOWN, MetadataError, _number, meta_problems, read_meta, validate_meta
-from .predictions import (
+from ..predictions import (
     CompactPredictions,
     SubmissionError,
     compact_from_scores,
@@ -60,6 +55,11 @@ from .predictions import (
     parse_compact,
     read_predictions,
 )
+from ..registry import DEFAULT_DATASET, LEADERBOARD_DATASETS, SPECS
+from ..scoring import score
+from ..splits import FOLDS
+from .figures import FIGURES, FIGURES_DIR, made_with
+from .meta import _SHOWN, MetadataError, _number, meta_problems, read_meta, validate_meta
 from .render import render_files
 from .robustness import (
     ROBUSTNESS_FILES,

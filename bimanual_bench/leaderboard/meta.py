@@ -36,8 +36,8 @@ from pathlib import Path
 
 from ..graphs import LEGACY_MIRRORING, MIRRORINGS
 from ..jsonread import read_json_file
+from ..predictions import SubmissionError
 from ..splits import FOLDS
-from .predictions import SubmissionError
 
 INPUTS: tuple[str, ...] = ("symbolic_relations", "boxes_3d", "poses", "rgb", "external_pretrained")
 """The inputs a method may declare; ``symbolic_relations`` and ``boxes_3d`` are what the environment provides."""

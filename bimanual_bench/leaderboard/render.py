@@ -131,7 +131,7 @@ It refuses to replace an existing entry unless given `--overwrite`, and writes n
 
 The predictions file is either full scores (`evaluate(...).save(path)`, float recording key -> `[T, 2, 14]`) or
 the compact format: the top-3 action ids (uint8) or float16 scores of every labelled frame; see
-`bimanual_bench/leaderboard/predictions.py`. Entries always store the top-3 ids: the official metrics depend only on
+`bimanual_bench/predictions.py`. Entries always store the top-3 ids: the official metrics depend only on
 them, and they are re-scored as scores 3, 2, 1 for the submitted first, second and third action and 0 for the rest,
 which gives exactly the submitted ranking under both the top-1 and the top-3 rule. A tie gives no top-3 credit: the
 true class counts as in the top 3 only when the classes scoring strictly higher plus the others tied with it are

@@ -138,7 +138,7 @@ def n_runs(scores: Mapping) -> int:
 def entry_bootstrap(e_dir: str | Path, dataset) -> dict:
     """The ``bootstrap`` block of a stored entry computed from its predictions files (what ``submit`` stores; for an
     entry stored before the block existed, the interval it would have)."""
-    from .predictions import read_predictions
+    from ..predictions import read_predictions
 
     problems: list[str] = []
     names = run_files(Path(e_dir), problems)

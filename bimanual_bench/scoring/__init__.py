@@ -1,5 +1,6 @@
 """The official scorer: one implementation that every table, leaderboard entry and test uses."""
 
+from ..predictions import PredictionsError, check_predictions
 from .framewise import (
     MACRO_ALL_CLASSES,
     MACRO_SUPPORTED_CLASSES,
@@ -12,9 +13,7 @@ from .framewise import (
 )
 from .report import (
     OVERLAPS,
-    PredictionsError,
     Report,
-    check_predictions,
     plot_confusion,
     plot_timeline,
     recording_scores,

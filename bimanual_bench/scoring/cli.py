@@ -72,7 +72,7 @@ def run_score(
     timeline: str | None = None,
 ) -> tuple[str, Path]:
     """Score a predictions file and write the report folder; returns the text to print and the folder."""
-    from ..leaderboard.predictions import load_arrays, parse_compact
+    from ..predictions import load_arrays, parse_compact
     from . import plot_confusion, plot_timeline, score, table_ii
 
     predictions = Path(predictions)

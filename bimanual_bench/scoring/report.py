@@ -18,8 +18,8 @@ import numpy as np
 from tabulate import tabulate
 
 from .. import vocab
-from ..errors import BimanualBenchError
-from ..splits import FOLDS, check_fold
+from ..predictions import PredictionsError, check_predictions
+from ..splits import FOLDS
 from .framewise import (
     MACRO_ALL_CLASSES,
     NUM_ACTIONS,
@@ -33,51 +33,6 @@ from .framewise import (
 from .segmental import segmental_report
 
 OVERLAPS: tuple[float, ...] = (0.10, 0.25, 0.50)
-
-
-class PredictionsError(BimanualBenchError, ValueError):
-    """Predictions that do not fit their dataset: a missing or unknown recording, a wrong shape, NaN scores."""
-
-
-def check_predictions(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int]) -> list[str]:
-    """The test keys of ``folds``, after checking that ``predictions`` covers exactly them with valid scores."""
-    folds = tuple(check_fold(f) for f in folds)
-    if not folds:
-        raise PredictionsError("no folds given")
-    keys = [k for f in folds for k in dataset.fold(f).test]
-    wanted = set(keys)
-    for key in predictions:
-        if key not in dataset:
-            raise PredictionsError(f"predictions for {key!r}, which is not a recording of {dataset.id}")
-        if key not in wanted:
-            raise PredictionsError(f"predictions for {key!r}, which is not a test recording of folds {list(folds)}")
-    missing = [k for k in keys if k not in predictions]
-    if missing:
-        covered = [f for f in folds if all(k in predictions for k in dataset.fold(f).test)]
-        hint = (
-            f"; the predictions cover fold(s) {covered} only: score those (--folds {','.join(map(str, covered))}, "
-            f"or folds={covered})"
-            if covered
-            else ""
-        )
-        fold = next(f for f in folds if missing[0] in dataset.fold(f).test)
-        raise PredictionsError(
-            f"no predictions for recording {missing[0]} (test subject of fold {fold}; {len(missing)} test "
-            f"recording(s) of folds {list(folds)} missing){hint}"
-        )
-    for key in keys:
-        scores = np.asarray(predictions[key])
-        n = dataset[key].num_frames
-        if scores.shape != (n, 2, NUM_ACTIONS):
-            raise PredictionsError(f"{key}: scores have shape {scores.shape}, expected ({n}, 2, {NUM_ACTIONS})")
-        if not np.issubdtype(scores.dtype, np.floating):
-            raise PredictionsError(f"{key}: scores must be floating point, got {scores.dtype}")
-        bad = ~np.isfinite(scores).all(axis=(1, 2))
-        if bad.any():
-            raise PredictionsError(f"{key}: NaN or infinite scores at frame {int(np.argmax(bad))}")
-        if dataset[key].labels is None:
-            raise PredictionsError(f"{key}: the dataset has no labels for this recording")
-    return keys
 
 
 def _segmental(true_seqs: list[np.ndarray], pred_seqs: list[np.ndarray]) -> dict:

@@ -9,9 +9,8 @@ import torch
 
 from bimanual_bench import vocab
 from bimanual_bench.env import BimanualActionsEnv, mirror_observation
-from bimanual_bench.evaluation import TorchAgent
 from bimanual_bench.samples import LEFT, RIGHT
-from bimanual_bench.torch import HandSamples, graph_tensors
+from bimanual_bench.torch import HandSamples, TorchAgent, graph_tensors
 
 WINDOW = 3
 C = len(vocab.OBJECTS)

@@ -1,4 +1,4 @@
-"""bimanual_bench.evaluation.TorchAgent: an nn.Module over batches of graphs as an agent, both hands mirrored."""
+"""bimanual_bench.torch.TorchAgent: an nn.Module over batches of graphs as an agent, both hands mirrored."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ from torch import nn
 
 from bimanual_bench import evaluate
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.evaluation import TorchAgent
-from bimanual_bench.torch import GraphTensors, graph_tensors
+from bimanual_bench.torch import GraphTensors, TorchAgent, graph_tensors
 
 FOLD = 2
 

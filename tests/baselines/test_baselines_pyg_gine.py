@@ -14,7 +14,8 @@ from baselines.graph_network.config import ALL_MODELS, experiment  # noqa: E402
 from baselines.reproduce import model_family, parse_models, reproduce  # noqa: E402
 from bimanual_bench import evaluate  # noqa: E402
 from bimanual_bench import samples as samples_module  # noqa: E402
-from bimanual_bench.evaluation import TorchAgent, load_predictions  # noqa: E402
+from bimanual_bench.predictions import load_predictions  # noqa: E402
+from bimanual_bench.torch import TorchAgent  # noqa: E402
 
 TINY = {"latent_size": 8, "num_steps": 1, "max_iterations": 6, "eval_every": 2, "patience": 2, "val_samples": 64}
 

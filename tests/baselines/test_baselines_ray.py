@@ -21,7 +21,7 @@ from baselines.cli import main
 from baselines.executors import ExecutorError, RayExecutor, Task, make_executor
 from baselines.reproduce import FAIL_PAIRS_ENV, reproduce
 from bimanual_bench.cache import CACHE_ENV
-from bimanual_bench.evaluation import load_predictions
+from bimanual_bench.predictions import load_predictions
 
 FAST = {"latent_size": 8, "max_iterations": 3, "eval_every": 3, "val_samples": 64, "predict_batch": 512}
 FAST_ARGS = [a for k, v in FAST.items() for a in ("--set", f"{k}={v}")]

@@ -15,7 +15,7 @@ from baselines.cli import main
 from baselines.graph_network import MODELS, CheckpointError, load_checkpoint
 from baselines.reproduce import ReproduceError, parse_models, reproduce
 from bimanual_bench.data import Dataset
-from bimanual_bench.evaluation import load_predictions
+from bimanual_bench.predictions import load_predictions
 from bimanual_bench.scoring import score
 from bimanual_bench.splits import SplitError, parse_folds
 

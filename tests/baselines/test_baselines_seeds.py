@@ -12,8 +12,8 @@ from baselines.cli import main
 from baselines.reproduce import reproduce
 from baselines.seeds import SeedsError, run_folders, summarise
 from baselines.submission import SubmissionRunError, submit_baselines
-from bimanual_bench.evaluation import load_predictions
 from bimanual_bench.leaderboard import verify
+from bimanual_bench.predictions import load_predictions
 from bimanual_bench.scoring import score
 
 DATASET = "bimacs-sim-mini-v1"

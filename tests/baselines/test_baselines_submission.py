@@ -11,8 +11,8 @@ import torch
 from baselines.cli import main
 from baselines.reproduce import reproduce
 from baselines.submission import SubmissionRunError, submit_baselines
-from bimanual_bench.evaluation import load_predictions
 from bimanual_bench.leaderboard import verify
+from bimanual_bench.predictions import load_predictions
 from bimanual_bench.scoring import score
 
 DATASET = "bimacs-sim-mini-v1"

@@ -95,7 +95,7 @@ def test_template_command_trains_scores_and_writes_predictions(tiny, monkeypatch
     predictions are the evaluation runner's, and the printed figures are those predictions' scores."""
     import bimanual_bench
     from baselines.cli import main
-    from bimanual_bench.evaluation import load_predictions
+    from bimanual_bench.predictions import load_predictions
 
     monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: tiny)
     out = tmp_path / "template.npz"

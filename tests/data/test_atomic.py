@@ -102,7 +102,7 @@ def test_save_predictions_is_atomic(tmp_path):
     """A write that fails halfway (here: a value that is no score array) keeps the previous file whole."""
     import numpy as np
 
-    from bimanual_bench.evaluation import load_predictions, save_predictions
+    from bimanual_bench.predictions import load_predictions, save_predictions
 
     path = save_predictions(tmp_path / "p.npz", {"a": np.zeros((3, 2, 14), np.float32)})
     with pytest.raises((TypeError, ValueError)):

@@ -7,8 +7,9 @@ import pytest
 from sklearn.metrics import f1_score
 
 from bimanual_bench.agents import Agent, AgentSettings, BatchAgent, check_agent
-from bimanual_bench.evaluation import evaluate, load_predictions, save_predictions
+from bimanual_bench.evaluation import evaluate
 from bimanual_bench.graphs import scene_graph
+from bimanual_bench.predictions import load_predictions, save_predictions
 from bimanual_bench.scoring import PredictionsError, plot_confusion, plot_timeline, score, table_ii
 
 

@@ -31,7 +31,7 @@ from bimanual_bench.leaderboard import (
     validate_meta,
     verify,
 )
-from bimanual_bench.leaderboard.predictions import max_submission_bytes
+from bimanual_bench.predictions import max_submission_bytes
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from bimanual_bench.leaderboard import (
     scores_from_top3,
     top3_from_scores,
 )
-from bimanual_bench.leaderboard.predictions import NO_ACTION
+from bimanual_bench.predictions import NO_ACTION
 from bimanual_bench.scoring import score
 from bimanual_bench.scoring.framewise import resolve_top_k, top1
 

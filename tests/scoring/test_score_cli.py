@@ -13,8 +13,8 @@ from sklearn.metrics import f1_score
 
 from bimanual_bench import vocab
 from bimanual_bench.cli import main
-from bimanual_bench.evaluation import save_predictions
 from bimanual_bench.kit import default_metadata, write_recording
+from bimanual_bench.predictions import save_predictions
 from bimanual_bench.scoring import cli as score_cli
 from bimanual_bench.scoring import score
 from bimanual_bench.splits import SplitError, parse_folds

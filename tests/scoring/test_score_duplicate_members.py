@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from test_score_cli import check_error, random_predictions, run
 
-from bimanual_bench.evaluation import load_predictions
+from bimanual_bench.predictions import load_predictions
 from bimanual_bench.scoring.report import PredictionsError
 
 

@@ -1,6 +1,18 @@
-"""The compact predictions file of a submission: top-3 action ids per labelled frame and hand, in one ``.npz``.
+"""The predictions files, their errors and their bounded readers: the format every layer above shares.
 
-Arrays of format ``bimanual-bench-submission/1`` (``N`` rows, one per labelled test frame)::
+Two files hold predictions (recording key -> scores ``[T, 2, 14]``, row 0 = right hand, row 1 = left hand):
+
+- **full scores**, one float32 array per test recording in a compressed ``.npz``, as ``evaluate(...).save`` writes
+  (:func:`save_predictions` / :func:`load_predictions`); :func:`check_predictions` checks that they cover a
+  dataset's test recordings with finite scores (:class:`PredictionsError` otherwise);
+- the **compact** file of a submission: top-3 action ids per labelled frame and hand (:class:`CompactPredictions`),
+  what a leaderboard entry keeps (:class:`SubmissionError` for anything that cannot enter a leaderboard).
+
+The scorer (:mod:`bimanual_bench.scoring`), the runner (:mod:`bimanual_bench.evaluation`), the leaderboard and the
+baselines' run folders all read them here; this module imports nothing of the package but the errors, the splits,
+the vocabulary, the bounded reader (:mod:`bimanual_bench.jsonread`) and atomic writes (:mod:`bimanual_bench.atomic`).
+
+Arrays of the compact format ``bimanual-bench-submission/1`` (``N`` rows, one per labelled test frame)::
 
     format        str   "bimanual-bench-submission/1"
     dataset       str   dataset id, e.g. "bimacs-sim-v2"
@@ -36,24 +48,98 @@ from __future__ import annotations
 import io
 import math
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
-from ..errors import BimanualBenchError
-from ..jsonread import open_regular_file
-from ..scoring import PredictionsError, check_predictions
-from ..splits import FOLDS
-from ..vocab import NUM_ACTIONS
+from .atomic import atomic_write
+from .errors import BimanualBenchError
+from .jsonread import open_regular_file
+from .splits import FOLDS, check_fold
+from .vocab import NUM_ACTIONS
 
 FORMAT = "bimanual-bench-submission/1"
 TOP_K = 3
 NO_ACTION = 255
 """A second or third place of ``top3`` that holds no action: its class tied with one below the top 3."""
 REQUIRED_ARRAYS = ("format", "dataset", "content_hash", "keys", "recording", "frame")
+
+
+class PredictionsError(BimanualBenchError, ValueError):
+    """Predictions that do not fit their dataset: a missing or unknown recording, a wrong shape, NaN scores."""
+
+
+def check_predictions(predictions: Mapping[str, np.ndarray], dataset, folds: Iterable[int]) -> list[str]:
+    """The test keys of ``folds``, after checking that ``predictions`` covers exactly them with valid scores."""
+    folds = tuple(check_fold(f) for f in folds)
+    if not folds:
+        raise PredictionsError("no folds given")
+    keys = [k for f in folds for k in dataset.fold(f).test]
+    wanted = set(keys)
+    for key in predictions:
+        if key not in dataset:
+            raise PredictionsError(f"predictions for {key!r}, which is not a recording of {dataset.id}")
+        if key not in wanted:
+            raise PredictionsError(f"predictions for {key!r}, which is not a test recording of folds {list(folds)}")
+    missing = [k for k in keys if k not in predictions]
+    if missing:
+        covered = [f for f in folds if all(k in predictions for k in dataset.fold(f).test)]
+        hint = (
+            f"; the predictions cover fold(s) {covered} only: score those (--folds {','.join(map(str, covered))}, "
+            f"or folds={covered})"
+            if covered
+            else ""
+        )
+        fold = next(f for f in folds if missing[0] in dataset.fold(f).test)
+        raise PredictionsError(
+            f"no predictions for recording {missing[0]} (test subject of fold {fold}; {len(missing)} test "
+            f"recording(s) of folds {list(folds)} missing){hint}"
+        )
+    for key in keys:
+        scores = np.asarray(predictions[key])
+        n = dataset[key].num_frames
+        if scores.shape != (n, 2, NUM_ACTIONS):
+            raise PredictionsError(f"{key}: scores have shape {scores.shape}, expected ({n}, 2, {NUM_ACTIONS})")
+        if not np.issubdtype(scores.dtype, np.floating):
+            raise PredictionsError(f"{key}: scores must be floating point, got {scores.dtype}")
+        bad = ~np.isfinite(scores).all(axis=(1, 2))
+        if bad.any():
+            raise PredictionsError(f"{key}: NaN or infinite scores at frame {int(np.argmax(bad))}")
+        if dataset[key].labels is None:
+            raise PredictionsError(f"{key}: the dataset has no labels for this recording")
+    return keys
+
+
+def save_predictions(path: str | Path, predictions: dict[str, np.ndarray]) -> Path:
+    """Write predictions (key → scores ``[T, 2, 14]``) to a compressed ``.npz``, atomically (a reader never sees a
+    partial file; :mod:`bimanual_bench.atomic`; its folder is created); float32 is kept as is."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(path) as fh:
+        np.savez_compressed(fh, **{k: np.asarray(v, dtype=np.float32) for k, v in predictions.items()})
+    return path
+
+
+def load_predictions(path: str | Path) -> dict[str, np.ndarray]:
+    """Read predictions written by :func:`save_predictions`; a damaged file raises :class:`PredictionsError`."""
+    path = Path(path)
+    try:
+        with (
+            open_regular_file(path, what="predictions .npz", error=PredictionsError) as fh,
+            np.load(fh, allow_pickle=False) as z,
+        ):
+            names = z.zip.namelist()
+            if len(set(names)) != len(names):  # np.load keeps the last of them: submit's rule, refuse
+                dup = next(n for n in names if names.count(n) > 1)
+                raise PredictionsError(f"{path}: member {dup!r} appears more than once in the archive")
+            return {k: z[k] for k in z.files}
+    except PredictionsError:
+        raise
+    except Exception as exc:
+        raise PredictionsError(f"{path}: not a readable predictions .npz ({type(exc).__name__}: {exc})") from None
 
 
 class SubmissionError(BimanualBenchError, ValueError):
@@ -477,13 +563,17 @@ def read_predictions(path: str | Path, dataset) -> CompactPredictions:
 __all__ = [
     "FORMAT",
     "CompactPredictions",
+    "PredictionsError",
     "SubmissionError",
+    "check_predictions",
     "compact_from_scores",
     "labelled_mask",
     "load_arrays",
+    "load_predictions",
     "max_submission_bytes",
     "parse_compact",
     "read_predictions",
+    "save_predictions",
     "NO_ACTION",
     "scores_from_top3",
     "top3_from_scores",
