@@ -45,7 +45,7 @@ MODULES: dict[str, tuple[str, ...]] = {
     "bimanual_bench.samples": ("tests/adapters/", "tests/env/"),
     "bimanual_bench.env": ("tests/env/",),
     "bimanual_bench.graphs": ("tests/graphs/",),
-    "bimanual_bench.predictions": ("tests/leaderboard/",),
+    "bimanual_bench.predictions": ("tests/leaderboard/", "tests/scoring/", "tests/env/test_evaluation.py"),
     "bimanual_bench.leaderboard.entries": ("tests/leaderboard/",),
     "bimanual_bench.jsonread": ("tests/test_hardening_regular_files.py",),
     "baselines.early_stopping": ("tests/baselines/test_baselines_early_stopping.py",),

@@ -14,10 +14,10 @@ from bimanual_bench.graphs import (
     NODE_CLASSES,
     TEMPORAL_BIT,
     SceneGraphs,
-    add_context_nodes,
     check_context,
     mirror_bits,
     mirror_classes,
+    with_context_objects,
 )
 from bimanual_bench.kit.detections import BODY_25_JOINTS, PoseFrame
 from bimanual_bench.perception.head import FACE_KEYPOINTS, HEAD_SIZE_MM, head_box_from_pose
@@ -197,7 +197,7 @@ def test_context_nodes_hand_checked():
 
 def test_context_relations_equal_the_engine_on_whole_extended_frames(recordings):
     for rec in recordings:
-        aug = add_context_nodes(rec, CONTEXT)
+        aug = with_context_objects(rec, CONTEXT)
         assert aug.instance_names[-2:] == ("table", "head") and len(aug.class_ids) == len(rec.class_ids) + 2 * (
             rec.num_frames
         )
@@ -265,7 +265,7 @@ def test_bad_context_arguments():
     with pytest.raises(ValueError, match="no 'head' box"):
         SceneGraphs([rec], context=["head"], context_boxes=lambda r: {"table": CONTEXT["table"]})
     with pytest.raises(ValueError, match="shape"):
-        add_context_nodes(rec, {"table": np.zeros(4)}, ["table"])
+        with_context_objects(rec, {"table": np.zeros(4)}, ["table"])
 
 
 # -- where the boxes come from --------------------------------------------------------------------------------------
