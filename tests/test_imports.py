@@ -28,16 +28,15 @@ KIT_MAY_IMPORT = (
     "bimanual_bench.vocab",
     "bimanual_bench.errors",
     "bimanual_bench.recording",
-    "bimanual_bench.perception",
-    "bimanual_bench.perception.relations",
+    "bimanual_bench.relation_bits",
     "bimanual_bench.atomic",
     "bimanual_bench.jsonread",
 )
 """The low-level modules of ``bimanual_bench`` that ``kit/`` builds on (besides itself): the vocabulary, the errors,
 atomic file writes (the downloader's state file), the bounded regular-file reader (``metadata.csv``, the state file),
-the in-memory :class:`~bimanual_bench.recording.Recording` it reads into, and the spatial relations' rules and JSON
-form (what a ``spatial_relations`` file encodes; with its package's ``__init__``, which imports nothing). They import
-nothing of the package but each other, so ``kit/`` stays a format library that the dataset layer (``data``: the
+the in-memory :class:`~bimanual_bench.recording.Recording` it reads into, and the spatial relations' packed and JSON
+forms (what a ``spatial_relations`` file encodes; :mod:`bimanual_bench.relation_bits`, not the relation engine of
+``perception/``, which reads kit). They import nothing of the package but each other, so ``kit/`` stays a format library that the dataset layer (``data``: the
 cache, ``bimanual-bench prepare``) is built on."""
 
 

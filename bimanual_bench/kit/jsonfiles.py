@@ -67,7 +67,7 @@ def error_kind(exc: KitFormatError) -> str:
     kind = getattr(exc, "kind", None)
     if kind:
         return kind
-    # Errors of bimanual_bench.perception.relations.relations_from_json carry no tag.
+    # Errors of bimanual_bench.relation_bits.relations_from_json carry no tag.
     reason = str(getattr(exc, "reason", exc))
     if exc.field == "relation_name":
         return KIND_UNKNOWN_RELATION

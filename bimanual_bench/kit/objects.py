@@ -12,7 +12,7 @@ C++ JSON writers spell NaN that way). ``class_name`` is mapped to the dataset ob
 
 ``spatial_relations/frame_<n>.json`` lists ``{"object_index", "relation_name", "subject_index"}`` with indices into
 the same frame's ``3d_objects`` list; it is decoded by
-:func:`bimanual_bench.perception.relations.relations_from_json` into packed uint16 ``[N, N]`` masks.
+:func:`bimanual_bench.relation_bits.relations_from_json` into packed uint16 ``[N, N]`` masks.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from .. import vocab
-from ..perception.relations import relations_from_json, relations_to_json
+from ..relation_bits import relations_from_json, relations_to_json
 from .jsonfiles import (
     KIND_BAD_VALUE,
     KIND_MISSING_FIELD,

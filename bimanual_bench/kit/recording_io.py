@@ -30,8 +30,8 @@ from tqdm import tqdm
 
 from .. import vocab
 from ..errors import KitFormatError
-from ..perception.relations import relations_from_json, relations_to_json
 from ..recording import Recording, SkippedFrame
+from ..relation_bits import relations_from_json, relations_to_json
 from .jsonfiles import (
     KIND_BAD_VALUE,
     KIND_MISSING_FIELD,

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import vocab
+from ..relation_bits import unpack_relations
 from .camera import BOX_EDGES, Camera, box_corners
-from .relations import unpack_relations
 
 PANEL_WIDTH = 420
 _GREY = (150, 150, 150)

@@ -11,15 +11,8 @@ from hypothesis import strategies as st
 
 from bimanual_bench import vocab
 from bimanual_bench.errors import KitFormatError
-from bimanual_bench.perception.relations import (
-    MODES,
-    compute_relation_bits,
-    compute_relations,
-    pack_relations,
-    relations_from_json,
-    relations_to_json,
-    unpack_relations,
-)
+from bimanual_bench.perception.relations import MODES, compute_relation_bits, compute_relations
+from bimanual_bench.relation_bits import pack_relations, relations_from_json, relations_to_json, unpack_relations
 
 ZETA = 30.0
 NAMES = vocab.RELATIONS

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from bimanual_bench import vocab
-from bimanual_bench.perception.relations import compute_relations, pack_relations
+from bimanual_bench.perception.relations import compute_relations
+from bimanual_bench.relation_bits import pack_relations
 from bimanual_bench.sim import generate_recording, relations_of, simulate
 
 KEYS = ("subject_2/task_1_k_cooking/take_0", "subject_1/task_9_w_sawing/take_1", "subject_5/task_6_w_hard_drive/take_7")
