@@ -36,8 +36,8 @@ KIT_MAY_IMPORT = (
 atomic file writes (the downloader's state file), the bounded regular-file reader (``metadata.csv``, the state file),
 the in-memory :class:`~bimanual_bench.recording.Recording` it reads into, and the spatial relations' packed and JSON
 forms (what a ``spatial_relations`` file encodes; :mod:`bimanual_bench.relation_bits`, not the relation engine of
-``perception/``, which reads kit). They import nothing of the package but each other, so ``kit/`` stays a format library that the dataset layer (``data``: the
-cache, ``bimanual-bench prepare``) is built on."""
+``perception/``, which reads kit). They import nothing of the package but each other, so ``kit/`` stays a format
+library that the dataset layer (``data``: the cache, ``bimanual-bench prepare``) is built on."""
 
 
 def module_files() -> dict[str, Path]:

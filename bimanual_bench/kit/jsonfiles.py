@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import KitFormatError
+from ..jsonread import FOLDER, MISSING, SPECIAL, TOO_LARGE, FileRefused, read_checked
 
 KIND_MISSING_FILE = "missing file"
 KIND_MALFORMED_JSON = "malformed JSON"
@@ -39,7 +40,6 @@ KIND_TOO_LARGE = "file too large"
 MAX_JSON_BYTES = 64 * 1024 * 1024
 """The largest JSON file :func:`load_json` reads (64 MB; the largest real per-frame file is a few hundred kB)."""
 
-_OPEN_FLAGS = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
 _SPECIAL_FILES = (
     (stat.S_ISFIFO, "a FIFO (named pipe)"),
     (stat.S_ISCHR, "a character device"),
@@ -102,36 +102,22 @@ def _too_large(path: str | os.PathLike, frame: int | None, what: str) -> KitForm
 
 
 def _read_regular(path: str | os.PathLike, frame: int | None, what: str) -> bytes:
-    """The bytes of ``path`` if it is a regular file of at most :data:`MAX_JSON_BYTES`, else a :class:`KitFormatError`.
-
-    ``os.stat`` (which follows symbolic links) decides before anything is opened, so a FIFO is never opened (that
-    would block) and a device is never read; the file is then opened non-blocking and read with the same bound, so
-    a file swapped in between the two steps cannot hang or exhaust memory either.
-    """
+    """The bytes of ``path`` if it is a regular file of at most :data:`MAX_JSON_BYTES`, else a :class:`KitFormatError`
+    of the problem's kind: the package's one bounded reader (:func:`bimanual_bench.jsonread.read_checked`: a FIFO is
+    never opened, a device never read, a file never read past the bound)."""
     try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise kit_error(KIND_MISSING_FILE, f"missing {what}", file=path, frame=frame) from None
-    except OSError as exc:
-        raise _unreadable(path, frame, what, exc) from None
-    if not stat.S_ISREG(st.st_mode):
-        if stat.S_ISDIR(st.st_mode):
-            raise kit_error(KIND_MISSING_FILE, f"expected a {what}, found a folder", file=path, frame=frame)
-        message = f"{what} {_name(path)} is {_file_kind(st.st_mode)}, not a regular file"
-        raise kit_error(KIND_NOT_REGULAR, message, file=path, frame=frame)
-    if st.st_size > MAX_JSON_BYTES:
-        raise _too_large(path, frame, what)
-    try:
-        fd = os.open(path, _OPEN_FLAGS)
-    except OSError as exc:
-        raise _unreadable(path, frame, what, exc) from None
-    with open(fd, "rb") as f:
-        raw = f.read(st.st_size + 1)
-        if len(raw) > st.st_size:  # it grew (or was swapped) since the stat: read on, up to the bound
-            raw += f.read(MAX_JSON_BYTES + 1 - len(raw))
-    if len(raw) > MAX_JSON_BYTES:
-        raise _too_large(path, frame, what)
-    return raw
+        return read_checked(path, MAX_JSON_BYTES)
+    except FileRefused as refused:
+        if refused.kind == MISSING:
+            raise kit_error(KIND_MISSING_FILE, f"missing {what}", file=path, frame=frame) from None
+        if refused.kind == FOLDER:
+            raise kit_error(KIND_MISSING_FILE, f"expected a {what}, found a folder", file=path, frame=frame) from None
+        if refused.kind == SPECIAL:
+            message = f"{what} {_name(path)} is {_file_kind(refused.mode)}, not a regular file"
+            raise kit_error(KIND_NOT_REGULAR, message, file=path, frame=frame) from None
+        if refused.kind == TOO_LARGE:
+            raise _too_large(path, frame, what) from None
+        raise _unreadable(path, frame, what, refused.os_error) from None
 
 
 def load_json(path: str | os.PathLike, *, frame: int | None = None, what: str = "file") -> Any:
