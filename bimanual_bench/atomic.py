@@ -270,8 +270,9 @@ def install_folder(tmp: str | os.PathLike, target: str | os.PathLike, *, overwri
 
     Without ``overwrite`` an existing ``target`` (anything at that path) raises :class:`FileExistsError` and
     ``tmp`` is left to the caller. With it the old ``target`` is first renamed to a hidden ``.old-*`` folder,
-    then removed once ``tmp`` is in place; a kill in between leaves the ``.old-*`` folder for
-    :func:`recover_folders` to put back.
+    then removed once ``tmp`` is in place (put back if ``tmp`` cannot be renamed); a kill in between leaves the
+    ``.old-*`` folder for :func:`recover_folders` to put back. The one folder swap of the package (leaderboard
+    entries, the site, the simulator's KIT trees).
     """
     tmp, target = Path(tmp), Path(target)
     if os.path.lexists(target):
@@ -280,7 +281,11 @@ def install_folder(tmp: str | os.PathLike, target: str | os.PathLike, *, overwri
         old = target.with_name(f"{_OLD}{target.name}-{secrets.token_hex(4)}")
         os.rename(target, old)
         fsync_dir(target.parent)
-        os.rename(tmp, target)
+        try:
+            os.rename(tmp, target)
+        except OSError:  # the old folder goes back; tmp stays the caller's
+            os.rename(old, target)
+            raise
         fsync_dir(target.parent)
         shutil.rmtree(old)
     else:

@@ -20,14 +20,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
-import time
 from importlib import resources
 from pathlib import Path
 from urllib.parse import quote
 
 import jinja2
 
+from ..atomic import install_folder, new_temp_folder
 from ..errors import BimanualBenchError
 from ..vocab import ACTIONS
 from .entries import DEFAULT_LEADERBOARD, Entry, load_entries
@@ -287,20 +286,14 @@ def build_site(
         )
     files = site_files(load_entries(leaderboard) if boards is None else boards)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = new_temp_folder(out.parent, out.name)
     try:
         for rel, data in files.items():
             path = tmp / rel
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
         os.chmod(tmp, 0o755)
-        if os.path.lexists(out):
-            old = out.with_name(f".{out.name}.old-{os.getpid()}-{time.time_ns()}")
-            os.rename(out, old)
-            os.rename(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.rename(tmp, out)
+        install_folder(tmp, out, overwrite=True)  # _replaceable refused a folder that may not be replaced
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -11,7 +11,9 @@ The tree is what a user who downloaded the real dataset would have (the parts th
 so reading it back with :func:`bimanual_bench.kit.read_recording` gives exactly the in-memory recordings.
 
 :func:`generate_kit_tree` never leaves a half-written output: it writes into a hidden sibling folder and renames it
-into place only once everything is written; on any failure (or Ctrl-C) the partial folder is removed.
+into place only once everything is written (:func:`bimanual_bench.atomic.install_folder`, the package's one folder
+swap: the renames are fsync-ed, a replaced tree is put back if the new one cannot be renamed); on any failure (or
+Ctrl-C) the partial folder is removed.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from ..atomic import install_folder, new_temp_folder
 from ..errors import BimanualBenchError
 from ..kit.metadata import write_cam_norm
 from ..kit.paths import cam_norm_path
@@ -135,10 +138,10 @@ def generate_kit_tree(
     out = Path(out).absolute()
     _check_output(out, force)
     created = _make_parent(out.parent)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    tmp = None
     try:
         try:
-            tmp.mkdir()
+            tmp = new_temp_folder(out.parent, out.name)
         except OSError as exc:
             raise OutputFolderError(f"cannot write to {out.parent}: {exc.strerror or exc}") from None
         try:
@@ -146,21 +149,12 @@ def generate_kit_tree(
                 _write_parallel(tmp, dataset_id, seed, processes, progress, keys)
             else:
                 write_kit_tree(tmp, iter_dataset(dataset_id, seed=seed, keys=keys, progress=progress), seed=seed)
-            if out.exists():
-                old = out.parent / f".{out.name}.old-{os.getpid()}"
-                out.rename(old)
-                try:
-                    tmp.rename(out)
-                except OSError:
-                    old.rename(out)
-                    raise
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                tmp.rename(out)
+            install_folder(tmp, out, overwrite=True)  # _check_output refused a folder that may not be replaced
         except OSError as exc:
             raise OutputFolderError(f"cannot write to {out}: {exc.strerror or exc}") from None
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         for q in reversed(created):
             try:
                 q.rmdir()

@@ -108,3 +108,27 @@ def test_save_predictions_is_atomic(tmp_path):
     with pytest.raises((TypeError, ValueError)):
         save_predictions(path, {"a": np.ones((3, 2, 14)), "b": object()})
     assert set(load_predictions(path)) == {"a"} and _temps(tmp_path) == []
+
+
+def test_install_folder_puts_the_old_folder_back_when_the_new_one_cannot_be_renamed(tmp_path, monkeypatch):
+    target = tmp_path / "tree"
+    target.mkdir()
+    (target / "old.txt").write_text("old")
+    tmp = atomic.new_temp_folder(tmp_path, "tree")
+    (tmp / "new.txt").write_text("new")
+    real_rename = os.rename
+
+    def rename(src, dst):
+        if os.fspath(src) == os.fspath(tmp):  # the second step: the new folder into place
+            raise OSError(28, "No space left on device")
+        return real_rename(src, dst)
+
+    monkeypatch.setattr(atomic.os, "rename", rename)
+    with pytest.raises(OSError, match="No space left"):
+        atomic.install_folder(tmp, target, overwrite=True)
+    assert (target / "old.txt").read_text() == "old"  # the old tree is where it was, under its own name
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["tree", tmp.name])  # no .old-* folder left
+    monkeypatch.setattr(atomic.os, "rename", real_rename)
+    atomic.install_folder(tmp, target, overwrite=True)
+    assert sorted(p.name for p in target.iterdir()) == ["new.txt"]
+    assert [p.name for p in tmp_path.iterdir()] == ["tree"]
