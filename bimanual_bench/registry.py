@@ -5,7 +5,7 @@ recording subset) or read from a KIT folder (``kind="kit"``: needs a ``root``; `
 known null-label fixes apply), its Gymnasium environment id (``None``: not registered as an environment), and
 whether it has a leaderboard. Everything that tests a dataset id reads this table:
 :func:`bimanual_bench.data.load_dataset`, the environment registration (:data:`bimanual_bench.ENV_IDS`),
-:mod:`bimanual_bench.scene_context`, :mod:`bimanual_bench.sim.datasets`, the leaderboard and
+:mod:`bimanual_bench.context_boxes`, the simulator (:func:`get_sim_spec`), the leaderboard and
 ``baselines.reproduce``'s checks; a loaded :class:`~bimanual_bench.data.Dataset` carries its spec.
 
 **Changing what an id produces (its simulator parameters, the generator, the label fixes) requires a new id
@@ -13,15 +13,18 @@ version** (``bimacs-sim-v2``, ...); old ids must keep producing what they always
 spec's ``content_hash`` pins what it produces (checked on every load; ``tests/data/test_content_pins.py``). This module
 shapes the simulator's output, so the simulated specs' values are part of ``bimanual_bench.sim.GENERATOR_VERSION``.
 
-It imports nothing of the package but :mod:`bimanual_bench.errors`, so every layer can read it.
+It imports nothing of the package but :mod:`bimanual_bench.errors` and :mod:`bimanual_bench.vocab`, so every layer can
+read it.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
+from . import vocab
 from .errors import BimanualBenchError
 
 _HEX64 = re.compile(r"[0-9a-f]{64}")
@@ -50,6 +53,16 @@ class SimParameters:
     subjects: tuple[int, ...] = (1, 2, 3, 4, 5, 6)
     tasks: tuple[int, ...] = (1, 2, 3, 4, 5, 6, 7, 8, 9)
     takes: tuple[int, ...] = (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
+
+    @cached_property
+    def keys(self) -> tuple[str, ...]:
+        """The recording keys, subject-major, then task, then take (:func:`recording_key`)."""
+        return tuple(recording_key(s, t, k) for s in self.subjects for t in self.tasks for k in self.takes)
+
+
+def recording_key(subject: int, task: int, take: int) -> str:
+    """``subject_<s>/<task folder>/take_<k>`` from 1-based subject and task ids and a 0-based take."""
+    return f"{vocab.SUBJECTS[subject - 1]}/{vocab.TASKS[task - 1]}/{vocab.TAKES[take]}"
 
 
 @dataclass(frozen=True)
@@ -210,6 +223,15 @@ def get_spec(dataset_id: str) -> DatasetSpec:
         return SPECS[dataset_id]
     except (KeyError, TypeError):
         raise DatasetError(f"unknown dataset {dataset_id!r}; expected one of {list(DATASETS)}") from None
+
+
+def get_sim_spec(dataset_id: str) -> DatasetSpec:
+    """The spec of a simulated id (its :class:`SimParameters` are ``.sim``); a :class:`DatasetError` listing the
+    simulated ids otherwise."""
+    spec = SPECS.get(dataset_id) if isinstance(dataset_id, str) else None
+    if spec is None or spec.kind != SIM:
+        raise DatasetError(f"unknown simulated dataset {dataset_id!r}; known ids: {', '.join(SIM_DATASETS)}")
+    return spec
 
 
 def real_dataset_id(*, fixed_labels: bool = False) -> str:
@@ -375,6 +397,8 @@ __all__ = [
     "REAL_DATASETS",
     "SIM",
     "SIM_DATASETS",
+    "get_sim_spec",
+    "recording_key",
     "SEVERITIES",
     "SPECS",
     "TEST_CORRUPTIONS",

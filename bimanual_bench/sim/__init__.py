@@ -7,10 +7,10 @@ relations, per-hand key-frame labels) and its label statistics, fitted to the re
 
 Quick use::
 
-    from bimanual_bench import sim
+    from bimanual_bench import registry, sim
     rec = sim.generate_recording("bimacs-sim-v2", "subject_2/task_1_k_cooking/take_0")
     recs = sim.generate_dataset("bimacs-sim-mini-v2")            # 72 recordings in memory
-    sim.write_kit_tree("/tmp/bimacs-sim-mini", recs, seed=sim.SIM_DATASETS["bimacs-sim-mini-v2"].seed)
+    sim.write_kit_tree("/tmp/bimacs-sim-mini", recs, seed=registry.SPECS["bimacs-sim-mini-v2"].sim.seed)
 
 or ``bimanual-bench sim generate --out DIR`` for the full KIT tree and ``bimanual-bench sim stats`` for the realism
 table. ``python -m bimanual_bench.sim.bench`` measures generation time and memory.
@@ -38,11 +38,7 @@ import numpy as np
 
 from ..registry import SPECS
 from .datasets import (
-    SIM_DATASETS,
-    SimDataset,
-    UnknownDatasetError,
     UnknownRecordingError,
-    get_dataset,
     recording_fps,
 )
 from .generate import (
@@ -95,12 +91,9 @@ __all__ = [
     "DEFAULT_NOISE",
     "NOISE_FREE",
     "NOISE_PRESETS",
-    "SIM_DATASETS",
     "LabelStatistics",
     "NoiseParams",
     "OutputFolderError",
-    "SimDataset",
-    "UnknownDatasetError",
     "UnknownRecordingError",
     "cam_norm",
     "dataset_label_statistics",
@@ -108,7 +101,6 @@ __all__ = [
     "generate_kit_tree",
     "generate_recording",
     "generate_script",
-    "get_dataset",
     "iter_dataset",
     "label_statistics",
     "realism_report",

@@ -20,14 +20,13 @@ import sys
 import time
 
 from ..errors import BimanualBenchError
-from ..registry import DEFAULT_DATASET
-from .datasets import SIM_DATASETS, get_dataset
+from ..registry import DEFAULT_DATASET, SIM_DATASETS, SPECS, get_sim_spec
 
 
 def _generate(args: argparse.Namespace) -> int:
     from .writer import generate_kit_tree
 
-    ds = get_dataset(args.dataset)  # an unknown id fails before anything is touched
+    ds = get_sim_spec(args.dataset).sim  # an unknown id fails before anything is touched
     recordings = [k for k in (args.recordings or "").split(",") if k]
     if recordings and not args.rgbd:
         raise BimanualBenchError("--recordings selects the recordings to render; it needs --rgbd")
@@ -49,7 +48,7 @@ def _generate(args: argparse.Namespace) -> int:
         processes=args.processes,
         keys=args.keys,
     )
-    n = len(args.keys) if args.keys else len(get_dataset(args.dataset))
+    n = len(args.keys) if args.keys else len(get_sim_spec(args.dataset).sim.keys)
     print(f"wrote {n} recordings of {args.dataset} to {out} in {time.perf_counter() - start:.1f} s")
     if args.rgbd:
         from .render import render_recording
@@ -93,10 +92,10 @@ def _table(rows: list[dict]) -> str:
 def _stats(args: argparse.Namespace) -> int:
     from .stats import MEDIAN_FACTOR, SHARE_TOLERANCE, dataset_label_statistics, realism_report
 
-    ds = get_dataset(args.dataset)
+    name, ds = args.dataset, get_sim_spec(args.dataset).sim
     start = time.perf_counter()
     report = realism_report(dataset_label_statistics(args.dataset, seed=args.seed))
-    report["dataset"] = ds.id
+    report["dataset"] = args.dataset
     report["seed"] = ds.seed if args.seed is None else args.seed
     report["seconds"] = round(time.perf_counter() - start, 3)
     if args.json:
@@ -104,7 +103,7 @@ def _stats(args: argparse.Namespace) -> int:
         print()
         return 0
     print(
-        f"{ds.id} (seed {report['seed']}): {report['recordings']} recordings, {report['labelled_frames']} labelled "
+        f"{name} (seed {report['seed']}): {report['recordings']} recordings, {report['labelled_frames']} labelled "
         f"frames counted like the real file (each hand's last segment left out); computed in {report['seconds']} s."
     )
     print(
@@ -124,14 +123,14 @@ def _stats(args: argparse.Namespace) -> int:
 def _box_stats(args: argparse.Namespace) -> int:
     from .box_stats import default_recordings, format_box_stats, run_box_stats
 
-    ds = get_dataset(args.dataset)
+    name, ds = args.dataset, get_sim_spec(args.dataset).sim
     if args.recordings < 1 or args.frames < 2:
         raise BimanualBenchError(f"--recordings {args.recordings} --frames {args.frames}: expected >= 1 and >= 2")
     start = time.perf_counter()
     result = run_box_stats(default_recordings(args.recordings), noise=ds.noise, frames=args.frames,
                            progress=not args.quiet)  # fmt: skip
     table, agree, total = format_box_stats(result)
-    print(f"{ds.id} (noise preset {ds.noise!r}): {args.recordings} rendered recordings, {args.frames} frames each; "
+    print(f"{name} (noise preset {ds.noise!r}): {args.recordings} rendered recordings, {args.frames} frames each; "
           "stage 2 on a perfect sensor and detector, the noise model with its chance terms off")  # fmt: skip
     print(table)
     print(f"\n{agree} of {total} statistics within 10 % of stage 2's ({time.perf_counter() - start:.0f} s)")
@@ -141,7 +140,9 @@ def _box_stats(args: argparse.Namespace) -> int:
 def _list(args: argparse.Namespace) -> int:
     from tabulate import tabulate
 
-    rows = [[d.id, len(d), d.seed, d.noise, d.description] for d in SIM_DATASETS.values()]
+    rows = [
+        [i, len(SPECS[i].sim.keys), SPECS[i].sim.seed, SPECS[i].sim.noise, SPECS[i].description] for i in SIM_DATASETS
+    ]
     print(tabulate(rows, headers=["id", "recordings", "seed", "noise", "description"]))
     return 0
 

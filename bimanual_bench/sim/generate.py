@@ -19,7 +19,8 @@ from ..kit.labels import decode_labels
 from ..kit.metadata import default_metadata
 from ..perception.relations import compute_relation_bits
 from ..recording import Recording, parse_key, recording_number
-from .datasets import check_keys, get_dataset, recording_fps
+from ..registry import get_sim_spec
+from .datasets import check_keys, recording_fps
 from .motion import simulate_motion
 from .noise import NOISE_PRESETS, NoiseParams, observe
 from .scripts import RecordingScript, sample_script
@@ -66,7 +67,7 @@ def _noise(dataset_id: str | None, noise: NoiseParams | str | None) -> NoisePara
     if isinstance(noise, NoiseParams):
         return noise
     if noise is None:
-        noise = get_dataset(dataset_id).noise if dataset_id else "default"
+        noise = get_sim_spec(dataset_id).sim.noise if dataset_id else "default"
     try:
         return NOISE_PRESETS[noise]
     except KeyError:
@@ -148,7 +149,7 @@ def simulate(key: str, *, seed: int, noise: NoiseParams | str = "default") -> Re
 
 def generate_recording(dataset_id: str, key: str, *, seed: int | None = None) -> Recording:
     """One recording of a simulated dataset (its default seed unless ``seed`` is given)."""
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     check_keys(dataset_id, [key])
     return simulate(key, seed=ds.seed if seed is None else seed, noise=ds.noise)
 
@@ -175,7 +176,7 @@ def iter_dataset(
     """
     from tqdm import tqdm
 
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     seed = ds.seed if seed is None else int(seed)
     keys = ds.keys if keys is None else tuple(keys)
     check_keys(dataset_id, keys)

@@ -137,10 +137,10 @@ def dataset_label_statistics(dataset_id: str, *, seed: int | None = None, drop_l
     The scripts are the ones the full recordings are made from, so the statistics equal those of
     ``label_statistics(generate_dataset(dataset_id))``.
     """
-    from .datasets import get_dataset
+    from ..registry import get_sim_spec
     from .generate import generate_script
 
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     seed = ds.seed if seed is None else int(seed)
     stats = LabelStatistics()
     for key in ds.keys:

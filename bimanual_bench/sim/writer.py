@@ -30,8 +30,8 @@ from ..kit.metadata import write_cam_norm
 from ..kit.paths import cam_norm_path
 from ..kit.recording_io import write_recording
 from ..recording import Recording
-from ..registry import DEFAULT_DATASET
-from .datasets import check_keys, get_dataset
+from ..registry import DEFAULT_DATASET, get_sim_spec
+from .datasets import check_keys
 from .generate import cam_norm, iter_dataset, simulate
 
 
@@ -97,7 +97,7 @@ def _write_parallel(
     """Generate and write each recording in a worker process (JSON encoding is most of the time)."""
     from tqdm import tqdm
 
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     jobs = [(k, seed, ds.noise, str(root)) for k in keys]
     with ProcessPoolExecutor(max_workers=processes) as pool:
         for _ in tqdm(
@@ -124,13 +124,13 @@ def generate_kit_tree(
 ) -> Path:
     """Simulate a dataset and write its KIT tree at ``out``, atomically (see the module docstring).
 
-    Raises :class:`~.datasets.UnknownDatasetError` for an unknown id and :class:`OutputFolderError` when ``out``
+    Raises :class:`~bimanual_bench.registry.DatasetError` for an unknown id and :class:`OutputFolderError` when ``out``
     exists and is not empty (unless ``force``: it is then replaced once the new tree is complete) or cannot be
     written; in every error case nothing is left behind. ``processes`` (default: one per core) generate and write
     recordings in parallel; the files are the same whatever the number. ``keys`` restricts the tree to some of
     the dataset's recordings (a quick look; each is bit-identical to its copy in the full tree).
     """
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     seed = ds.seed if seed is None else int(seed)
     processes = default_processes() if processes is None else int(processes)
     keys = ds.keys if keys is None else tuple(keys)

@@ -15,7 +15,7 @@ from builders import tiny_dataset, unpin_sim_datasets
 from gymnasium.utils.env_checker import check_env
 
 import bimanual_bench
-from bimanual_bench import cache, kit, sim
+from bimanual_bench import cache, kit, registry, sim
 from bimanual_bench.data import Dataset, DatasetError, load_dataset
 from bimanual_bench.errors import KitFormatError
 from bimanual_bench.recording import parse_key
@@ -115,7 +115,7 @@ def kit_root(kit_recordings, tmp_path_factory):
 
 def test_mini_dataset_loads_and_the_cache_is_hit(mini, module_cache):
     first, second = mini
-    expected_keys = sim.SIM_DATASETS[MINI].keys
+    expected_keys = registry.SPECS[MINI].sim.keys
     assert first.id == MINI and len(first) == 72 and first.keys == expected_keys
     assert first.content_hash == second.content_hash and len(first.content_hash) == 64
     assert first.source == second.source == str(module_cache / f"{MINI}.npz")

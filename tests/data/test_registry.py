@@ -75,13 +75,20 @@ def test_one_spec_per_id():
 
 
 def test_the_simulator_reads_its_ids_from_the_registry():
-    assert list(sim.SIM_DATASETS) == list(registry.SIM_DATASETS)
-    for dataset_id, ds in sim.SIM_DATASETS.items():
-        params = SPECS[dataset_id].sim
-        assert (ds.seed, ds.noise, ds.description) == (params.seed, params.noise, SPECS[dataset_id].description)
-        assert len(ds) == len(params.subjects) * len(params.tasks) * len(params.takes)
-    assert len(sim.SIM_DATASETS["bimacs-sim-v1"]) == 540 and len(sim.SIM_DATASETS["bimacs-sim-mini-v1"]) == 72
-    assert sim.SIM_DATASETS[CLEAN].keys == sim.SIM_DATASETS["bimacs-sim-v1"].keys
+    assert not hasattr(sim, "SIM_DATASETS") and not hasattr(sim, "get_dataset")  # one table: the registry's
+    for dataset_id in registry.SIM_DATASETS:
+        params = registry.get_sim_spec(dataset_id).sim
+        assert params is SPECS[dataset_id].sim
+        assert len(params.keys) == len(params.subjects) * len(params.tasks) * len(params.takes)
+        assert params.keys[0] == registry.recording_key(params.subjects[0], params.tasks[0], params.takes[0])
+    assert len(SPECS["bimacs-sim-v1"].sim.keys) == 540 and len(SPECS["bimacs-sim-mini-v1"].sim.keys) == 72
+    assert SPECS[CLEAN].sim.keys == SPECS["bimacs-sim-v1"].sim.keys
+    assert SPECS["bimacs-sim-mini-v1"].sim.keys[:2] == (
+        "subject_1/task_1_k_cooking/take_0",
+        "subject_1/task_1_k_cooking/take_1",
+    )
+    with pytest.raises(registry.DatasetError, match="unknown simulated dataset 'bimacs-v1'; known ids: bimacs-sim-v2"):
+        registry.get_sim_spec("bimacs-v1")  # a KIT id is no simulated one
 
 
 def test_bad_specs_are_refused():

@@ -178,11 +178,11 @@ def test_only_ground_truth_or_nothing_is_a_clear_error(tree, tmp_path):
 def test_infer_fps_on_the_simulated_frame_counts():
     """Subject 1's two rates are told apart from frame counts alone on the mini simulated dataset's recordings."""
     from bimanual_bench.kit.prepare import RecordingReport, _Scan
+    from bimanual_bench.registry import get_sim_spec
     from bimanual_bench.sim import recording_fps
-    from bimanual_bench.sim.datasets import get_dataset
     from bimanual_bench.sim.generate import generate_script
 
-    ds = get_dataset("bimacs-sim-mini-v1")
+    ds = get_sim_spec("bimacs-sim-mini-v1").sim
     scans = []
     for key in ds.keys:
         frames = generate_script(key, seed=ds.seed).num_frames

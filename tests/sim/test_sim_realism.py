@@ -90,8 +90,8 @@ def test_full_recordings_carry_exactly_their_scripts_labels():
 
 def test_total_frames_match_the_real_dataset():
     # the real dataset: about 221k frames, mean recording length about 410 frames
-    from bimanual_bench.sim import SIM_DATASETS
+    from bimanual_bench.registry import SPECS
 
-    n = np.array([generate_script(k, seed=20200).num_frames for k in SIM_DATASETS["bimacs-sim-v1"].keys])
+    n = np.array([generate_script(k, seed=20200).num_frames for k in SPECS["bimacs-sim-v1"].sim.keys])
     assert 0.95 * 221_000 <= n.sum() <= 1.05 * 221_000
     assert 390 <= n.mean() <= 430

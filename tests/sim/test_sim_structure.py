@@ -12,14 +12,8 @@ import pytest
 from bimanual_bench import vocab
 from bimanual_bench.kit.labels import decode_labels, encode_labels, validate_keyframes
 from bimanual_bench.recording import parse_key, recording_number
-from bimanual_bench.sim import (
-    SIM_DATASETS,
-    UnknownDatasetError,
-    UnknownRecordingError,
-    generate_recording,
-    get_dataset,
-    recording_fps,
-)
+from bimanual_bench.registry import SPECS, DatasetError, get_sim_spec
+from bimanual_bench.sim import UnknownRecordingError, generate_recording, recording_fps
 from bimanual_bench.sim.datasets import MINI_TAKES
 from bimanual_bench.splits import VALIDATION_TAKE
 
@@ -38,7 +32,7 @@ def rec(key):
 
 
 def test_full_dataset_has_the_540_real_keys_in_recording_number_order():
-    keys = SIM_DATASETS["bimacs-sim-v1"].keys
+    keys = SPECS["bimacs-sim-v1"].sim.keys
     assert len(keys) == 540 == len(set(keys))
     assert [recording_number(k) for k in keys] == list(range(540))
     assert {parse_key(k)[0] for k in keys} == set(range(1, 7))
@@ -47,8 +41,8 @@ def test_full_dataset_has_the_540_real_keys_in_recording_number_order():
 
 
 def test_mini_dataset_is_a_leave_one_subject_out_subset_with_the_validation_take():
-    mini = SIM_DATASETS["bimacs-sim-mini-v1"]
-    assert set(mini.keys) <= set(SIM_DATASETS["bimacs-sim-v1"].keys)
+    mini = SPECS["bimacs-sim-mini-v1"].sim
+    assert set(mini.keys) <= set(SPECS["bimacs-sim-v1"].sim.keys)
     subjects = Counter(parse_key(k)[0] for k in mini.keys)
     assert set(subjects) == set(range(1, 7)) and len(set(subjects.values())) == 1
     assert VALIDATION_TAKE in MINI_TAKES
@@ -58,7 +52,7 @@ def test_mini_dataset_is_a_leave_one_subject_out_subset_with_the_validation_take
 
 
 def test_fps_rule_83_of_subject_1_at_15_fps():
-    keys = SIM_DATASETS["bimacs-sim-v1"].keys
+    keys = SPECS["bimacs-sim-v1"].sim.keys
     fps = {k: recording_fps(k) for k in keys}
     assert Counter(fps.values()) == {30: 457, 15: 83}
     assert all(parse_key(k)[0] == 1 for k, f in fps.items() if f == 15)
@@ -66,8 +60,10 @@ def test_fps_rule_83_of_subject_1_at_15_fps():
 
 
 def test_unknown_ids_and_keys_are_refused_clearly():
-    with pytest.raises(UnknownDatasetError, match="known ids: bimacs-sim-v2, bimacs-sim-mini-v2, bimacs-sim-v1"):
-        get_dataset("bimacs-sim-v9")
+    with pytest.raises(DatasetError, match="known ids: bimacs-sim-v2, bimacs-sim-mini-v2, bimacs-sim-v1"):
+        get_sim_spec("bimacs-sim-v9")
+    with pytest.raises(DatasetError, match="unknown simulated dataset 'bimacs-sim-v9'"):
+        generate_recording("bimacs-sim-v9", "subject_1/task_1_k_cooking/take_0")
     with pytest.raises(UnknownRecordingError, match="not a recording of bimacs-sim-mini-v1"):
         generate_recording("bimacs-sim-mini-v1", "subject_1/task_2_k_cooking_with_bowls/take_0")
 
