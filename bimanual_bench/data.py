@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from . import cache, kit
+from .context_boxes import context_provider
 from .graphs import SceneGraphs, check_context
 from .kit.prepare import PREPARE_VERSION, PrepareReport, tree_fingerprint
 from .recording import Recording
@@ -41,7 +42,6 @@ from .registry import (
     get_spec,
     real_dataset_id,
 )
-from .scene_context import context_provider
 from .splits import Fold, make_fold
 
 
@@ -121,7 +121,7 @@ class Dataset:
     def context_scene_graphs(self, context: Sequence[str] = (), *, root: str | Path | None = None) -> SceneGraphs:
         """:attr:`scene_graphs` with the context nodes ``context`` (``"table"``, ``"head"``) added to every frame.
 
-        The boxes are computed on first use (:func:`bimanual_bench.scene_context.context_provider`; the real ids
+        The boxes are computed on first use (:func:`bimanual_bench.context_boxes.context_provider`; the real ids
         read their KIT folder, :attr:`root`, which ``root=`` overrides for a dataset built by hand) and the tables
         are kept per ``(context, root)``; the recordings, the cache and :attr:`content_hash` are untouched. No
         context gives :attr:`scene_graphs` itself.

@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import vocab
+from .context_boxes import context_provider
 from .data import Dataset, resolve_dataset
 from .graphs import (
     INSTANCE_BOX_FEATURES,
@@ -27,7 +28,6 @@ from .graphs import (
     mirror_boxes,
 )
 from .registry import DEFAULT_DATASET
-from .scene_context import context_provider
 from .splits import SPLITS, SplitError, check_fold
 from .vocab import NUM_ACTIONS
 

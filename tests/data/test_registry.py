@@ -14,10 +14,10 @@ from builders import REPO, tiny_dataset, unpin_sim_datasets
 
 import bimanual_bench
 from bimanual_bench import cache, data, registry, sim
+from bimanual_bench.context_boxes import ContextError, context_provider, table_from_cam_norm
 from bimanual_bench.data import Dataset, DatasetError, load_dataset
 from bimanual_bench.leaderboard import MetadataError, make_submission
 from bimanual_bench.registry import KIT, SIM, SPECS
-from bimanual_bench.scene_context import ContextError, context_provider, table_from_cam_norm
 
 KEYS = ("subject_2/task_3_k_pouring/take_1", "subject_3/task_3_k_pouring/take_0")
 """Two short recordings, in every simulated dataset."""

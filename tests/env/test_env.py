@@ -257,9 +257,9 @@ def test_registered_ids():
 def test_context_nodes_in_observations(tiny):
     """``context=`` gives the context graphs of :func:`scene_graph` (18-class one-hot, context nodes after each
     frame's instances, named in ``info``); the default is the paper's 16-wide graphs."""
+    from bimanual_bench.context_boxes import ContextError, context_provider
     from bimanual_bench.data import Dataset
     from bimanual_bench.graphs import CONTEXT_CLASS
-    from bimanual_bench.scene_context import ContextError, context_provider
 
     sim = Dataset("bimacs-sim-mini-v1", tiny.recordings, tiny.content_hash)  # sim keys: known boxes
     key = sim.fold(1).test[0]

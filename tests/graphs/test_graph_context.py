@@ -8,6 +8,7 @@ import pytest
 from builders import FIXTURES, make_recording, tiny_dataset
 
 from bimanual_bench import cache, vocab
+from bimanual_bench.context_boxes import ContextError, context_provider, kit_context_boxes, table_from_cam_norm
 from bimanual_bench.data import Dataset
 from bimanual_bench.graphs import (
     CONTEXT_CLASS,
@@ -22,7 +23,6 @@ from bimanual_bench.graphs import (
 from bimanual_bench.kit.detections import BODY_25_JOINTS, PoseFrame
 from bimanual_bench.perception.head import FACE_KEYPOINTS, HEAD_SIZE_MM, head_box_from_pose
 from bimanual_bench.perception.relations import compute_relation_bits
-from bimanual_bench.scene_context import ContextError, context_provider, kit_context_boxes, table_from_cam_norm
 
 B = {name: 1 << i for i, name in enumerate(vocab.RELATIONS)}
 T = int(TEMPORAL_BIT)
@@ -279,7 +279,7 @@ def rendered():
 
 
 def test_sim_boxes_are_the_simulated_table_and_rendered_head(rendered):
-    from bimanual_bench.sim.context import context_boxes, recording_body
+    from bimanual_bench.sim.static_boxes import context_boxes, recording_body
     from bimanual_bench.sim.world import TABLE_CENTRE_Z, TABLE_HALF_X, TABLE_HALF_Z
 
     scene, renderer, _, _ = rendered
@@ -359,7 +359,7 @@ def test_dataset_context_graphs_are_lazy_and_change_no_recording_or_hash():
     assert graphs.num_frames == plain.num_frames and np.array_equal(graphs.labels, plain.labels)
     assert cache.content_hash(*cache.pack(ds.recordings)) == digest
     # the graphs' own instances are those of the plain graphs, each frame followed by the table and the head
-    from bimanual_bench.sim.context import context_boxes
+    from bimanual_bench.sim.static_boxes import context_boxes
 
     rec = ds.recordings[0]
     boxes = context_boxes(rec.key, seed=SIM_SEED)

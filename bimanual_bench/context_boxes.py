@@ -4,7 +4,7 @@ Both are static per recording and are computed lazily from what identifies a rec
 spec: the simulator's seed, or for real data the KIT folder the dataset was read from), never stored in the
 recordings: the cached datasets and their content hashes stay what they are whether the options are used or not.
 
-- Simulated datasets: the simulator knows both (:func:`bimanual_bench.sim.context.context_boxes`, from the key and
+- Simulated datasets: the simulator knows both (:func:`bimanual_bench.sim.static_boxes.context_boxes`, from the key and
   the dataset's seed): the world's table slab (what the objects stand on) and the rendered head.
 - Real data (a KIT folder): the table is the cam-norm crop box (:func:`table_from_cam_norm`, centred at the
   ``(offset_rl, offset_h, offset_d)`` offsets with the pipeline's half-extents (350, 20, 350) mm); the head is
@@ -55,7 +55,7 @@ def _sim_spec(dataset_id: str) -> DatasetSpec:
 
 def sim_context_boxes(dataset_id: str, key: str, context: Sequence[str]) -> dict[str, np.ndarray]:
     """The context boxes of a simulated recording (its dataset's default seed)."""
-    from .sim.context import context_boxes  # here: the simulator (and scipy) loads only when boxes are asked for
+    from .sim.static_boxes import context_boxes  # here: the simulator (and scipy) loads only when boxes are asked for
 
     boxes = context_boxes(key, seed=_sim_spec(dataset_id).sim.seed)
     return {name: boxes[name] for name in check_context(context)}
