@@ -19,7 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from .env import check_window
-from .graphs import GraphInstance, check_context
+from .graphs import WINDOW, GraphInstance, check_context
 
 
 @runtime_checkable
@@ -42,7 +42,7 @@ class BatchAgent(Agent, Protocol):
 class AgentSettings:
     """What an agent asks of the environment: its optional attributes, defaults filled in and checked."""
 
-    window: int = 1
+    window: int = WINDOW
     include_boxes: bool = False
     context: tuple[str, ...] = ()
 
@@ -75,7 +75,7 @@ def check_agent(agent: object, *, batched: bool = False) -> AgentSettings:
     if hasattr(agent, "reset") and not callable(agent.reset):
         raise TypeError(f"{name}.reset must be a method reset(recording_key), got {type(agent.reset).__name__}")
     try:
-        window = check_window(getattr(agent, "window", 1))
+        window = check_window(getattr(agent, "window", WINDOW))
     except (TypeError, ValueError) as exc:
         raise type(exc)(f"{name}.window: {exc}") from None
     include_boxes = getattr(agent, "include_boxes", False)

@@ -18,6 +18,7 @@ from .graphs import (
     INSTANCE_BOX_FEATURES,
     MIRRORING,
     NODE_CLASSES,
+    WINDOW,
     GraphBatch,
     GraphInstance,
     GraphInstances,
@@ -163,7 +164,7 @@ class BimanualActionsEnv(gym.Env):
         root: str | None = None,
         include_boxes: bool = False,
         context: tuple[str, ...] | list[str] = (),
-        window: int = 1,
+        window: int = WINDOW,
         corruption: str | None = None,
         severity: int | None = None,
     ) -> None:

@@ -22,7 +22,7 @@ fold's training samples of the mini dataset alone, and collating ``Data`` object
 flat batch cuts a batch of windows from per-frame tables in a few vectorised gathers on the fly
 (:meth:`SceneGraphs.batch`; ``benchmarks/test_bench_torch.py``), so use ``HandSamples`` and convert each batch::
 
-    for batch in HandSamples(dataset, fold=1, seed=0).loader(512, seed=0):
+    for batch in HandSamples(dataset, fold=1, window=10, seed=0).loader(512, seed=0):
         data = to_pyg(batch)                       # torch_geometric.data.Batch
         logits = model(data.x, data.edge_index, data.edge_attr, data.batch)
 """

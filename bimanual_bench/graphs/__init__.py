@@ -87,7 +87,7 @@ from .edges import (
     mirror_boxes,
     mirror_classes,
 )
-from .scene import SceneGraphs, scene_graph
+from .scene import WINDOW, SceneGraphs, scene_graph
 
 __all__ = [
     "BOX_FEATURE_MODES",
@@ -102,6 +102,7 @@ __all__ = [
     "NODE_CLASSES",
     "NUM_NODE_CLASSES",
     "TEMPORAL_BIT",
+    "WINDOW",
     "ContextBoxes",
     "GraphBatch",
     "GraphInstance",

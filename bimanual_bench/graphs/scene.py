@@ -23,6 +23,11 @@ from .edges import (
 )
 from .ranges import concat_ranges, offsets
 
+WINDOW: int = 1
+"""The one default window, in frames, of every API that takes one (:meth:`SceneGraphs.batch`, :func:`scene_graph`,
+the environment, an agent without a ``window``, ``HandSamples``, ``TorchAgent``): the current frame only, what a
+Gymnasium observation of a frame is; the paper's temporal window, 10, is asked for by name (``window=10``)."""
+
 
 class SceneGraphs:
     """Per-frame scene-graph tables of one or more recordings, from which batches of windowed graphs are cut.
@@ -126,7 +131,7 @@ class SceneGraphs:
         self,
         frames: Sequence[int] | np.ndarray,
         *,
-        window: int = 10,
+        window: int = WINDOW,
         mirror: bool | Sequence[bool] | np.ndarray = False,
         features: str = "all",
         boxes: bool = False,
@@ -219,7 +224,7 @@ def scene_graph(
     recording: Recording,
     frame: int,
     *,
-    window: int = 10,
+    window: int = WINDOW,
     mirror: bool = False,
     features: str = "all",
     context: Sequence[str] = (),

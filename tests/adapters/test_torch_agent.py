@@ -106,3 +106,26 @@ def test_a_pyg_model_through_to_pyg(tiny):
         TorchAgent(Pool(), window=2, to_input=to_pyg), tiny, folds=[FOLD], recordings=[key], progress=False
     )
     assert result.predictions[key].shape == (tiny[key].num_frames, 2, 14)
+
+
+def test_one_default_window_everywhere(tiny):
+    """The environment, an agent without a window, the graphs and the torch adapters agree: the current frame only."""
+    import inspect
+
+    from bimanual_bench.agents import AgentSettings, check_agent
+    from bimanual_bench.env import BimanualActionsEnv
+    from bimanual_bench.graphs import WINDOW, SceneGraphs, scene_graph
+    from bimanual_bench.torch import HandSamples
+
+    for fn in (SceneGraphs.batch, scene_graph, BimanualActionsEnv.__init__, HandSamples.__init__, TorchAgent.__init__):
+        assert inspect.signature(fn).parameters["window"].default == WINDOW == 1, fn.__qualname__
+
+    class Plain:
+        def act(self, observation, info):
+            return np.zeros((2, 14), np.float32)
+
+    assert check_agent(Plain()).window == AgentSettings().window == 1
+    assert TorchAgent(MeanPool()).window == 1
+    key = tiny.keys[0]
+    assert scene_graph(tiny[key], 2).node_age.max() == 0  # one frame: every node is of the current frame
+    assert scene_graph(tiny[key], 2, window=10).node_age.max() == 2

@@ -55,8 +55,8 @@ def test_edgeless_samples_are_dropped_at_window_one(sim_mini):
 
 
 def test_deterministic_for_a_seed(sim_mini):
-    a, b = (HandSamples(sim_mini, 2, "validation", seed=3) for _ in range(2))
-    c = HandSamples(sim_mini, 2, "validation", seed=4)
+    a, b = (HandSamples(sim_mini, 2, "validation", window=10, seed=3) for _ in range(2))
+    c = HandSamples(sim_mini, 2, "validation", window=10, seed=4)
     assert np.array_equal(a.samples.frames, b.samples.frames) and np.array_equal(a.samples.hands, b.samples.hands)
     assert not (len(a) == len(c) and np.array_equal(a.samples.frames, c.samples.frames))
     first = [next(iter(d.loader(32, seed=5))) for d in (a, b)]

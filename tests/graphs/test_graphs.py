@@ -94,8 +94,8 @@ def test_window_clipped_at_recording_start_and_single_frame(three_frames):
 
 
 def test_mirrored_view(three_frames):
-    plain = scene_graph(three_frames, 2)
-    mirrored = scene_graph(three_frames, 2, mirror=True)
+    plain = scene_graph(three_frames, 2, window=10)
+    mirrored = scene_graph(three_frames, 2, window=10, mirror=True)
     assert mirrored.node_class.tolist() == [14, 0, 4, 14, 0, 4, 4, 14, 0]
     assert mirrored.senders.tolist() == plain.senders.tolist()
     assert mirrored.edge_bits[0] == B["right of"] and mirrored.edge_bits[1] == B["left of"]
@@ -115,17 +115,17 @@ def test_mirror_helpers():
 
 
 def test_feature_modes(three_frames):
-    contact = scene_graph(three_frames, 2, features="contact")
+    contact = scene_graph(three_frames, 2, window=10, features="contact")
     # contact edges: frame 0 bowl<->whisk, frame 1 hand<->whisk, frame 2 whisk<->hand; plus 6 temporal
     assert contact.n_edge.tolist() == [12]
     assert set(contact.edge_bits.tolist()) == {B["contact"], T}
-    centroids = scene_graph(three_frames, 2, features="centroids")
+    centroids = scene_graph(three_frames, 2, window=10, features="centroids")
     assert centroids.n_edge.tolist() == [6]
     assert set(centroids.edge_bits.tolist()) == {T}
     feats = centroids.node_features()
     assert feats.shape == (9, 19)
     assert np.allclose(feats[:, 16:], [0.005, 0.005, -1.005])
-    assert scene_graph(three_frames, 2).node_features().shape == (9, 16)
+    assert scene_graph(three_frames, 2, window=10).node_features().shape == (9, 16)
     with pytest.raises(ValueError, match="unknown feature mode"):
         scene_graph(three_frames, 2, features="extents")
 
@@ -143,7 +143,10 @@ def test_sizes_mode_carries_box_side_lengths_and_only_temporal_edges():
         ]
     )
     rec = make_recording(frames, relations, boxes=boxes)
-    sizes, centroids = scene_graph(rec, 1, features="sizes"), scene_graph(rec, 1, features="centroids")
+    sizes, centroids = (
+        scene_graph(rec, 1, window=10, features="sizes"),
+        scene_graph(rec, 1, window=10, features="centroids"),
+    )
     assert sizes.edge_bits.tolist() == centroids.edge_bits.tolist() == [T, T]
     assert sizes.senders.tolist() == centroids.senders.tolist()
     feats = sizes.node_features()
@@ -174,7 +177,7 @@ def test_batch_of_many_matches_single_graphs(three_frames):
     )
     graphs = SceneGraphs([three_frames, other])
     frames = [graphs.frame_index(0, 2), graphs.frame_index(1, 1), graphs.frame_index(0, 0)]
-    batch = graphs.batch(frames, mirror=[False, True, False])
+    batch = graphs.batch(frames, window=10, mirror=[False, True, False])
     assert batch.n_node.tolist() == [9, 3, 3]
     # the other recording's frame 1: its own 2 frames only; HAND links back to HAND (no edge across recordings)
     assert batch.n_edge.tolist() == [20, 3, 4]
