@@ -1,4 +1,6 @@
-"""The packages' import structure: no import cycle, ``kit/`` imports nothing above itself, any import order works.
+"""The packages' import structure: no import cycle, no import from a layer to a higher one (the layer table of
+``docs/architecture.md``), ``kit/`` imports nothing above itself, the baselines use only the public API, any import
+order works.
 
 The graph is static (parsed with :mod:`ast`, nothing imported): a node per module of ``bimanual_bench`` and
 ``baselines``, an edge for every import of a package module anywhere in a module's body (module level and inside
@@ -12,10 +14,12 @@ own modules is not a cycle).
 from __future__ import annotations
 
 import ast
+import fnmatch
 import functools
 import json
 import os
 import random
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -212,6 +216,110 @@ def test_low_level_modules_import_only_each_other():
 def test_the_registry_is_low_level():
     """Every layer reads :mod:`bimanual_bench.registry`, so it imports nothing of the package but the errors."""
     assert set(import_graph()["bimanual_bench.registry"]) <= {"bimanual_bench.errors", "bimanual_bench.vocab"}
+
+
+ARCHITECTURE = REPO / "docs" / "architecture.md"
+_LAYER_ROW = re.compile(r"^\|\s*(\d+) ([^|]+?)\s*\|([^|]*)\|\s*([^|]*?)\s*\|\s*$")
+
+
+def layer_table(text: str) -> list[tuple[int, str, tuple[str, ...], str]]:
+    """``(number, name, module patterns, may import)`` per row of the doc's layer table, in order."""
+    rows = []
+    for line in text.splitlines():
+        m = _LAYER_ROW.match(line)
+        if m:
+            rows.append((int(m[1]), m[2], tuple(re.findall(r"`([^`]+)`", m[3])), m[4]))
+    return rows
+
+
+def _matches(module: str, pattern: str) -> bool:
+    """Whether a dotted module name is the pattern's module or package (or a glob of it); names outside
+    ``baselines`` are relative to ``bimanual_bench`` (``bimanual_bench`` itself: the root package)."""
+    rel = module if module == "bimanual_bench" or module.startswith("baselines") else module[len("bimanual_bench.") :]
+    if "*" in pattern:
+        return fnmatch.fnmatchcase(rel, pattern)
+    return rel == pattern or rel.startswith(pattern + ".")
+
+
+def module_layers(rows) -> tuple[dict[str, int], list[str]]:
+    """Every module's layer number (glob rows, the commands, win over plain ones), and the problems: a module in no
+    row, or in two plain rows."""
+    layers, problems = {}, []
+    for name in module_files():
+        globbed = [n for n, _, pats, _ in rows if any("*" in p and _matches(name, p) for p in pats)]
+        plain = [n for n, _, pats, _ in rows if any("*" not in p and _matches(name, p) for p in pats)]
+        found = globbed or plain
+        if len(set(found)) != 1:
+            problems.append(f"{name}: in {'no layer' if not found else f'layers {sorted(set(found))}'}")
+            continue
+        layers[name] = found[0]
+    return layers, problems
+
+
+def test_the_architecture_doc_places_every_module_in_one_layer():
+    rows = layer_table(ARCHITECTURE.read_text(encoding="utf-8"))
+    assert [n for n, *_ in rows] == list(range(len(rows))) and len(rows) >= 8, "the layer table's rows: 0, 1, ..."
+    for n, name, _, may in rows:
+        expected = "0" if n == 0 else f"0–{n}"
+        assert may == expected, (
+            f"layer {n} {name}: 'may import' says {may!r}; a layer imports its own and lower: {expected}"
+        )
+    _, problems = module_layers(rows)
+    assert not problems, "docs/architecture.md's layer table does not place:\n" + "\n".join(problems)
+
+
+def upward_imports(graph: dict[str, dict[str, int]], layers: dict[str, int]) -> list[str]:
+    """Every import of a module from a higher layer than its own, ``module (line N, layer a) imports target (layer
+    b)``; imports of the root package ``bimanual_bench`` (which runs before any of its modules) are allowed."""
+    bad = []
+    for module, edges in graph.items():
+        for target, line in edges.items():
+            if target != "bimanual_bench" and layers[target] > layers[module]:
+                bad.append(f"{module} (line {line}, layer {layers[module]}) imports {target} (layer {layers[target]})")
+    return bad
+
+
+def test_no_import_goes_up_a_layer():
+    layers, problems = module_layers(layer_table(ARCHITECTURE.read_text(encoding="utf-8")))
+    assert not problems
+    bad = upward_imports(import_graph(), layers)
+    assert not bad, "imports from a lower layer to a higher one (docs/architecture.md):\n" + "\n".join(bad)
+
+
+def test_the_layer_check_finds_an_upward_import():
+    rows = [(0, "low", ("vocab",), "0"), (1, "high", ("graphs", "*.cli"), "0–1")]
+    assert layer_table("| 0 low | `vocab` | 0 |\n| 1 high | `graphs`, `*.cli` | 0–1 |") == rows
+    assert _matches("bimanual_bench.graphs.batch", "graphs") and not _matches("bimanual_bench.graphs_x", "graphs")
+    assert _matches("bimanual_bench.kit.cli", "*.cli") and not _matches("bimanual_bench.kit.clix", "*.cli")
+    layers = {"v": 0, "g": 1, "bimanual_bench": 1}
+    graph = {"v": {"g": 7, "bimanual_bench": 3}, "g": {"v": 2}, "bimanual_bench": {}}
+    assert upward_imports(graph, layers) == ["v (line 7, layer 0) imports g (layer 1)"]
+
+
+def test_baselines_use_only_the_public_api():
+    """No baselines module imports a name or module of ``bimanual_bench`` that starts with ``_``."""
+    bad = []
+    for name, path in module_files().items():
+        if not name.startswith("baselines"):
+            continue
+        for node in _imports(ast.parse(path.read_text(encoding="utf-8"))):
+            if (
+                isinstance(node, ast.ImportFrom)
+                and node.level == 0
+                and (node.module or "").startswith("bimanual_bench")
+            ):
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                private += [p for p in node.module.split(".") if p.startswith("_") and p != "__main__"]
+            elif isinstance(node, ast.Import):
+                private = [
+                    a.name
+                    for a in node.names
+                    if a.name.startswith("bimanual_bench") and any(p.startswith("_") for p in a.name.split("."))
+                ]
+            else:
+                continue
+            bad += [f"{name} (line {node.lineno}): {p}" for p in private]
+    assert not bad, "baselines import private parts of bimanual_bench:\n" + "\n".join(bad)
 
 
 PRELOADED = ("numpy", "torch", "scipy.signal", "scipy.stats", "gymnasium", "tqdm")
