@@ -28,6 +28,7 @@ error, a full disk (checked before writing when the server gives the size), a ch
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import hashlib
 import http.client
@@ -155,9 +156,7 @@ def _is_disk_full(exc: OSError) -> bool:
 
 def _disk_full(path: Path, exc: OSError | None = None, *, need: int | None = None, free: int | None = None):
     detail = f" ({exc.strerror})" if exc is not None and exc.strerror else ""
-    sizes = ""
-    if need is not None and free is not None:
-        sizes = f": {_mb(need)} needed, {_mb(free)} free"
+    sizes = f": {_mb(need)} needed, {_mb(free)} free" if need is not None and free is not None else ""
     return DownloadError(
         f"disk full writing {path}{detail}{sizes}; free some space (or choose another --root) and run the same "
         "command again: the partial download is kept and resumes"
@@ -486,6 +485,33 @@ class DownloadReport:
         return "\n".join(lines)
 
 
+def _make_root(root: Path) -> None:
+    """Create ``root`` and its download folder; a :class:`DownloadError` saying why not (a full disk named)."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        (root / DOWNLOAD_DIR).mkdir(exist_ok=True)
+    except OSError as exc:
+        if _is_disk_full(exc):
+            raise _disk_full(root, exc) from None
+        raise DownloadError(f"cannot create the dataset root {root}: {exc.strerror or exc}") from None
+
+
+def _checked_sha256(final: Path, name: str, pin: str | None, recorded: str | None) -> str:
+    """The SHA-256 of a downloaded archive, checked against its pin (or the one an earlier download recorded): on a
+    mismatch the file is deleted and :class:`ChecksumError` says what to do."""
+    seen = sha256_file(final)
+    expected = pin or recorded
+    if expected and seen != expected:
+        final.unlink()
+        source = "pinned" if pin else f"recorded in {STATE_FILE} by an earlier download"
+        raise ChecksumError(
+            f"{name}: SHA-256 mismatch: got {seen}, expected {expected} ({source}); the file was deleted and "
+            "nothing was unpacked. Run again to download it afresh; if the site's hash changed, pass the new "
+            "one with --sha256"
+        )
+    return seen
+
+
 def download(
     root: str | os.PathLike,
     parts: Iterable[str] | str | None = None,
@@ -506,17 +532,8 @@ def download(
     """
     parts = parse_parts(parts)
     root = Path(root)
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        (root / DOWNLOAD_DIR).mkdir(exist_ok=True)
-    except OSError as exc:
-        if _is_disk_full(exc):
-            raise _disk_full(root, exc) from None
-        raise DownloadError(f"cannot create the dataset root {root}: {exc.strerror or exc}") from None
-    pins = {}
-    for k, v in (sha256 or {}).items():
-        name = archive_name(k) if k in PARTS else k
-        pins[name] = str(v).strip().lower()
+    _make_root(root)
+    pins = {archive_name(k) if k in PARTS else k: str(v).strip().lower() for k, v in (sha256 or {}).items()}
     state = read_state(root)
     report = DownloadReport(root=root)
     for part in parts:
@@ -537,27 +554,10 @@ def download(
         if not final.exists():
             if part_file.exists() and part_file.stat().st_size:
                 result.action = "resumed"
-            _fetch(
-                url,
-                part_file,
-                retries=retries,
-                timeout=timeout,
-                progress=progress,
-                desc=name,
-                result=result,
-                sleep=sleep,
-            )
+            fetch = {"retries": retries, "timeout": timeout, "progress": progress, "sleep": sleep}
+            _fetch(url, part_file, desc=name, result=result, **fetch)
             os.replace(part_file, final)
-        seen = sha256_file(final)
-        expected = pin or entry.get("sha256")
-        if expected and seen != expected:
-            final.unlink()
-            source = "pinned" if pin else f"recorded in {STATE_FILE} by an earlier download"
-            raise ChecksumError(
-                f"{name}: SHA-256 mismatch: got {seen}, expected {expected} ({source}); the file was deleted and "
-                "nothing was unpacked. Run again to download it afresh; if the site's hash changed, pass the new "
-                "one with --sha256"
-            )
+        seen = _checked_sha256(final, name, pin, entry.get("sha256"))
         try:
             files = _unpack(final, root, store, name, pinned=pin is not None)
         except ChecksumError:
@@ -577,10 +577,8 @@ def download(
         if not keep_archives:
             final.unlink()
         report.archives.append(result)
-    try:
+    with contextlib.suppress(OSError):
         (root / DOWNLOAD_DIR).rmdir()  # only when empty
-    except OSError:
-        pass
     return report
 
 

@@ -27,8 +27,6 @@ from .entries import (
     MAX_ENTRY_BYTES,
     Entry,
     Submission,
-    VerifyError,
-    VerifyReport,
     check_entry_name,
     default_hardware,
     entry_name,
@@ -38,10 +36,10 @@ from .entries import (
     render_leaderboard,
     scores_document,
     submit,
-    verify,
 )
 from .meta import INPUTS, MetadataError, read_meta, validate_meta
 from .render import RULES
+from .verify import VerifyError, VerifyReport, verify
 
 __all__ = [
     "DEFAULT_LEADERBOARD",

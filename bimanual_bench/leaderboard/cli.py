@@ -16,9 +16,10 @@ import argparse
 import time
 from pathlib import Path
 
-from .entries import DEFAULT_LEADERBOARD, VerifyError, _load, render_leaderboard, submit, verify
+from .entries import DEFAULT_LEADERBOARD, _load, render_leaderboard, submit
 from .meta import read_meta, validate_meta
 from .official import is_practice, practice_note
+from .verify import VerifyError, verify
 
 
 def _submit_command(args: argparse.Namespace) -> int:

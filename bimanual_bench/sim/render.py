@@ -67,13 +67,11 @@ from .generate import _noise, cam_norm, camera_setup, streams
 from .motion import Trajectories, simulate_motion
 from .noise import CONFUSABLE, NoiseParams
 from .scripts import sample_script
+from .static_boxes import table_box as world_table_box
 from .subjects import SUBJECTS
 from .world import (
     CLASS_COLOUR,
     DETECTOR_CLASS,
-    TABLE_CENTRE_Z,
-    TABLE_HALF_X,
-    TABLE_HALF_Z,
     Body,
     SceneObject,
     build_scene,
@@ -219,15 +217,13 @@ def _frame_rng(scene: SimScene, stream: int, t: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, stream, t)))
 
 
-TABLE_THICKNESS_MM = 30.0
-"""The table top slab's thickness, down to the crop box's floor (``offset_h − 20`` = top − 30) less the margin."""
 TABLE_EDGE_MARGIN_MM = 3.0
 """How far the drawn table top stays inside the crop box's faces (depth noise moves its points ~1 mm across them)."""
 
 
 def table_box(scene: SimScene) -> np.ndarray:
-    """The drawn table top ``(x0, x1, y0, y1, z0, z1)``: the slab under the objects (top at the body's ``table_y``)
-    over the part of the world's table (``TABLE_HALF_X``, ``TABLE_HALF_Z``) inside the cam-norm crop box.
+    """The drawn table top ``(x0, x1, y0, y1, z0, z1)``: the world's table slab (:func:`.static_boxes.table_box`,
+    top at the body's ``table_y``) cut to the cam-norm crop box, less :data:`TABLE_EDGE_MARGIN_MM` (its top stays).
 
     The cam-norm offsets locate the table, and stage 2 removes it from object clouds with a box of half-extents
     (350, 20, 350) mm around them; a table drawn wider than that box (the world's is ±480 mm, and the crop is
@@ -236,18 +232,10 @@ def table_box(scene: SimScene) -> np.ndarray:
     simulator has no physics), and are seen alone, as they would be on a table the crop removes.
     """
     crop = TableCrop.from_cam_norm(scene.cam_entry)
-    lo, hi = crop.lower + TABLE_EDGE_MARGIN_MM, crop.upper - TABLE_EDGE_MARGIN_MM
-    bx, ty = scene.body.table_x, scene.body.table_y
-    return np.array(
-        [
-            max(lo[0], bx - TABLE_HALF_X),
-            min(hi[0], bx + TABLE_HALF_X),
-            max(lo[1], ty - TABLE_THICKNESS_MM),
-            ty,
-            max(lo[2], TABLE_CENTRE_Z - TABLE_HALF_Z),
-            min(hi[2], TABLE_CENTRE_Z + TABLE_HALF_Z),
-        ]
-    )
+    box = world_table_box(scene.body)
+    box[0::2] = np.maximum(box[0::2], crop.lower + TABLE_EDGE_MARGIN_MM)  # x0, y0, z0
+    box[[1, 5]] = np.minimum(box[[1, 5]], (crop.upper - TABLE_EDGE_MARGIN_MM)[[0, 2]])  # x1, z1
+    return box
 
 
 # --- ray casting ---------------------------------------------------------------------------------------------------
