@@ -412,8 +412,8 @@ def _check_dtype(a: np.ndarray, name: str, dtype, shape_text: str, where: str) -
         raise SubmissionError(f"{where}: array {name!r} has dtype {a.dtype}, expected {np.dtype(dtype)} {shape_text}")
 
 
-def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "predictions") -> CompactPredictions:
-    """Validate the arrays of a compact submission against ``dataset`` and return them in canonical order."""
+def _compact_keys(arrays: Mapping[str, np.ndarray], dataset, where: str) -> tuple[str, ...]:
+    """The recording keys of a compact submission, after checking its arrays' names, format, dataset and hash."""
     missing = [n for n in REQUIRED_ARRAYS if n not in arrays]
     if missing:
         raise SubmissionError(f"{where}: missing array(s) {missing}; a submission holds {list(REQUIRED_ARRAYS)}")
@@ -445,8 +445,14 @@ def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "pr
     for k in keys:
         if k not in dataset:
             raise SubmissionError(f"{where}: recording {k!r} is not a recording of {dataset.id}")
+    return keys
 
+
+def _compact_top3(arrays: Mapping[str, np.ndarray], dataset, keys: tuple[str, ...], where: str) -> np.ndarray:
+    """The rows' top-3 action ids (``top3`` as given, or reduced from ``scores``), after checking every array's dtype
+    and shape and every row's recording, frame and actions."""
     recording, frame = arrays["recording"], arrays["frame"]
+    has_top3 = "top3" in arrays
     _check_dtype(recording, "recording", np.uint16, "[N]", where)
     _check_dtype(frame, "frame", np.uint32, "[N]", where)
     if frame.ndim != 1 or recording.shape != frame.shape:
@@ -503,6 +509,19 @@ def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "pr
         if len(bad):
             raise SubmissionError(f"{where}: NaN or infinite scores at {row_name(bad[0])} ({len(bad)} rows)")
         top3 = top3_from_scores(scores)
+    return top3
+
+
+def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "predictions") -> CompactPredictions:
+    """Validate the arrays of a compact submission against ``dataset`` and return them in canonical order: the
+    header (:func:`_compact_keys`), the rows (:func:`_compact_top3`), then every labelled frame exactly once."""
+    keys = _compact_keys(arrays, dataset, where)
+    top3 = _compact_top3(arrays, dataset, keys, where)
+    recording, frame = arrays["recording"], arrays["frame"]
+    n = len(frame)
+
+    def row_name(i: int) -> str:
+        return f"frame {int(frame[i])} of {keys[int(recording[i])]}"
 
     # exactly-once coverage of the labelled frames, by global frame number (dataset order)
     offsets = np.zeros(len(dataset) + 1, dtype=np.int64)
