@@ -300,16 +300,29 @@ def observe(
     *,
     context: tuple[str, ...],
 ) -> Observed:
-    """Stage 2's output for the true boxes ``traj`` (see the module docstring)."""
-    E, T = traj.boxes.shape[:2]
+    """Stage 2's output for the true boxes ``traj`` (see the module docstring): the tracked instances of the true
+    objects, then the false positives (in that order of random draws), then the pipeline's timing, smoothing and
+    file order (:func:`_observed`)."""
     nz = subject.noise
-    p = params
-    hand_ids = (vocab.OBJECT_ID["RightHand"], vocab.OBJECT_ID["LeftHand"])
-    gap = int(np.floor(FORGET_S * fps))
+    raw_all = stage2_geometry(traj, body, params)
+    cols = _true_instances(traj, body, raw_all, fps, params, nz, rng)
+    cols += _false_positives(traj.boxes.shape[1], body, raw_all, fps, params, nz, rng, context)
+    return _observed(cols, traj.boxes.shape[1], fps, params, nz, rng)
 
-    # --- which entity is seen when, and as what ------------------------------------------------------------------
-    cols: list[dict] = []  # one per instance: entity, frames mask, class per frame, raw boxes, certainty
-    raw_all = stage2_geometry(traj, body, p)
+
+_HAND_IDS = (vocab.OBJECT_ID["RightHand"], vocab.OBJECT_ID["LeftHand"])
+
+
+def _true_instances(
+    traj: Trajectories, body: Body, raw_all: np.ndarray, fps: int, p: NoiseParams, nz: float, rng: np.random.Generator
+) -> list[dict]:
+    """Which true entity is seen when, and as what: one column per tracked instance (entity, frames mask, class per
+    frame, raw boxes, hand or not, base certainty); an entity lost for longer than :data:`FORGET_S` comes back as a
+    new instance."""
+    E, T = traj.boxes.shape[:2]
+    hand_ids = _HAND_IDS
+    gap = int(np.floor(FORGET_S * fps))
+    cols: list[dict] = []
     for e in range(E):
         cid = int(traj.class_ids[e])
         name = vocab.OBJECTS[cid]
@@ -357,8 +370,22 @@ def observe(
                 cls[first : first + n] = alt
             base = 1.0 if is_hand else rng.uniform(0.5, 0.995)
             cols.append(dict(entity=e, mask=mask, cls=cls, raw=raw, hand=is_hand, base=base, spurious=False))
+    return cols
 
-    # --- false positives ---------------------------------------------------------------------------------------
+
+def _false_positives(
+    T: int,
+    body: Body,
+    raw_all: np.ndarray,
+    fps: int,
+    p: NoiseParams,
+    nz: float,
+    rng: np.random.Generator,
+    context: tuple[str, ...],
+) -> list[dict]:
+    """Spurious instances: a duplicate of a hand, or an object of ``context`` on the body, the table or far behind."""
+    hand_ids = _HAND_IDS
+    cols: list[dict] = []
     n_fp = int(rng.poisson(p.spurious_per_s * nz * T / fps))
     for _ in range(n_fp):
         start = int(rng.integers(T))
@@ -389,7 +416,12 @@ def observe(
         cols.append(
             dict(entity=-1, mask=mask, cls=cls, raw=raw, hand=False, base=rng.uniform(0.06, 0.45), spurious=True)
         )
+    return cols
 
+
+def _observed(cols: list[dict], T: int, fps: int, p: NoiseParams, nz: float, rng: np.random.Generator) -> Observed:
+    """The instances as the pipeline writes them: held frames of a slower pipeline, creation order and names, the
+    camera tilt, the smoothing and past boxes, then flat in file order with the certainties."""
     # --- a slower pipeline: every frame shows the last frame stage 2 ran on ---------------------------------------
     held = held_frames(T, p.perception_every)
     if held is not None:
