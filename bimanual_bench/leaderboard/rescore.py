@@ -25,11 +25,11 @@ from .entries import (
     _read_entry,
     _render,
     _sha256,
-    _stored_predictions,
     _visible_dirs,
     scores_document,
 )
 from .runs import run_files, scores_for_runs
+from .verify import _stored_predictions
 
 
 @dataclass
