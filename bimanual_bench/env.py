@@ -12,11 +12,13 @@ import numpy as np
 from gymnasium import spaces
 
 from . import vocab
+from .context_boxes import context_provider
 from .data import Dataset, resolve_dataset
 from .graphs import (
     INSTANCE_BOX_FEATURES,
     MIRRORING,
     NODE_CLASSES,
+    WINDOW,
     GraphBatch,
     GraphInstance,
     GraphInstances,
@@ -27,7 +29,6 @@ from .graphs import (
     mirror_boxes,
 )
 from .registry import DEFAULT_DATASET
-from .scene_context import context_provider
 from .splits import SPLITS, SplitError, check_fold
 from .vocab import NUM_ACTIONS
 
@@ -163,7 +164,7 @@ class BimanualActionsEnv(gym.Env):
         root: str | None = None,
         include_boxes: bool = False,
         context: tuple[str, ...] | list[str] = (),
-        window: int = 1,
+        window: int = WINDOW,
         corruption: str | None = None,
         severity: int | None = None,
     ) -> None:

@@ -10,28 +10,7 @@ From a classifier to an entry::
     # bimanual-bench submit submission.npz --meta submission.meta.json
 """
 
-from .entries import (
-    DEFAULT_LEADERBOARD,
-    ENTRY_FILES,
-    HEADLINE,
-    MAX_ENTRY_BYTES,
-    Entry,
-    Submission,
-    VerifyError,
-    VerifyReport,
-    check_entry_name,
-    default_hardware,
-    entry_name,
-    load_entries,
-    make_submission,
-    prepare_entry,
-    render_leaderboard,
-    scores_document,
-    submit,
-    verify,
-)
-from .meta import INPUTS, MetadataError, read_meta, validate_meta
-from .predictions import (
+from ..predictions import (
     FORMAT,
     CompactPredictions,
     SubmissionError,
@@ -41,7 +20,26 @@ from .predictions import (
     scores_from_top3,
     top3_from_scores,
 )
+from .entries import (
+    DEFAULT_LEADERBOARD,
+    ENTRY_FILES,
+    HEADLINE,
+    MAX_ENTRY_BYTES,
+    Entry,
+    Submission,
+    check_entry_name,
+    default_hardware,
+    entry_name,
+    load_entries,
+    make_submission,
+    prepare_entry,
+    render_leaderboard,
+    scores_document,
+    submit,
+)
+from .meta import INPUTS, MetadataError, read_meta, validate_meta
 from .render import RULES
+from .verify import VerifyError, VerifyReport, verify
 
 __all__ = [
     "DEFAULT_LEADERBOARD",

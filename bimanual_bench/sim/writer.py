@@ -11,7 +11,9 @@ The tree is what a user who downloaded the real dataset would have (the parts th
 so reading it back with :func:`bimanual_bench.kit.read_recording` gives exactly the in-memory recordings.
 
 :func:`generate_kit_tree` never leaves a half-written output: it writes into a hidden sibling folder and renames it
-into place only once everything is written; on any failure (or Ctrl-C) the partial folder is removed.
+into place only once everything is written (:func:`bimanual_bench.atomic.install_folder`, the package's one folder
+swap: the renames are fsync-ed, a replaced tree is put back if the new one cannot be renamed); on any failure (or
+Ctrl-C) the partial folder is removed.
 """
 
 from __future__ import annotations
@@ -22,13 +24,14 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from ..atomic import install_folder, new_temp_folder
 from ..errors import BimanualBenchError
 from ..kit.metadata import write_cam_norm
 from ..kit.paths import cam_norm_path
 from ..kit.recording_io import write_recording
 from ..recording import Recording
-from ..registry import DEFAULT_DATASET
-from .datasets import check_keys, get_dataset
+from ..registry import DEFAULT_DATASET, get_sim_spec
+from .datasets import check_keys
 from .generate import cam_norm, iter_dataset, simulate
 
 
@@ -94,7 +97,7 @@ def _write_parallel(
     """Generate and write each recording in a worker process (JSON encoding is most of the time)."""
     from tqdm import tqdm
 
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     jobs = [(k, seed, ds.noise, str(root)) for k in keys]
     with ProcessPoolExecutor(max_workers=processes) as pool:
         for _ in tqdm(
@@ -121,13 +124,13 @@ def generate_kit_tree(
 ) -> Path:
     """Simulate a dataset and write its KIT tree at ``out``, atomically (see the module docstring).
 
-    Raises :class:`~.datasets.UnknownDatasetError` for an unknown id and :class:`OutputFolderError` when ``out``
+    Raises :class:`~bimanual_bench.registry.DatasetError` for an unknown id and :class:`OutputFolderError` when ``out``
     exists and is not empty (unless ``force``: it is then replaced once the new tree is complete) or cannot be
     written; in every error case nothing is left behind. ``processes`` (default: one per core) generate and write
     recordings in parallel; the files are the same whatever the number. ``keys`` restricts the tree to some of
     the dataset's recordings (a quick look; each is bit-identical to its copy in the full tree).
     """
-    ds = get_dataset(dataset_id)
+    ds = get_sim_spec(dataset_id).sim
     seed = ds.seed if seed is None else int(seed)
     processes = default_processes() if processes is None else int(processes)
     keys = ds.keys if keys is None else tuple(keys)
@@ -135,10 +138,10 @@ def generate_kit_tree(
     out = Path(out).absolute()
     _check_output(out, force)
     created = _make_parent(out.parent)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    tmp = None
     try:
         try:
-            tmp.mkdir()
+            tmp = new_temp_folder(out.parent, out.name)
         except OSError as exc:
             raise OutputFolderError(f"cannot write to {out.parent}: {exc.strerror or exc}") from None
         try:
@@ -146,21 +149,12 @@ def generate_kit_tree(
                 _write_parallel(tmp, dataset_id, seed, processes, progress, keys)
             else:
                 write_kit_tree(tmp, iter_dataset(dataset_id, seed=seed, keys=keys, progress=progress), seed=seed)
-            if out.exists():
-                old = out.parent / f".{out.name}.old-{os.getpid()}"
-                out.rename(old)
-                try:
-                    tmp.rename(out)
-                except OSError:
-                    old.rename(out)
-                    raise
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                tmp.rename(out)
+            install_folder(tmp, out, overwrite=True)  # _check_output refused a folder that may not be replaced
         except OSError as exc:
             raise OutputFolderError(f"cannot write to {out}: {exc.strerror or exc}") from None
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         for q in reversed(created):
             try:
                 q.rmdir()

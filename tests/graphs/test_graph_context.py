@@ -8,21 +8,21 @@ import pytest
 from builders import FIXTURES, make_recording, tiny_dataset
 
 from bimanual_bench import cache, vocab
+from bimanual_bench.context_boxes import ContextError, context_provider, kit_context_boxes, table_from_cam_norm
 from bimanual_bench.data import Dataset
 from bimanual_bench.graphs import (
     CONTEXT_CLASS,
     NODE_CLASSES,
     TEMPORAL_BIT,
     SceneGraphs,
-    add_context_nodes,
     check_context,
     mirror_bits,
     mirror_classes,
+    with_context_objects,
 )
 from bimanual_bench.kit.detections import BODY_25_JOINTS, PoseFrame
 from bimanual_bench.perception.head import FACE_KEYPOINTS, HEAD_SIZE_MM, head_box_from_pose
 from bimanual_bench.perception.relations import compute_relation_bits
-from bimanual_bench.scene_context import ContextError, context_provider, kit_context_boxes, table_from_cam_norm
 
 B = {name: 1 << i for i, name in enumerate(vocab.RELATIONS)}
 T = int(TEMPORAL_BIT)
@@ -197,7 +197,7 @@ def test_context_nodes_hand_checked():
 
 def test_context_relations_equal_the_engine_on_whole_extended_frames(recordings):
     for rec in recordings:
-        aug = add_context_nodes(rec, CONTEXT)
+        aug = with_context_objects(rec, CONTEXT)
         assert aug.instance_names[-2:] == ("table", "head") and len(aug.class_ids) == len(rec.class_ids) + 2 * (
             rec.num_frames
         )
@@ -265,7 +265,7 @@ def test_bad_context_arguments():
     with pytest.raises(ValueError, match="no 'head' box"):
         SceneGraphs([rec], context=["head"], context_boxes=lambda r: {"table": CONTEXT["table"]})
     with pytest.raises(ValueError, match="shape"):
-        add_context_nodes(rec, {"table": np.zeros(4)}, ["table"])
+        with_context_objects(rec, {"table": np.zeros(4)}, ["table"])
 
 
 # -- where the boxes come from --------------------------------------------------------------------------------------
@@ -279,7 +279,7 @@ def rendered():
 
 
 def test_sim_boxes_are_the_simulated_table_and_rendered_head(rendered):
-    from bimanual_bench.sim.context import context_boxes, recording_body
+    from bimanual_bench.sim.static_boxes import context_boxes, recording_body
     from bimanual_bench.sim.world import TABLE_CENTRE_Z, TABLE_HALF_X, TABLE_HALF_Z
 
     scene, renderer, _, _ = rendered
@@ -359,7 +359,7 @@ def test_dataset_context_graphs_are_lazy_and_change_no_recording_or_hash():
     assert graphs.num_frames == plain.num_frames and np.array_equal(graphs.labels, plain.labels)
     assert cache.content_hash(*cache.pack(ds.recordings)) == digest
     # the graphs' own instances are those of the plain graphs, each frame followed by the table and the head
-    from bimanual_bench.sim.context import context_boxes
+    from bimanual_bench.sim.static_boxes import context_boxes
 
     rec = ds.recordings[0]
     boxes = context_boxes(rec.key, seed=SIM_SEED)
