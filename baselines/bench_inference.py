@@ -4,7 +4,7 @@ One call scores both hands of one frame (the right hand's windowed scene graph a
 graphs), exactly as :func:`bimanual_bench.evaluate`'s online runner calls an agent and times it. Three agents score
 the same test frames of a fold, interleaved frame by frame so that machine load hits them alike:
 
-- ``fast``: the split-weight pass (:mod:`baselines.graph_network.fast`) in float32, the exact path;
+- ``fast``: the split-weight pass (:mod:`baselines.graph_network.split_weights`) in float32, the exact path;
 - ``reduced``: the same pass in bfloat16 (bfloat16 matrix units where the CPU has them);
 - ``straightforward``: the literal model (concatenate, then ``Linear``) with the same weights.
 
@@ -53,7 +53,7 @@ AGENTS = ("fast", "reduced", "straightforward")
 
 def bfloat16_native() -> bool:
     """Whether this CPU has bfloat16 matrix units (``avx512_bf16`` or ``amx_bf16``); else bfloat16 is emulated."""
-    from .graph_network.fast import bfloat16_native as detect
+    from .graph_network.split_weights import bfloat16_native as detect
 
     return detect()
 
@@ -222,10 +222,11 @@ def run(args) -> int:
     import bimanual_bench
     from bimanual_bench.errors import BimanualBenchError
 
-    from .graph_network import experiment, load_checkpoint
+    from .experiment import ExperimentConfig
+    from .graph_network import load_checkpoint
     from .graph_network.agent import GraphNetworkAgent
-    from .graph_network.config import ExperimentConfig
     from .graph_network.training import build_model
+    from .registry import experiment
 
     max_seconds = getattr(args, "max_seconds", DEFAULT_MAX_SECONDS)
     if not max_seconds > 0:

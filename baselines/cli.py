@@ -44,7 +44,7 @@ from bimanual_bench.cli import run_command  # noqa: E402
 
 COMMANDS: tuple[str, ...] = (
     "baselines.commands.reproduce",
-    "baselines.commands.frame",
+    "baselines.commands.frame_baselines",
     "baselines.commands.submit",
     "baselines.commands.study",
     "baselines.commands.robustness",

@@ -20,13 +20,13 @@ from bimanual_bench import vocab
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.samples import recording_frames
 
-from .template import FEATURES, hand_features, observation_features, observations_features
+from .template import FEATURES, WINDOW, hand_features, observation_features, observations_features
 
 
 class LogisticAgent:
     """Logistic regression over the bag of hand relations; an agent for :func:`bimanual_bench.evaluate`."""
 
-    window = 1  # the current frame only
+    window = WINDOW  # the current frame only
 
     def __init__(self, classifier) -> None:
         self.classifier = classifier
@@ -85,3 +85,19 @@ class LogisticAgent:
             return np.zeros((0, 2, vocab.NUM_ACTIONS), dtype=np.float32)
         x = observations_features(observations).reshape(-1, FEATURES)
         return self._scores(x).reshape(len(observations), 2, -1)
+
+
+class LogisticFamily:
+    """Logistic regression as a per-frame family (:class:`~baselines.family.FrameFamily`) of the registry."""
+
+    code = "baselines/logistic.py"
+    command = "logistic"
+
+    def fit(self, dataset, keys, *, seed: int) -> LogisticAgent:
+        return LogisticAgent.fit(dataset, keys, seed=seed)
+
+    def parameters(self, agent: LogisticAgent) -> int:
+        return agent.parameters
+
+
+FAMILY = LogisticFamily()

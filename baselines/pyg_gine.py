@@ -33,12 +33,13 @@ from torch.nn import functional as F
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import TorchAgent
 from bimanual_bench.samples import LEFT, hand_samples
-from bimanual_bench.splits import check_disjoint
 from bimanual_bench.torch import HandSamples, graph_tensors
 
-from .graph_network.config import ExperimentConfig
+from .experiment import ExperimentConfig
+from .family import TorchFamily
+from .graph_network.graph_tables import scene_graphs
 from .graph_network.model import NUM_ACTIONS
-from .graph_network.training import TrainResult, training_stopping
+from .trainer import TrainResult, by_recording, start_training, training_stopping
 
 
 def _pyg():
@@ -132,13 +133,8 @@ def train(
     """Train ``config``'s GINE model on ``fold.train``, selecting the state by validation loss on ``fold.validation``
     (``fold``: a :class:`bimanual_bench.splits.Fold`; its test recordings are not read)."""
     _, to_pyg = _pyg()
-    check_disjoint(fold)
-    if not fold.train or not fold.validation:
-        raise ValueError(f"fold {fold.fold} has no training or no validation recordings")
-    t0 = time.perf_counter()
+    model, t0 = start_training(fold, config, build_model, seed=seed, device=device)
     tc = config.train
-    torch.manual_seed(seed)
-    model = build_model(config).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.learning_rate)
     train_set = _samples(dataset, fold, "train", config, seed)
     val_set = _samples(dataset, fold, "validation", config, seed + 1)
@@ -189,7 +185,7 @@ def predict(
     _, to_pyg = _pyg()
     model.eval()
     m = config.model
-    graphs = dataset.context_scene_graphs(m.context) if m.context else dataset.scene_graphs
+    graphs = scene_graphs(dataset, config)
     keys = list(keys)
     samples = hand_samples(dataset, keys)
     scores = np.zeros((len(samples), NUM_ACTIONS), dtype=np.float32)
@@ -201,11 +197,25 @@ def predict(
         )
         data = to_pyg(graph_tensors(batch)).to(device)
         scores[start : start + len(part)] = torch.softmax(model(data), -1).cpu().numpy()
-    frames = len(samples) // 2
-    per_frame = np.stack([scores[:frames], scores[frames:]], axis=1)
-    out, offset = {}, 0
-    for key in keys:
-        t = dataset[key].num_frames
-        out[key] = per_frame[offset : offset + t]
-        offset += t
-    return out
+    return by_recording(scores, dataset, keys)
+
+
+class GINEFamily(TorchFamily):
+    """``pyg-gine`` as a model family of :mod:`baselines.registry` (this module's functions)."""
+
+    code = "baselines/pyg_gine.py"
+
+    def build(self, config: ExperimentConfig) -> GINEClassifier:
+        return build_model(config)
+
+    def train(self, dataset, fold, config: ExperimentConfig, **kwargs) -> TrainResult:
+        return train(dataset, fold, config, **kwargs)
+
+    def predict(self, model, dataset, keys, config: ExperimentConfig, **kwargs) -> dict[str, np.ndarray]:
+        return predict(model, dataset, keys, config, **kwargs)
+
+    def agent(self, model, config: ExperimentConfig, device: str = "cpu") -> TorchAgent:
+        return agent(model, config, device)
+
+
+FAMILY = GINEFamily()

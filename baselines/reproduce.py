@@ -40,7 +40,6 @@ the failed pairs; ``failures.json`` keeps their errors. Re-running the same comm
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import socket
 import time
@@ -52,44 +51,33 @@ from typing import Any
 import numpy as np
 import torch
 
-from bimanual_bench.atomic import atomic_path, write_json_atomic, write_text_atomic
+from bimanual_bench.atomic import write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import load_predictions, save_predictions
 from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.registry import DATASETS, SPECS
-from bimanual_bench.scoring import Report, plot_confusion, plot_timeline, score, table_ii
+from bimanual_bench.scoring import Report
 from bimanual_bench.splits import FOLDS, SplitError, parse_folds
 
+from . import registry
 from .devices import pick_device
-from .early_stopping import stopped_by
 from .executors import Executor, Task, make_executor
-from .graph_network import training as graph_network
-from .graph_network.checkpoint import (
-    META,
-    WEIGHTS,
-    CheckpointError,
-    read_meta,
-    save_checkpoint,
-    sha256_file,
+from .experiment import ConfigError, ExperimentConfig
+from .graph_network.checkpoint import WEIGHTS, CheckpointError, read_meta, save_checkpoint, sha256_file
+from .presets import PRESETS
+from .registry import MODELS, experiment
+from .run_folder import (
+    MAX_RESULT_BYTES,
+    MAX_RUN_BYTES,
+    PREDICTIONS,
+    RESULT,
+    RUN_FORMAT,
+    RUN_FORMAT_VERSION,
+    RunFolder,
+    clear_partial,
 )
-from .graph_network.config import (
-    ALL_MODELS,
-    MODELS,
-    PRESETS,
-    PYG_MODELS,
-    SEQUENCE_MODELS,
-    ConfigError,
-    ExperimentConfig,
-    experiment,
-)
+from .run_tables import failures_record, write_model, write_tables
 
-RUN_FORMAT = "bimanual-bench-baselines/reproduce"
-MAX_RUN_BYTES = 1024 * 1024
-"""Upper bound of a ``run.json`` read back (a few hundred bytes are written)."""
-MAX_RESULT_BYTES = 64 * 1024 * 1024
-"""Upper bound of a pair's ``result.json`` read back (its training history: well under a megabyte)."""
-RUN_FORMAT_VERSION = 1
-RESULT, PREDICTIONS, FAILURES = "result.json", "predictions.npz", "failures.json"
 FAIL_PAIRS_ENV = "BIMANUAL_BENCH_BASELINES_FAIL_PAIRS"
 """Test hook: ``model:fold[,model:fold...]`` pairs whose task raises at its start (read by :func:`reproduce`)."""
 
@@ -124,32 +112,21 @@ class PairsFailedError(BimanualBenchError):
             f"{len(self.failures)} of {total} pairs failed:\n"
             + "".join(f"  {f}\n" for f in self.failures)
             + f"Finished pairs are kept in {result.out}/models; predictions and reports written for: {written}; "
-            f"Tables I and II not written (they need every pair). Errors with tracebacks: {result.out / FAILURES}. "
+            "Tables I and II not written (they need every pair). Errors with tracebacks: "
+            f"{RunFolder(result.out).failures}. "
             "Re-run the same command to run only the missing pairs."
         )
 
 
 # -- arguments --------------------------------------------------------------------------------------------------------
-def model_family(name: str):
-    """The module whose ``train`` / ``predict`` run model ``name``: the graph network, or the long-context model."""
-    if name in SEQUENCE_MODELS:
-        from . import long_context
-
-        return long_context
-    if name in PYG_MODELS:
-        from . import pyg_gine
-
-        return pyg_gine
-    return graph_network
-
-
 def parse_models(text: str | Sequence[str]) -> tuple[str, ...]:
     """Models from ``"reference,contact"`` (or a sequence of names), in the given order, de-duplicated."""
     names = [m.strip() for m in text.split(",")] if isinstance(text, str) else list(text)
+    known = registry.reproducible()
     out = []
     for name in names:
-        if name not in ALL_MODELS:
-            raise ReproduceError(f"unknown model {name!r}; expected one of {list(ALL_MODELS)}")
+        if name not in known:
+            raise ReproduceError(f"unknown model {name!r}; expected one of {list(known)}")
         if name not in out:
             out.append(name)
     if not out:
@@ -223,7 +200,7 @@ def _run_record(dataset, preset: str, seed: int, overrides: dict) -> dict:
 def _check_run(out: Path, record: dict) -> None:
     """Refuse an ``out`` this run must not write into: a file, a folder of other files (they would be overwritten:
     ``table_i.md``, ``figures/``), or the folder of another run."""
-    path = out / "run.json"
+    path = RunFolder(out).run_json
     if os.path.lexists(out) and not out.is_dir():
         raise ReproduceError(f"{out}: exists and is not a folder; --out must be a new or empty folder or a run folder")
     if not os.path.lexists(path):
@@ -242,10 +219,6 @@ def _check_run(out: Path, record: dict) -> None:
                 f"{out} holds results of another run ({label} {old.get(key)!r}, this run {record[key]!r}); "
                 "use a fresh --out or delete that folder — results of different runs are never mixed"
             )
-
-
-def _pair_dir(out: Path, model: str, fold: int) -> Path:
-    return out / "models" / model / f"fold_{fold}"
 
 
 def _finished(pair: Path, config: ExperimentConfig, dataset, seed: int) -> bool:
@@ -276,19 +249,11 @@ def _finished(pair: Path, config: ExperimentConfig, dataset, seed: int) -> bool:
     return True
 
 
-def _clear_partial(pair: Path) -> None:
-    if not pair.exists():
-        return
-    for child in pair.iterdir():
-        if child.name in (WEIGHTS, META, PREDICTIONS, RESULT) or child.name.endswith(".tmp"):
-            child.unlink()
-
-
 def _run_pair(dataset, fold: int, config: ExperimentConfig, seed: int, pair: Path, device: str, progress: bool):
     """Train, predict and save one pair into ``pair``: ``(predictions, summary line)``."""
     split = dataset.fold(fold)
     label = f"{config.model_name} fold {fold}"
-    impl = model_family(config.model_name)
+    impl = registry.family(config.model_name)
     result = impl.train(dataset, split, config, seed=seed, device=device, progress=progress, desc=f"train {label}")
     t0 = time.perf_counter()
     preds = impl.predict(
@@ -376,7 +341,7 @@ def run_pair_job(
             " every node must load the same version of the dataset"
         )
     pair = Path(pair_dir)
-    _clear_partial(pair)
+    clear_partial(pair)
     preds, message = _run_pair(dataset, fold, cfg, seed, pair, device, progress)
     if log is not None:
         log(message)
@@ -414,27 +379,13 @@ def _collect(outcome, out: Path, config: ExperimentConfig, dataset, seed: int) -
     value = outcome.value
     if value.get("predictions") is not None:
         return value["predictions"]
-    pair = _pair_dir(out, *outcome.task.key)
+    pair = RunFolder(out).pair(*outcome.task.key)
     if not _finished(pair, config, dataset, seed):
         raise ReproduceError(
             f"the task ran on {value.get('node')}, but {pair / RESULT} is not here: --out must be a folder that every "
             "node of the cluster reaches at the same path (a shared file system)"
         )
     return load_predictions(pair / PREDICTIONS)
-
-
-def _failures_record(result: ReproduceResult, dataset, preset: str, seed: int, executor: Executor, models) -> dict:
-    return {
-        **_meta(dataset, preset, seed, result.folds, executor, models),
-        "executor": executor.describe(),
-        "failed": [
-            {"model": f.model, "fold": f.fold, "error": f.error, "attempts": f.attempts, "traceback": f.traceback}
-            for f in result.failed
-        ],
-        "pairs_run": [list(p) for p in result.ran],
-        "pairs_reused": [list(p) for p in result.skipped],
-        "complete_models": result.complete_models,
-    }
 
 
 @dataclass
@@ -482,14 +433,15 @@ def plan_run(
     record = _run_record(dataset, preset, seed, overrides)
     _check_run(out, record)
     out.mkdir(parents=True, exist_ok=True)
-    if not (out / "run.json").exists():
-        write_json_atomic(out / "run.json", record)
+    folder = RunFolder(out)
+    if not folder.run_json.exists():
+        write_json_atomic(folder.run_json, record)
 
     order = [(m, f) for m in models for f in folds]
     plan = RunPlan(dataset, out, preset, seed, models, folds, configs, record, executor, order, [], {})
     inject = _injected_failures()
     for model, fold in order:
-        pair = _pair_dir(out, model, fold)
+        pair = folder.pair(model, fold)
         s = pair_seed(seed, fold)
         if _finished(pair, configs[model], dataset, s):
             plan.reused[(model, fold)] = load_predictions(pair / PREDICTIONS)
@@ -544,8 +496,9 @@ def write_results(plan: RunPlan, result: ReproduceResult, pair_predictions: dict
     report and figures; then, with every pair finished, the timeline and Tables I and II — else ``failures.json``
     and :class:`PairsFailedError`. ``result`` gets the reports and the files written."""
     out, dataset = plan.out, plan.dataset
-    stops = stopping_record(out, [p for p in plan.order if p in pair_predictions])
-    result.files.append(write_json_atomic(out / "run.json", {**plan.record, "training": stops}))
+    folder = RunFolder(out)
+    stops = folder.stopping_record([p for p in plan.order if p in pair_predictions], ReproduceError)
+    result.files.append(write_json_atomic(folder.run_json, {**plan.record, "training": stops}))
     capped = [f"{m} fold {f}" for m, per_fold in stops.items() for f, s in per_fold.items() if s["stopped_by"] == "cap"]
     if capped:
         log(
@@ -558,69 +511,13 @@ def write_results(plan: RunPlan, result: ReproduceResult, pair_predictions: dict
             continue
         predictions[model] = {k: v for f in plan.folds for k, v in pair_predictions[(model, f)].items()}
         result.complete_models.append(model)
-        _write_model(plan, result, model, predictions[model], stops[model])
+        write_model(plan, result, model, predictions[model], stops[model])
     if result.failed:
-        record = _failures_record(result, dataset, plan.preset, plan.seed, plan.executor, plan.models)
-        result.files.append(write_json_atomic(out / FAILURES, record))
+        record = failures_record(result, dataset, plan.preset, plan.seed, plan.executor, plan.models)
+        result.files.append(write_json_atomic(folder.failures, record))
         raise PairsFailedError(result)
-    (out / FAILURES).unlink(missing_ok=True)
-    _write_tables(plan, result, predictions)
-
-
-def _write_model(plan: RunPlan, result: ReproduceResult, model: str, predictions: dict, stops: dict) -> None:
-    """One complete model's pooled predictions, official report, validation curves and confusion figures."""
-    out, dataset, folds, figures = plan.out, plan.dataset, plan.folds, plan.out / "figures"
-    result.files.append(save_predictions(out / "predictions" / f"{model}.npz", predictions))
-    report = score(predictions, dataset, folds)
-    result.reports[model] = report
-    result.files.append(write_json_atomic(out / "reports" / f"{model}.json", {**report.to_dict(), "training": stops}))
-    result.files.append(
-        _atomic_figure(
-            figures / f"val_loss_{model}.png",
-            lambda p: plot_validation_curves(
-                stops, p, title=f"{model}: validation loss ({dataset.id}, preset {plan.preset})"
-            ),
-        )
-    )
-    for k, matrix in ((1, report.confusion_top1), (3, report.confusion_top3)):
-        result.files.append(
-            _atomic_figure(
-                figures / f"confusion_{model}_top{k}.png",
-                lambda p, m=matrix, k=k: plot_confusion(
-                    m, p, title=f"{model}, top-{k} ({dataset.id}, folds {_folds_text(folds)})"
-                ),
-            )
-        )
-
-
-def _write_tables(plan: RunPlan, result: ReproduceResult, predictions: dict) -> None:
-    """The timeline figure and Tables I and II (Markdown and JSON), once every pair has finished."""
-    out, dataset, folds, models = plan.out, plan.dataset, plan.folds, plan.models
-    meta = _meta(dataset, plan.preset, plan.seed, folds, plan.executor, models)
-    main_model = "reference" if "reference" in models else models[0]
-    timeline_key = dataset.fold(folds[0]).test[0]
-    result.files.append(
-        _atomic_figure(
-            out / "figures" / "timeline.png",
-            lambda p: plot_timeline(dataset, predictions[main_model], timeline_key, p),
-        )
-    )
-    header = f"{dataset.id} ({dataset.content_hash[:12]}), preset {plan.preset}, seed {plan.seed}"
-    header += f", folds {_folds_text(folds)}"
-    t1 = result.reports[main_model].table_i()
-    result.files.append(write_text_atomic(out / "table_i.md", f"# Table I: {main_model}\n\n{header}\n\n{t1}\n"))
-    result.files.append(write_json_atomic(out / "table_i.json", {"model": main_model, **meta, **_table_i(result)}))
-    t2 = table_ii(result.reports, paper=True)
-    result.files.append(write_text_atomic(out / "table_ii.md", f"# Table II\n\n{header}\n\n{t2}\n"))
-    result.wall_seconds = time.perf_counter() - result.started
-    timing = {
-        "seconds_this_invocation": round(result.wall_seconds, 1),
-        "pairs_run": [list(p) for p in result.ran],
-        "pairs_reused": [list(p) for p in result.skipped],
-        "train_and_predict_seconds": _pair_seconds(out, models, folds),
-    }
-    summaries = {m: r.summary() for m, r in result.reports.items()}
-    result.files.append(write_json_atomic(out / "table_ii.json", {**meta, "models": summaries, "timing": timing}))
+    folder.failures.unlink(missing_ok=True)
+    write_tables(plan, result, predictions)
 
 
 def reproduce(
@@ -672,100 +569,3 @@ def reproduce(
     finally:
         result.wall_seconds = time.perf_counter() - started
     return result
-
-
-def stopping_record(out: Path, pairs: Iterable[tuple[str, int]]) -> dict[str, dict[str, dict]]:
-    """Why and when each finished pair stopped training, from its ``result.json``: ``{model: {fold: {"stopped_by":
-    "rule" | "cap", "best_iteration", "iterations", "best_val_loss", "val_curve": [[iteration, val_loss], ...]}}}``
-    (a long-context pair's curve holds both stages, its second stage's iterations counted after the first's)."""
-    record: dict[str, dict[str, dict]] = {}
-    for model, fold in pairs:
-        t = json.loads((_pair_dir(out, model, fold) / RESULT).read_text())["training"]
-        curve, offset, stage = [], 0, None
-        for h in t["history"]:
-            if h.get("stage") != stage and curve and h.get("stage") is not None:
-                offset = curve[-1][0]  # a new stage restarts its iteration count
-            stage = h.get("stage")
-            curve.append([h["iteration"] + offset, h["val_loss"]])
-        record.setdefault(model, {})[str(fold)] = {
-            "stopped_by": stopped_by(t["stopped_early"]),
-            "best_iteration": t["best_iteration"],
-            "iterations": t["iterations"],
-            "best_val_loss": t["best_val_loss"],
-            "val_curve": curve,
-        }
-    return record
-
-
-def plot_validation_curves(per_fold: dict[str, dict], path: Path, *, title: str = "") -> Path:
-    """One model's validation-loss curve of every fold, its best check marked and a cap stop drawn dashed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
-    for fold, s in sorted(per_fold.items(), key=lambda kv: int(kv[0])):
-        it, loss = zip(*s["val_curve"]) if s["val_curve"] else ((), ())
-        style = "-" if s["stopped_by"] == "rule" else "--"
-        (line,) = ax.plot(it, loss, style, lw=1.2, label=f"fold {fold} ({s['stopped_by']}, best {s['best_iteration']})")
-        if s["val_curve"]:  # the best check: the curve's minimum (a long-context curve counts both stages)
-            best = min(s["val_curve"], key=lambda point: point[1])
-            ax.plot([best[0]], [best[1]], "o", color=line.get_color(), ms=4)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("validation cross-entropy (last step)")
-    ax.set_title(title, fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
-
-
-def _folds_text(folds) -> str:
-    folds = list(folds)
-    if folds == list(range(folds[0], folds[-1] + 1)) and len(folds) > 1:
-        return f"{folds[0]}-{folds[-1]}"
-    return ",".join(map(str, folds))
-
-
-def _meta(dataset, preset, seed, folds, executor: Executor, models: Sequence[str] = MODELS) -> dict:
-    """The run's identity and the command that reproduces it (the executor and torch threads included: with more
-    than one thread training is not bit-for-bit repeatable)."""
-    threads = executor.threads or torch.get_num_threads()
-    where = "" if executor.name == "local" else f" --executor {executor.name}"
-    which = "" if tuple(models) == MODELS else f" --models {','.join(models)}"
-    return {
-        "dataset": dataset.id,
-        "content_hash": dataset.content_hash,
-        "preset": preset,
-        "seed": seed,
-        "folds": list(folds),
-        "command": (
-            f"bimanual-bench-baselines reproduce --dataset {dataset.id} --preset {preset}{which} "
-            f"--folds {_folds_text(folds)} --seed {seed}{where} --threads {threads}"
-        ),
-    }
-
-
-def _table_i(result: ReproduceResult) -> dict:
-    main = "reference" if "reference" in result.reports else next(iter(result.reports))
-    r = result.reports[main]
-    return {"top1": r.top1, "top3": r.top3}
-
-
-def _pair_seconds(out: Path, models, folds) -> dict:
-    times = {}
-    for m in models:
-        for f in folds:
-            rec = json.loads((_pair_dir(out, m, f) / RESULT).read_text())
-            times[f"{m}/fold_{f}"] = round(rec["training"]["seconds"] + rec["predict_seconds"], 1)
-    return times
-
-
-def _atomic_figure(path: Path, draw) -> Path:
-    """``draw(file name)`` into a temporary file renamed to ``path`` (:func:`bimanual_bench.atomic.atomic_path`)."""
-    with atomic_path(path) as tmp:
-        draw(tmp)
-    return path

@@ -24,10 +24,10 @@ from bimanual_bench.errors import UsageError
 from bimanual_bench.scoring.robustness import ALL_CELLS, parse_cell
 from bimanual_bench.splits import FOLDS
 
-from .checkpoints import load_checkpoint
-from .graph_network.config import ExperimentConfig
-from .reproduce import model_family, pair_seed
-from .submission import FRAME_BASELINES, frame_baseline
+from . import registry
+from .experiment import ExperimentConfig
+from .reproduce import pair_seed
+from .run_folder import RunFolder
 
 
 def run_folder(run: str | Path) -> Path:
@@ -43,11 +43,7 @@ def run_folder(run: str | Path) -> Path:
 
 def run_models(run: Path) -> list[str]:
     """The models of a run that finished every fold."""
-    out = []
-    for d in sorted((run / "models").glob("*")):
-        if all((d / f"fold_{f}" / "result.json").is_file() for f in FOLDS):
-            out.append(d.name)
-    return out
+    return RunFolder(run).finished_models(FOLDS)
 
 
 class _Predictors:
@@ -60,15 +56,14 @@ class _Predictors:
     def __call__(self, model: str, fold: int) -> Callable:
         key = (model, fold)
         if key not in self._memo:
-            if model in FRAME_BASELINES:
-                fit = frame_baseline(model)[0]
-                agent = fit(self.base, self.base.fold(fold).train, seed=pair_seed(self.seed, fold))
+            family = registry.family(model)
+            if model in registry.frame_baselines():
+                agent = family.fit(self.base, self.base.fold(fold).train, seed=pair_seed(self.seed, fold))
                 self._memo[key] = agent.predict
             else:
-                pair = self.run / "models" / model / f"fold_{fold}"
-                net, meta = load_checkpoint(pair, dataset=self.base, model_name=model, fold=fold)
+                pair = RunFolder(self.run).pair(model, fold)
+                net, meta = registry.load_checkpoint(pair, dataset=self.base, model_name=model, fold=fold)
                 cfg = ExperimentConfig.from_dict(meta["config"])
-                family = model_family(model)
 
                 def predict(dataset, keys, net=net, cfg=cfg, family=family):
                     return family.predict(net, dataset, keys, cfg, device=self.device, progress=False)
@@ -135,18 +130,17 @@ def run_robustness(
     run = run_folder(run) if run is not None else None
     base = load_dataset(dataset, progress=progress)
     if run is not None:
-        record = json.loads((run / "run.json").read_text())
+        record = RunFolder(run).read_run(UsageError)
         if record["dataset"]["id"] != base.id or record["dataset"]["content_hash"] != base.content_hash:
             raise UsageError(f"{run}: a run on {record['dataset']['id']}, not on {base.id} as it is now")
         have = run_models(run)
     else:
         have = []
-    unknown = [m for m in models if m not in FRAME_BASELINES and m not in have]
+    frame = registry.frame_baselines()
+    unknown = [m for m in models if m not in frame and m not in have]
     if unknown:
         where = f"{run} has finished {have}" if run is not None else "no --run given"
-        raise UsageError(
-            f"models {unknown}: neither per-frame baselines {list(FRAME_BASELINES)} nor in the run ({where})"
-        )
+        raise UsageError(f"models {unknown}: neither per-frame baselines {list(frame)} nor in the run ({where})")
     for c in cells:
         parse_cell(c)
     if out is None:

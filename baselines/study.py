@@ -18,7 +18,6 @@ in several processes at once (e.g. one per fold, each with ``--threads 1``). :fu
 
 from __future__ import annotations
 
-import json
 import platform
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -30,13 +29,17 @@ import torch
 
 from bimanual_bench.atomic import write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
+from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.scoring import recording_scores
 
-from .graph_network import training as graph_network
-from .graph_network.config import ABLATIONS, ConfigError, experiment
+from . import registry
+from .experiment import ConfigError
+from .registry import MODELS, experiment
 from .reproduce import pair_seed
 
 CELL_FORMAT = "bimanual-bench-baselines/study-cell"
+MAX_CELL_BYTES = 16 << 20
+"""Upper bound of a cell file read back (a few KB: its validation curve and scores)."""
 SCORES = ("top1_macro_f1", "top3_macro_f1", "f1@50")
 """What a cell records of :func:`bimanual_bench.scoring.recording_scores` for its validation take and test subject."""
 
@@ -91,13 +94,14 @@ def run_cell(
         cell.model, preset, num_steps=cell.steps, latent_size=cell.latent, max_iterations=max_iterations
     )
     split = dataset.fold(cell.fold)
-    result = graph_network.train(
+    family = registry.family(cell.model)
+    result = family.train(
         dataset, split, config, seed=seed, device=device, progress=progress, desc=f"train {cell.name}"
     )
     t1 = time.perf_counter()
     scores = {}
     for name, keys in (("validation", split.validation), ("test", split.test)):
-        preds = graph_network.predict(
+        preds = family.predict(
             result.model, dataset, keys, config, device=device, progress=progress, desc=f"{name} {cell.name}"
         )
         scores[name] = {k: v for k, v in recording_scores(preds, dataset, keys).items() if k in SCORES}
@@ -137,8 +141,8 @@ def run_study(
 ) -> list[Path]:
     """Run every (model, steps × latent, fold) cell not yet in ``out/cells``, cheapest first; the cell files."""
     for m in models:
-        if m not in ABLATIONS:
-            raise StudyError(f"unknown model {m!r}; the study trains the paper's models {list(ABLATIONS)}")
+        if m not in MODELS:
+            raise StudyError(f"unknown model {m!r}; the study trains the paper's models {list(MODELS)}")
     try:  # every configuration is valid before anything trains
         for steps, latent in grid:
             experiment(models[0], preset, num_steps=steps, latent_size=latent, max_iterations=max_iterations)
@@ -147,7 +151,7 @@ def run_study(
     cells_dir = Path(out) / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     # a window-1 model's edges are a tenth of a window's: order by an estimate of the cost
-    cost = {m: ABLATIONS[m]["window"] for m in models}
+    cost = {m: registry.get(m).model["window"] for m in models}
     cells = sorted(
         (Cell(m, s, n, f) for m in models for s, n in grid for f in folds),
         key=lambda c: ((c.steps - 0.9) * c.latent * cost[c.model], c),
@@ -160,8 +164,12 @@ def run_study(
     for cell in cells:
         path = cells_dir / f"{cell.name}.json"
         if path.exists():
-            old = json.loads(path.read_text())
-            if old.get("dataset", {}).get("content_hash") != dataset.content_hash or old.get("seed") != seed_of(cell):
+            old = read_json_file(path, what="study cell", max_bytes=MAX_CELL_BYTES, error=StudyError)
+            if (
+                not isinstance(old, dict)
+                or old.get("dataset", {}).get("content_hash") != dataset.content_hash
+                or old.get("seed") != seed_of(cell)
+            ):
                 raise StudyError(f"{path}: made with another dataset or seed; use a fresh --out")
             log(f"{cell.name}: done earlier")
             continue
@@ -184,11 +192,8 @@ def load_cells(out: str | Path) -> list[dict]:
     paths = sorted((Path(out) / "cells").glob("*.json"))
     cells = []
     for path in paths:
-        try:
-            record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise StudyError(f"{path}: unreadable study cell ({exc})") from None
-        if record.get("format") != CELL_FORMAT:
+        record = read_json_file(path, what="study cell", max_bytes=MAX_CELL_BYTES, error=StudyError)
+        if not isinstance(record, dict) or record.get("format") != CELL_FORMAT:
             raise StudyError(f"{path}: not a study cell (format {record.get('format')!r})")
         cells.append(record)
     if not cells:

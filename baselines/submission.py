@@ -27,103 +27,19 @@ import torch
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import evaluate, load_predictions
 from bimanual_bench.graphs import MIRRORING
-from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.leaderboard import make_submission, submit
 from bimanual_bench.scoring import recording_scores
 from bimanual_bench.splits import FOLDS
 
-from .checkpoints import load_checkpoint
-from .graph_network.agent import GraphNetworkAgent
-from .graph_network.checkpoint import field_problems
-from .graph_network.config import PYG_MODELS, ExperimentConfig
+from . import registry
+from .experiment import ExperimentConfig
 from .graph_network.model import count_parameters
-from .reproduce import model_family, pair_seed
+from .reproduce import pair_seed
+from .run_folder import RunFolder
 from .seeds import SeedsError, run_folders
 
 PAPER = "https://bimanual-actions.humanoids.kit.edu"
 """The KIT Bimanual Actions page (the paper and the dataset), as the paper itself gives it."""
-
-RELATIONS_ONLY = {"symbolic_relations": True, "boxes_3d": False, "poses": False, "rgb": False}
-
-METHODS: dict[str, dict] = {
-    "reference": {
-        "method": "Graph network (Dreher et al. 2020)",
-        "description": "The paper's encode-process-decode graph network on 10-frame scene graphs with every "
-        "spatial relation (baselines/graph_network).",
-        "inputs": RELATIONS_ONLY,
-    },
-    "contact": {
-        "method": "Graph network, contact only",
-        "description": "The paper's contact-only ablation: spatial relations other than contact zeroed, temporal "
-        "edges kept.",
-        "inputs": RELATIONS_ONLY,
-    },
-    "centroids": {
-        "method": "Graph network, centroids",
-        "description": "The paper's centroid ablation: no spatial relations, 3D box centroids on the nodes "
-        "(the paper's definition).",
-        "inputs": {**RELATIONS_ONLY, "boxes_3d": True},
-    },
-    "sizes": {
-        "method": "Graph network, box sizes (released code's centroid variant)",
-        "description": "The variant of the paper's centroid ablation in its released code, which produced the paper's "
-        "Table II centroids number: no spatial relations, the 3D boxes' side lengths on the nodes.",
-        "inputs": {**RELATIONS_ONLY, "boxes_3d": True},
-    },
-    "no-temporal": {
-        "method": "Graph network, no temporal",
-        "description": "The paper's no-temporal ablation: a single frame's scene graph.",
-        "inputs": RELATIONS_ONLY,
-    },
-    "table-node": {
-        "method": "Graph network + table node",
-        "description": "The reference graph network with the table as one more node in every frame (its box and "
-        "the relation engine's edges to it): the paper's future-work reference point.",
-        "inputs": RELATIONS_ONLY,
-    },
-    "head-node": {
-        "method": "Graph network + head node",
-        "description": "The reference graph network with the subject's head as one more node in every frame (its "
-        "box and the relation engine's edges to it): the paper's future-work idea for drink. The "
-        "simulator knows the head; on real data it comes from the body pose and depth.",
-        "inputs": {**RELATIONS_ONLY, "poses": True},
-    },
-    "long-context": {
-        "method": "Graph network + causal GRU (long context)",
-        "description": "The reference graph network embeds every frame; a causal GRU over the whole recording so "
-        "far scores it (baselines/long_context): the paper's long-term sequence idea.",
-        "inputs": RELATIONS_ONLY,
-    },
-    "pyg-gine": {
-        "method": "PyTorch Geometric GINE network",
-        "description": "GINEConv layers with the edge relations as edge attributes, sum and mean pooling, on the "
-        "paper's 10-frame scene graphs, trained under the paper's protocol through the benchmark's PyTorch and PyG "
-        "adapters (baselines/pyg_gine.py: bimanual_bench.torch.HandSamples, bimanual_bench.pyg.to_pyg, TorchAgent).",
-        "inputs": RELATIONS_ONLY,
-    },
-    "logistic": {
-        "method": "Logistic regression on the current frame's hand relations",
-        "description": "scikit-learn's multinomial logistic regression on the template's bag of hand relations of "
-        "the current frame only (baselines/logistic.py; fit on every 4th training frame, both hands): the linear "
-        "reference point a temporal graph network has to beat.",
-        "inputs": RELATIONS_ONLY,
-    },
-    "template": {
-        "method": "Template: bag of hand relations + MLP",
-        "description": "The template baseline (baselines/template.py): a per-frame MLP over the relation bits "
-        "between each hand and each object class.",
-        "inputs": RELATIONS_ONLY,
-    },
-}
-"""The leaderboard metadata of each baseline (entry name = model name)."""
-
-CODE = {
-    "template": "baselines/template.py",
-    "logistic": "baselines/logistic.py",
-    "long-context": "baselines/long_context",
-    "pyg-gine": "baselines/pyg_gine.py",
-}
-"""In-repository code paths; every graph-network model is ``baselines/graph_network``."""
 
 
 class SubmissionRunError(BimanualBenchError):
@@ -131,13 +47,13 @@ class SubmissionRunError(BimanualBenchError):
 
 
 def _meta_base(name: str) -> dict:
-    m = METHODS[name]
+    spec = registry.get(name)
     return {
-        "method": m["method"],
-        "description": m["description"],
-        "code": CODE.get(name, "baselines/graph_network"),
+        "method": spec.method,
+        "description": spec.description,
+        "code": spec.code_path,
         "paper": PAPER,
-        "inputs": {**m["inputs"], "external_pretrained": False},
+        "inputs": {**spec.inputs, "external_pretrained": False},
         "mirroring": MIRRORING,  # the left hand's view by bimanual_bench's default rule (#33)
     }
 
@@ -156,55 +72,10 @@ def latency_keys(dataset, fold: int, n: int) -> list[str]:
     return list(dataset.fold(fold).test)[:n]
 
 
-def _agent(model, config: ExperimentConfig, device: str):
-    """The online agent of a trained model, as a user would run it through ``evaluate``."""
-    if config.model_name in PYG_MODELS:
-        from .pyg_gine import agent
-
-        return agent(model, config, device)
-    if config.sequence is not None:
-        from .long_context import LongContextAgent
-
-        return LongContextAgent(model, config, device=device)
-    return GraphNetworkAgent(model, config, device=device)
-
-
-def _pair_dir(run: Path, model: str, fold: int) -> Path:
-    return run / "models" / model / f"fold_{fold}"
-
-
-MAX_RECORD_BYTES = 16 << 20
-"""Upper bound of a run's ``run.json`` or ``result.json`` (with a full training history: well under 1 MB)."""
-RUN_FIELDS = {
-    "dataset": dict,
-    "dataset.id": str,
-    "dataset.content_hash": str,
-    "preset": str,
-    "seed": int,
-    "overrides": dict,
-}
-"""The fields of a reproduce run's ``run.json`` a submission reads (dotted: nested), with their JSON types."""
-RESULT_FIELDS = {"seed": int, "training": dict, "training.best_val_loss": (int, float)}
-"""The fields of a pair's ``result.json`` a submission reads."""
-
-
-def _read_record(path: Path, fields: dict) -> dict:
-    """A run's JSON record with the fields a submission reads; a problem is a SubmissionRunError naming the file
-    and every missing or mistyped field."""
-    record = read_json_file(path, what="run record", max_bytes=MAX_RECORD_BYTES, error=SubmissionRunError)
-    if not isinstance(record, dict):
-        raise SubmissionRunError(f"{path}: must be a JSON object, got {type(record).__name__}")
-    problems = field_problems(record, fields)
-    if problems:
-        raise SubmissionRunError(f"{path}: {'; '.join(problems)}")
-    return record
-
-
-def _read_run(run: Path, dataset) -> dict:
-    path = run / "run.json"
-    if not path.exists():
-        raise SubmissionRunError(f"{run}: not a reproduce run folder (no run.json)")
-    record = _read_record(path, RUN_FIELDS)
+def _read_run(folder: RunFolder, dataset) -> dict:
+    """The run's checked ``run.json``, refused when made from another version of ``dataset``."""
+    record = folder.read_run(SubmissionRunError)
+    path = folder.run_json
     if record["dataset"]["content_hash"] != dataset.content_hash:
         raise SubmissionRunError(
             f"{path}: the run is for {record['dataset']['id']} with content hash "
@@ -216,22 +87,24 @@ def _read_run(run: Path, dataset) -> dict:
 def _one_run(run: Path, model: str, dataset, device: str, log: Callable[[str], None]) -> dict:
     """What a submission takes from one run folder: its record, the model's pair seeds, per-fold validation scores,
     test predictions, and fold 1's network and configuration (for the latency)."""
-    record = _read_run(run, dataset)
-    preds_path = run / "predictions" / f"{model}.npz"
-    missing = [f for f in FOLDS if not (_pair_dir(run, model, f) / "result.json").exists()]
+    folder = RunFolder(run)
+    record = _read_run(folder, dataset)
+    preds_path = folder.predictions(model)
+    missing = [f for f in FOLDS if not folder.finished(model, f)]
     if missing or not preds_path.exists():
         raise SubmissionRunError(
             f"{run}: {model} is not finished on every fold (missing folds {missing or 'none'}; "
             f"{preds_path.name} {'present' if preds_path.exists() else 'missing'}): re-run reproduce first"
         )
     seeds, validation, agent_model, config = [], {}, None, None
+    family = registry.family(model)
     for fold in FOLDS:
-        pair = _pair_dir(run, model, fold)
-        result = _read_record(pair / "result.json", RESULT_FIELDS)
-        net, meta = load_checkpoint(pair, dataset=dataset, model_name=model, fold=fold, map_location=device)
+        pair = folder.pair(model, fold)
+        result = folder.read_result(model, fold, SubmissionRunError)
+        net, meta = registry.load_checkpoint(pair, dataset=dataset, model_name=model, fold=fold, map_location=device)
         cfg = ExperimentConfig.from_dict(meta["config"])
         val_keys = dataset.fold(fold).validation
-        val_preds = model_family(model).predict(net, dataset, val_keys, cfg, device=device, progress=False)
+        val_preds = family.predict(net, dataset, val_keys, cfg, device=device, progress=False)
         validation[str(fold)] = {
             "val_loss": round(float(result["training"]["best_val_loss"]), 6),
             **validation_scores(dataset, val_keys, val_preds),
@@ -291,7 +164,7 @@ def run_submission(
                 )
         runs.append(part)
     record, agent_model, config = runs[0]["record"], runs[0]["model"], runs[0]["config"]
-    agent = _agent(agent_model, config, device)
+    agent = registry.family(config.model_name).agent(agent_model, config, device)
     timing = evaluate(
         agent, dataset, folds=[FOLDS[0]], recordings=latency_keys(dataset, FOLDS[0], latency_recordings), progress=False
     )
@@ -324,21 +197,6 @@ def run_submission(
     return make_submission([r["predictions"] for r in runs], meta, path, dataset=dataset)
 
 
-FRAME_BASELINES = ("template", "logistic")
-"""Baselines trained inside ``submit`` (no reproduce run): per-frame models of :mod:`.template` and :mod:`.logistic`."""
-
-
-def frame_baseline(name: str):
-    """``(fit(dataset, keys, seed) -> agent, parameter count of an agent, the command that trains it)``."""
-    if name == "template":
-        from .template import TemplateAgent
-
-        return TemplateAgent.fit, lambda a: sum(p.numel() for p in a.net.parameters()), "template"
-    from .logistic import LogisticAgent
-
-    return LogisticAgent.fit, lambda a: a.parameters, "logistic"
-
-
 def frame_baseline_submission(
     name: str,
     dataset,
@@ -349,12 +207,13 @@ def frame_baseline_submission(
     latency_recordings: int = 3,
     log: Callable[[str], None] = print,
 ):
-    """Train the per-frame baseline ``name`` (:data:`FRAME_BASELINES`) on every fold's training recordings (seed
+    """Train the per-frame baseline ``name`` (no preset in the registry) on every fold's training recordings (seed
     ``100 * s + fold`` for each base seed ``s`` of ``seed .. seed + seeds - 1``: one run per base seed), predict,
     and write a ready submission of every run (validation: the mean over the runs; latency: the first run's)."""
     if not 1 <= seeds <= 10:
         raise SubmissionRunError(f"--seeds {seeds}: expected 1 to 10 training runs")
-    fit, parameters, command = frame_baseline(name)
+    family = registry.family(name)
+    fit, parameters, command = family.fit, family.parameters, family.command
     runs, first = [], None
     for base in range(seed, seed + seeds):
         predictions, validation, pair_seeds = {}, {}, []
@@ -402,19 +261,20 @@ def submit_baselines(
     suffix: str = "",
     log: Callable[[str], None] = print,
 ) -> list:
-    """Submit each of ``names`` (models of the run in ``run``, or a per-frame baseline of :data:`FRAME_BASELINES`,
+    """Submit each of ``names`` (models of the run in ``run``, or a per-frame baseline of the registry,
     trained here, ``seeds`` runs of it) as the entry of that name followed by ``suffix`` (e.g. ``-cpu`` for a run of
     another preset)."""
-    unknown = [n for n in names if n not in METHODS]
+    unknown = [n for n in names if n not in registry.names()]
     if unknown:
-        raise SubmissionRunError(f"no leaderboard metadata for {unknown}; expected names from {list(METHODS)}")
-    if any(n not in FRAME_BASELINES for n in names) and run is None:
+        raise SubmissionRunError(f"no leaderboard metadata for {unknown}; expected names from {list(registry.names())}")
+    frame = registry.frame_baselines()
+    if any(n not in frame for n in names) and run is None:
         raise SubmissionRunError("submitting graph-network models needs the reproduce run folder (--run DIR)")
     entries = []
     with tempfile.TemporaryDirectory(prefix="bimanual-submit-") as tmp:
         for name in names:
             path = Path(tmp) / f"{name}.npz"
-            if name in FRAME_BASELINES:
+            if name in frame:
                 sub = frame_baseline_submission(
                     name, dataset, path, seed=seed, seeds=seeds, latency_recordings=latency_recordings, log=log
                 )

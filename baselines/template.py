@@ -35,6 +35,9 @@ from bimanual_bench.graphs import GraphBatch, edge_multi_hot
 from bimanual_bench.samples import recording_frames
 
 HAND = vocab.RIGHT_HAND  # the hand whose view a (possibly mirrored) graph shows
+WINDOW = 1
+"""Frames of context the per-frame baselines read (the template's and :mod:`.logistic`'s): the current frame only;
+their agents ask the environment for this window."""
 FEATURES = len(vocab.OBJECTS) * vocab.NUM_EDGE_FEATURES
 
 
@@ -70,14 +73,16 @@ def observation_features(obs) -> np.ndarray:
 
 def hand_features(dataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bag-of-relations features of ``frames`` for the right hand (the graph) and the left (the mirrored graph)."""
-    right, left = (batch_features(dataset.scene_graphs.batch(frames, window=1, mirror=hand == 1)) for hand in (0, 1))
+    right, left = (
+        batch_features(dataset.scene_graphs.batch(frames, window=WINDOW, mirror=hand == 1)) for hand in (0, 1)
+    )
     return right, left
 
 
 class TemplateAgent:
     """A per-frame MLP over the bag of hand relations; an agent for :func:`bimanual_bench.evaluate`."""
 
-    window = 1  # frames of context wanted from the environment (1: the current frame only)
+    window = WINDOW  # frames of context wanted from the environment
 
     def __init__(self, net: nn.Module) -> None:
         self.net = net.eval()
@@ -119,3 +124,19 @@ class TemplateAgent:
     def act_batch(self, observations, infos) -> np.ndarray:
         x = torch.from_numpy(observations_features(observations))  # [T, 2, 256]
         return torch.softmax(self.net(x), -1).numpy()
+
+
+class TemplateFamily:
+    """The template as a per-frame family of :mod:`baselines.registry` (:class:`baselines.family.FrameFamily`)."""
+
+    code = "baselines/template.py"
+    command = "template"
+
+    def fit(self, dataset, keys, *, seed: int) -> TemplateAgent:
+        return TemplateAgent.fit(dataset, keys, seed=seed)
+
+    def parameters(self, agent: TemplateAgent) -> int:
+        return sum(p.numel() for p in agent.net.parameters())
+
+
+FAMILY = TemplateFamily()

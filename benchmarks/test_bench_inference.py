@@ -21,8 +21,9 @@ import pytest
 import torch
 from bench_inputs import synthetic_recording
 
-from baselines.graph_network import GraphInputs, experiment
+from baselines.graph_network import GraphInputs
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 from bimanual_bench.graphs import SceneGraphs
 
 BATCH_FRAMES = 32  # frames per batched call (64 graphs)

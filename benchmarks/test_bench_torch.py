@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import bimanual_bench
-from baselines.graph_network import experiment
 from baselines.graph_network.training import hand_samples, make_pieces
+from baselines.registry import experiment
 from bimanual_bench.torch import HandSamples
 
 BATCH, BATCHES = 512, 8

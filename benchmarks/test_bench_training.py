@@ -17,8 +17,9 @@ import pytest
 import torch
 from bench_inputs import synthetic_recording
 
-from baselines.graph_network import GraphInputs, experiment, training_loss
+from baselines.graph_network import GraphInputs, training_loss
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 from bimanual_bench.graphs import SceneGraphs
 
 BATCH = 16

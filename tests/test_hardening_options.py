@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from baselines.cli import main as baselines_main
-from baselines.graph_network.config import ConfigError, experiment
+from baselines.experiment import ConfigError
+from baselines.registry import experiment
 from bimanual_bench.cli import main
 from bimanual_bench.env import check_window
 

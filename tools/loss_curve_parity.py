@@ -24,8 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 from bench_inputs import synthetic_recording  # noqa: E402
 
-from baselines.graph_network import GraphInputs, experiment, training_loss  # noqa: E402
+from baselines.graph_network import GraphInputs, training_loss
 from baselines.graph_network.training import build_model  # noqa: E402
+from baselines.registry import experiment  # noqa: E402
 from bimanual_bench.graphs import SceneGraphs  # noqa: E402
 
 

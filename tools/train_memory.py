@@ -19,7 +19,8 @@ import time
 import torch
 
 import bimanual_bench
-from baselines.graph_network import experiment, training
+from baselines.graph_network import training
+from baselines.registry import experiment
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.splits import FOLDS
 

@@ -30,7 +30,7 @@ import numpy as np, torch
 torch.set_num_threads(int(sys.argv[4]))
 from bimanual_bench.data import load_dataset
 from bimanual_bench.splits import make_fold
-from baselines.graph_network import experiment
+from baselines.registry import experiment
 from baselines.graph_network.model import training_loss
 from baselines.graph_network.training import build_model, hand_samples, make_pieces
 

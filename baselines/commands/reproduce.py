@@ -9,7 +9,8 @@ import time
 from bimanual_bench.errors import option_errors
 
 from ..executors import EXECUTORS
-from ..graph_network.config import ALL_MODELS, MODELS, PRESETS, experiment
+from ..presets import PRESETS
+from ..registry import ALL_MODELS, MODELS, experiment
 from . import DEVICES, add_common, check_out_file, load, parse_overrides, set_threads
 
 
@@ -118,9 +119,8 @@ def _reproduce_seeds(args, dataset, out, overrides, executor, t0) -> int:
 def cmd_predict(args) -> int:
     from bimanual_bench.evaluation import save_predictions
 
-    from ..checkpoints import load_checkpoint
-    from ..graph_network.config import ExperimentConfig
-    from ..graph_network.training import predict
+    from ..experiment import ExperimentConfig
+    from ..registry import family, load_checkpoint
 
     check_out_file(args.out)
     set_threads(args.threads)
@@ -128,6 +128,7 @@ def cmd_predict(args) -> int:
     model, meta = load_checkpoint(args.checkpoint, dataset=dataset, preset=args.preset, map_location=args.device)
     config = ExperimentConfig.from_dict(meta["config"])
     fold = dataset.fold(meta["fold"])
+    predict = family(config.model_name).predict
     preds = predict(model, dataset, fold.test, config, device=args.device, progress=not args.no_progress)
     save_predictions(args.out, preds)
     print(f"{config.model_name} fold {meta['fold']}: predictions for {len(preds)} recordings written to {args.out}")

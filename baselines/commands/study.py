@@ -7,7 +7,7 @@ import shutil
 from bimanual_bench.errors import option_errors
 from bimanual_bench.splits import parse_folds
 
-from ..graph_network.config import PRESETS
+from ..presets import PRESETS
 from . import add_common, load, set_threads
 
 

@@ -1,9 +1,13 @@
-"""The paper's classifier (encode-process-decode graph network), its training recipe, presets and ablations.
+"""The paper's classifier (encode-process-decode graph network): model, training, prediction, agent, checkpoints.
+
+Its configurations (the reference, the ablations, the context-node models) are in :mod:`baselines.registry`, the
+presets in :mod:`baselines.presets`.
 
 Typical use::
 
     import bimanual_bench
-    from baselines.graph_network import experiment, train, predict
+    from baselines.graph_network import train, predict
+    from baselines.registry import experiment
 
     dataset = bimanual_bench.load_dataset("bimacs-sim-mini-v2")
     config = experiment("reference", "quick")
@@ -12,24 +16,12 @@ Typical use::
     scores = predict(result.model, dataset, fold.test, config)   # key -> [T, 2, 14]
 """
 
+from ..experiment import ConfigError, ExperimentConfig, ModelConfig, TrainConfig
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from .config import (
-    ABLATIONS,
-    MODELS,
-    PRESETS,
-    ConfigError,
-    ExperimentConfig,
-    ModelConfig,
-    TrainConfig,
-    experiment,
-)
 from .model import EncodeProcessDecode, GraphInputs, count_parameters, mlp, step_losses, training_loss
 from .training import Samples, TrainResult, build_model, hand_samples, keep_one_in, make_batch, predict, train
 
 __all__ = [
-    "ABLATIONS",
-    "MODELS",
-    "PRESETS",
     "CheckpointError",
     "ConfigError",
     "EncodeProcessDecode",
@@ -41,7 +33,6 @@ __all__ = [
     "TrainResult",
     "build_model",
     "count_parameters",
-    "experiment",
     "hand_samples",
     "keep_one_in",
     "load_checkpoint",

@@ -18,15 +18,15 @@ import torch
 from bimanual_bench.env import both_hands
 from bimanual_bench.graphs import BOX_FEATURE_MODES, class_count
 
-from .config import ExperimentConfig
-from .fast import resolve_precision
+from ..experiment import ExperimentConfig
 from .model import NUM_ACTIONS, GraphInputs
+from .split_weights import resolve_precision
 
 
 class GraphNetworkAgent:
     """Scores both hands of a frame: the graph for the right hand, the mirrored graph for the left.
 
-    Both hands go through the model as one batch of two graphs, on the split-weight pass (:mod:`.fast`) in
+    Both hands go through the model as one batch of two graphs, on the split-weight pass (:mod:`.split_weights`) in
     ``precision`` (``"float32"``, ``"bfloat16"`` or ``"auto"``: bfloat16 where the CPU has bfloat16 matrix
     instructions), with the model's weights as they are when the agent is built; ``straightforward=True`` runs the
     literal transcription instead (for speed comparisons).

@@ -19,7 +19,7 @@ from bimanual_bench.atomic import write_bytes_atomic, write_json_atomic
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.jsonread import open_regular_file, read_json_file
 
-from .config import ExperimentConfig
+from ..experiment import ExperimentConfig
 from .training import build_model
 
 FORMAT = "bimanual-bench-baselines/graph-network"
@@ -143,8 +143,8 @@ def load_checkpoint(
     """Load ``(model, meta)`` from a checkpoint folder, checking it against the expectations given.
 
     ``dataset`` (a :class:`bimanual_bench.Dataset`) checks the dataset id and content hash. ``build`` makes the model
-    the weights go into (default: the graph network); a long-context checkpoint needs the sequence model's builder,
-    which :func:`baselines.checkpoints.load_checkpoint` picks (this package does not import the models built on it).
+    the weights go into (default: the graph network); :func:`baselines.registry.load_checkpoint` passes the builder
+    of the checkpoint's model family (this package does not know the models built on it).
     """
     directory = Path(directory)
     meta = read_meta(directory)
@@ -166,11 +166,6 @@ def load_checkpoint(
         config = ExperimentConfig.from_dict(meta["config"])
     except BimanualBenchError as exc:
         raise CheckpointError(f"{directory / META}: field 'config': {exc}") from None
-    if build is None and config.sequence is not None:
-        raise CheckpointError(
-            f"{directory}: a long-context checkpoint ({config.model_name}); load it with "
-            "baselines.checkpoints.load_checkpoint, which builds the sequence model"
-        )
     model = (build or build_model)(config)
     try:
         with open_regular_file(weights, what="weights.pt", error=CheckpointError) as fh:
@@ -179,6 +174,7 @@ def load_checkpoint(
     except CheckpointError:
         raise
     except Exception as exc:
-        raise CheckpointError(f"{weights}: cannot load the weights ({type(exc).__name__}: {exc})") from None
+        hint = "" if build is not None else "; a checkpoint of another model family: baselines.registry.load_checkpoint"
+        raise CheckpointError(f"{weights}: cannot load the weights ({type(exc).__name__}: {exc}){hint}") from None
     model.to(map_location).eval()
     return model, meta

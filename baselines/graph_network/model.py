@@ -14,9 +14,9 @@ Everything follows the Graph Nets library's ``EncodeProcessDecode`` demo with th
 What the module computes differently from a literal transcription, without changing any result:
 
 - The core's first linear layers act on concatenations. A linear map of a concatenation is the sum of linear maps
-  of its parts, so the forward pass (:mod:`.fast`) multiplies each part by its block of the weight matrix where it
-  is cheapest: node and global terms once per node or graph and gathered per edge, the ``latent₀`` terms once per
-  pass instead of once per step. The parameters are exactly those of one ``Linear(8N, N)`` (``naive=True`` runs
+  of its parts, so the forward pass (:mod:`.split_weights`) multiplies each part by its block of the weight matrix
+  where it is cheapest: node and global terms once per node or graph and gathered per edge, the ``latent₀`` terms
+  once per pass instead of once per step. The parameters are exactly those of one ``Linear(8N, N)`` (``naive=True`` runs
   the literal concatenation, the straightforward implementation; the tests check both agree).
 - The input global is a constant (zeros, 14 wide: the paper's ``u`` is the action one-hot of the *target* graph and
   is not an input); the decoder's edge and node MLPs exist (they are part of the model and its parameter count)
@@ -42,7 +42,7 @@ from bimanual_bench import vocab
 from bimanual_bench.graphs import BOX_FEATURE_MODES, NUM_NODE_CLASSES, GraphBatch, edge_multi_hot
 from bimanual_bench.vocab import NUM_ACTIONS
 
-from . import fast
+from .split_weights import Inference, run, split_weights
 
 EDGE_FEATURES = vocab.NUM_EDGE_FEATURES
 GLOBAL_FEATURES = NUM_ACTIONS
@@ -341,23 +341,23 @@ class EncodeProcessDecode(nn.Module):
     ) -> torch.Tensor:
         """Logits ``[steps, B, 14]`` of every processing step (``steps_out="last"``: ``[1, B, 14]``, the last).
 
-        The split-weight pass of :mod:`.fast`; ``naive=True`` runs the literal transcription instead. ``dtype``
+        The split-weight pass of :mod:`.split_weights`; ``naive=True`` runs the literal transcription instead. ``dtype``
         (without autograd only) runs the per-edge and per-node work in another dtype: bfloat16 is the
         reduced-precision path (float32 logits). For repeated inference use :meth:`inference`.
         """
         if naive:
             return self._forward_naive(g)
-        w = fast.split_weights(self)
+        w = split_weights(self)
         if dtype is not None and dtype != w.edge_w.dtype:
             if torch.is_grad_enabled():
                 raise ValueError("a forward in another dtype is for inference: call it under torch.no_grad()")
             w = w.to(dtype)
-        return fast.run(w, g, steps_out=steps_out)
+        return run(w, g, steps_out=steps_out)
 
-    def inference(self, dtype: torch.dtype | None = None) -> fast.Inference:
+    def inference(self, dtype: torch.dtype | None = None) -> Inference:
         """The model as it is now, for inference: the split weights prepared once, in ``dtype`` (default: the
         parameters'). It does not follow later changes of the parameters: take a new one after training."""
-        return fast.Inference(self, dtype)
+        return Inference(self, dtype)
 
     def _forward_naive(self, g: GraphInputs) -> torch.Tensor:
         """The literal transcription (concatenations, decoder on every attribute); for tests and reading."""

@@ -17,7 +17,7 @@ Prediction: softmax of the last step's logits for both hands of every frame; a g
 prediction in the original code, i.e. an all-zero score vector (the scorer then ranks *idle* first).
 
 Graphs: the dataset's scene graphs, with the table or head context node where the configuration asks for it
-(``table-node``, ``head-node``; :mod:`.context`).
+(``table-node``, ``head-node``; :mod:`.graph_tables`).
 
 Batches are built (and their sparse matrices sorted) in one loader thread while the model trains on the previous
 one; every random draw happens in that thread in order, so a seed gives the same batches. Results are bit-for-bit
@@ -30,7 +30,6 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -42,13 +41,12 @@ from bimanual_bench.graphs import BOX_FEATURE_MODES
 
 # the sample types and the idle/hold rule are the benchmark's (shared with bimanual_bench.torch); re-exported here
 from bimanual_bench.samples import LEFT, RIGHT, Samples, hand_samples, keep_one_in, recording_frames  # noqa: F401
-from bimanual_bench.splits import check_disjoint
 
-from ..early_stopping import EarlyStopping
-from .config import ExperimentConfig
-from .context import scene_graphs
-from .fast import resolve_precision
+from ..experiment import ExperimentConfig
+from ..trainer import TrainResult, by_recording, start_training, training_stopping
+from .graph_tables import scene_graphs
 from .model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs, training_loss
+from .split_weights import resolve_precision
 
 
 def build_model(config: ExperimentConfig) -> EncodeProcessDecode:
@@ -240,60 +238,6 @@ def validation_loss(model, batches) -> float:
 
 
 # -- training ---------------------------------------------------------------------------------------------------------
-@dataclass
-class TrainResult:
-    """A trained model (the best-validation state) and how it got there."""
-
-    model: EncodeProcessDecode
-    best_iteration: int
-    best_val_loss: float
-    iterations: int
-    samples_seen: int
-    seconds: float
-    stopped_early: bool
-    history: list[dict] = field(default_factory=list)
-
-    @classmethod
-    def from_stopping(cls, model, stop: EarlyStopping, seconds: float) -> TrainResult:
-        """The result of a finished :class:`~baselines.early_stopping.EarlyStopping` run (every trainer's)."""
-        return cls(
-            model,
-            stop.best_iteration,
-            stop.best_loss,
-            stop.iteration,
-            stop.samples_seen,
-            seconds,
-            stop.stopped_early,
-            stop.history,
-        )
-
-    def summary(self) -> dict:
-        return {
-            "best_iteration": self.best_iteration,
-            "best_val_loss": self.best_val_loss,
-            "iterations": self.iterations,
-            "samples_seen": self.samples_seen,
-            "seconds": round(self.seconds, 2),
-            "stopped_early": self.stopped_early,
-            "history": self.history,
-        }
-
-
-def training_stopping(model: torch.nn.Module, tc, *, progress: bool, desc: str) -> EarlyStopping:
-    """The stopping rule of a per-sample trainer from its ``TrainConfig`` (patience, cap, check interval; samples/s
-    in the bar): the graph network's and pyg-gine's."""
-    return EarlyStopping(
-        model,
-        patience=tc.patience,
-        max_iterations=tc.max_iterations,
-        eval_every=tc.eval_every,
-        progress=progress,
-        desc=desc,
-        throughput=True,
-        postfix_every=5,
-    )
-
-
 def train(
     dataset,
     fold,
@@ -308,13 +252,8 @@ def train(
 
     ``fold`` is a :class:`bimanual_bench.splits.Fold`; its test recordings are not read.
     """
-    check_disjoint(fold)
-    if not fold.train or not fold.validation:
-        raise ValueError(f"fold {fold.fold} has no training or no validation recordings")
-    t0 = time.perf_counter()
+    model, t0 = start_training(fold, config, build_model, seed=seed, device=device)
     tc = config.train
-    torch.manual_seed(seed)
-    model = build_model(config).to(device)
     # the fused implementation is the same Adam in one kernel (much less per-step overhead than the loop)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.learning_rate, fused=True)
     sample_rng = np.random.default_rng([seed, 1])
@@ -420,11 +359,4 @@ def predict(
             bar.update(done - start)
             bar.set_postfix(sps=f"{done / (time.perf_counter() - t0):.0f}")
     bar.close()
-    frames = len(samples) // 2
-    per_frame = np.stack([scores[:frames], scores[frames:]], axis=1)  # [frames, 2, 14]
-    out, offset = {}, 0
-    for key in keys:
-        t = dataset[key].num_frames
-        out[key] = per_frame[offset : offset + t]
-        offset += t
-    return out
+    return by_recording(scores, dataset, keys)

@@ -4,7 +4,7 @@ The paper's classifier sees the last 10 frames (≈333 ms); this model keeps a s
 use (the same calls as :mod:`baselines.graph_network`)::
 
     import bimanual_bench
-    from baselines.graph_network import experiment
+    from baselines.registry import experiment
     from baselines.long_context import train, predict, LongContextAgent
 
     dataset = bimanual_bench.load_dataset("bimacs-sim-v2")
@@ -14,9 +14,7 @@ use (the same calls as :mod:`baselines.graph_network`)::
     scores = predict(result.model, dataset, fold.test, config)       # key -> [T, 2, 14]
     online = bimanual_bench.evaluate(LongContextAgent(result.model, config), dataset, folds=[1])  # frame by frame
 
-The names below load on first use (PEP 562): the graph network's configuration imports :mod:`.config` (its
-``SequenceConfig``), and an eager import of the sequence model here would import the graph network back while its
-configuration is still being defined.
+The names below load on first use (PEP 562), so importing the package (e.g. for :mod:`.family`) loads no model.
 """
 
 from __future__ import annotations
@@ -26,7 +24,7 @@ import importlib
 _EXPORTS = {
     "LongContextAgent": ".agent",
     "LongContextModel": ".model",
-    "SequenceConfig": ".config",
+    "SequenceConfig": "..experiment",
     "build_model": ".model",
     "frame_embeddings": ".training",
     "predict": ".training",

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from baselines.graph_network.config import ExperimentConfig
+from baselines.experiment import ExperimentConfig
 from baselines.graph_network.model import GraphInputs
 from bimanual_bench.env import both_hands
 from bimanual_bench.vocab import NUM_ACTIONS

@@ -17,7 +17,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from baselines.graph_network.config import ExperimentConfig
+from baselines.experiment import ExperimentConfig
 from baselines.graph_network.model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs
 
 

@@ -40,11 +40,12 @@ from torch.nn import functional as F
 from tqdm.auto import tqdm
 
 from baselines.early_stopping import EarlyStopping
-from baselines.graph_network.config import ExperimentConfig
-from baselines.graph_network.context import scene_graphs
+from baselines.experiment import ExperimentConfig
+from baselines.graph_network.graph_tables import scene_graphs
 from baselines.graph_network.model import GraphInputs
-from baselines.graph_network.training import LEFT, TrainResult, hand_samples, keep_one_in
+from baselines.graph_network.training import LEFT, hand_samples, keep_one_in
 from baselines.graph_network.training import train as train_frames
+from baselines.trainer import TrainResult, by_recording
 from bimanual_bench import vocab
 from bimanual_bench.splits import check_disjoint
 
@@ -99,14 +100,7 @@ def frame_embeddings(
             out[start : start + inputs.num_graphs] = model.embed(inputs, dtype)
             bar.update(inputs.num_graphs)
     bar.close()
-    frames = n // 2
-    per_frame = torch.stack([out[:frames], out[frames:]], dim=1)  # [frames, 2, E]
-    result, offset = {}, 0
-    for key in keys:
-        t = dataset[key].num_frames
-        result[key] = per_frame[offset : offset + t]
-        offset += t
-    return result
+    return by_recording(out, dataset, keys)
 
 
 def _loss_mask(labels: np.ndarray, config: ExperimentConfig) -> np.ndarray:
@@ -284,7 +278,7 @@ def predict(
     keys = list(keys)
     dtype = None
     if precision != "float32":
-        from baselines.graph_network.fast import resolve_precision
+        from baselines.graph_network.split_weights import resolve_precision
 
         dtype = resolve_precision(precision)
     embeddings = frame_embeddings(

@@ -11,7 +11,8 @@ import torch
 
 from baselines import early_stopping
 from baselines.early_stopping import EarlyStopping, stopped_by
-from baselines.graph_network import experiment, train
+from baselines.graph_network import train
+from baselines.registry import experiment
 from bimanual_bench.splits import SplitError
 
 

@@ -1,4 +1,4 @@
-"""The split-weight pass (baselines.graph_network.fast): equal to the literal model, in training and inference.
+"""The split-weight pass (baselines.graph_network.split_weights): equal to the literal model, in training and inference.
 
 Random graph batches of several sizes, with edgeless graphs inside a batch and batches without any edge; gradients
 and Adam loss curves; the bfloat16 path; the cache of inference weights; the online agent and bench-inference.
@@ -17,10 +17,11 @@ import torch
 from builders import REPO
 
 from baselines import bench_inference
-from baselines.graph_network import EncodeProcessDecode, GraphInputs, experiment, training_loss
+from baselines.graph_network import EncodeProcessDecode, GraphInputs, training_loss
 from baselines.graph_network.agent import GraphNetworkAgent
-from baselines.graph_network.fast import resolve_precision
+from baselines.graph_network.split_weights import resolve_precision
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 
 
 class _Batch:
@@ -372,7 +373,7 @@ def test_bench_inference_shows_a_progress_bar(tiny_bench, capsys):
 def test_bfloat16_detection_reads_the_cpu_flags(monkeypatch, flags, native):
     from pathlib import Path
 
-    from baselines.graph_network import fast
+    from baselines.graph_network import split_weights as fast
 
     real = Path.read_text
     monkeypatch.setattr(

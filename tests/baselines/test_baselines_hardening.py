@@ -14,8 +14,8 @@ import torch
 
 from baselines.cli import main
 from baselines.graph_network import CheckpointError, load_checkpoint, save_checkpoint
-from baselines.graph_network.config import experiment
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 from baselines.submission import SubmissionRunError, submit_baselines
 
 DATASET = "bimacs-sim-mini-v1"

@@ -10,12 +10,13 @@ from builders import tiny_dataset
 
 import bimanual_bench
 from baselines import long_context
-from baselines.graph_network import GraphInputs, build_model, experiment
+from baselines.experiment import ExperimentConfig
+from baselines.graph_network import GraphInputs, build_model
 from baselines.graph_network import predict as gn_predict
 from baselines.graph_network import train as gn_train
-from baselines.graph_network.config import ALL_MODELS, EXTENDED_MODELS, MODELS, ExperimentConfig
 from baselines.long_context import LongContextAgent, LongContextModel
 from baselines.long_context import training as lc_training
+from baselines.registry import ALL_MODELS, EXTENDED_MODELS, MODELS, experiment
 from bimanual_bench.data import Dataset
 from bimanual_bench.recording import Recording
 

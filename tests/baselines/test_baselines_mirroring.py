@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.graph_network import experiment, load_checkpoint, predict, save_checkpoint
+from baselines.experiment import ConfigError, ExperimentConfig, ModelConfig
+from baselines.graph_network import load_checkpoint, predict, save_checkpoint
 from baselines.graph_network.agent import GraphNetworkAgent
-from baselines.graph_network.config import ConfigError, ExperimentConfig, ModelConfig
 from baselines.graph_network.model import GraphInputs
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 from bimanual_bench import vocab
 from bimanual_bench.env import BimanualActionsEnv
 

@@ -11,12 +11,12 @@ from baselines.graph_network import (
     EncodeProcessDecode,
     GraphInputs,
     count_parameters,
-    experiment,
     mlp,
     step_losses,
     training_loss,
 )
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 
 
 def _inputs(tiny, features="all", window=10, n=24, mirror=None, dtype=torch.float32):

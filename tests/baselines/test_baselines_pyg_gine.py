@@ -9,9 +9,9 @@ import pytest
 
 pytest.importorskip("torch_geometric")
 
-from baselines import checkpoints, pyg_gine  # noqa: E402
-from baselines.graph_network.config import ALL_MODELS, experiment  # noqa: E402
-from baselines.reproduce import model_family, parse_models, reproduce  # noqa: E402
+from baselines import pyg_gine, registry  # noqa: E402
+from baselines.registry import ALL_MODELS, experiment  # noqa: E402
+from baselines.reproduce import parse_models, reproduce  # noqa: E402
 from bimanual_bench import evaluate  # noqa: E402
 from bimanual_bench import samples as samples_module  # noqa: E402
 from bimanual_bench.evaluation import TorchAgent, load_predictions  # noqa: E402
@@ -21,7 +21,7 @@ TINY = {"latent_size": 8, "num_steps": 1, "max_iterations": 6, "eval_every": 2, 
 
 def test_pyg_gine_is_a_model_of_reproduce():
     assert "pyg-gine" in ALL_MODELS and parse_models("pyg-gine") == ("pyg-gine",)
-    assert model_family("pyg-gine") is pyg_gine
+    assert registry.family("pyg-gine") is pyg_gine.FAMILY
     config = experiment("pyg-gine", "quick")
     assert (config.model.window, config.model.features) == (10, "all")  # the reference's graphs
     reference = experiment("reference", "quick").train
@@ -66,7 +66,7 @@ def test_reproduce_trains_saves_and_loads_it(tiny, tmp_path):
     assert result.ran == [("pyg-gine", 1)]
     preds = load_predictions(out / "predictions" / "pyg-gine.npz")
     assert set(preds) == set(tiny.fold(1).test)
-    model, meta = checkpoints.load_checkpoint(out / "models/pyg-gine/fold_1", dataset=tiny, fold=1)
+    model, meta = registry.load_checkpoint(out / "models/pyg-gine/fold_1", dataset=tiny, fold=1)
     assert isinstance(model, pyg_gine.GINEClassifier) and meta["config"]["model_name"] == "pyg-gine"
     again = pyg_gine.predict(model, tiny, tiny.fold(1).test, experiment("pyg-gine", "quick", **fast), progress=False)
     for key, scores in again.items():

@@ -17,6 +17,7 @@ import pytest
 
 import bimanual_bench
 from baselines import reproduce as reproduce_module
+from baselines import run_tables
 from baselines.cli import main
 from baselines.executors import ExecutorError, RayExecutor, Task, make_executor
 from baselines.reproduce import FAIL_PAIRS_ENV, reproduce
@@ -33,8 +34,8 @@ CLI += ["--device", "cpu", "--threads", "1", "--no-progress", *FAST_ARGS]
 
 @pytest.fixture(autouse=True)
 def _no_figures(monkeypatch):
-    monkeypatch.setattr(reproduce_module, "plot_confusion", lambda matrix, path, **kw: path.write_bytes(b"png"))
-    monkeypatch.setattr(reproduce_module, "plot_timeline", lambda dataset, preds, key, path: path.write_bytes(b"png"))
+    monkeypatch.setattr(run_tables, "plot_confusion", lambda matrix, path, **kw: path.write_bytes(b"png"))
+    monkeypatch.setattr(run_tables, "plot_timeline", lambda dataset, preds, key, path: path.write_bytes(b"png"))
 
 
 @pytest.fixture(scope="module")
@@ -60,8 +61,8 @@ def _run(dataset, out, **kw):
 def local_run(mini, tmp_path_factory, _one_thread):
     out = tmp_path_factory.mktemp("local")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(reproduce_module, "plot_confusion", lambda matrix, path, **kw: path.write_bytes(b"png"))
-        mp.setattr(reproduce_module, "plot_timeline", lambda dataset, preds, key, path: path.write_bytes(b"png"))
+        mp.setattr(run_tables, "plot_confusion", lambda matrix, path, **kw: path.write_bytes(b"png"))
+        mp.setattr(run_tables, "plot_timeline", lambda dataset, preds, key, path: path.write_bytes(b"png"))
         result = _run(mini, out)
     assert result.ran == PAIRS
     return out

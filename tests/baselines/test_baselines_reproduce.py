@@ -9,11 +9,13 @@ import pytest
 from builders import tiny_dataset
 
 import bimanual_bench
-from baselines import checkpoints
-from baselines import reproduce as reproduce_module
+from baselines import registry
 from baselines.cli import main
-from baselines.graph_network import MODELS, CheckpointError, load_checkpoint
+from baselines.graph_network import CheckpointError, load_checkpoint
+from baselines.graph_network import training as gn_training
+from baselines.registry import MODELS
 from baselines.reproduce import ReproduceError, parse_models, reproduce
+from baselines.run_folder import RunFolder
 from bimanual_bench.data import Dataset
 from bimanual_bench.evaluation import load_predictions
 from bimanual_bench.scoring import score
@@ -66,21 +68,19 @@ def test_resume_skips_finished_pairs_and_redoes_interrupted_ones(tiny, tmp_path,
     out = tmp_path / "run"
     models = ("reference", "no-temporal")
     calls = []
-    real_train = reproduce_module.graph_network.train
+    real_train = gn_training.train
 
     def interrupted(dataset, fold, config, **kw):
         if config.model_name == "no-temporal":
             raise KeyboardInterrupt
         return real_train(dataset, fold, config, **kw)
 
-    monkeypatch.setattr(reproduce_module.graph_network, "train", interrupted)
+    monkeypatch.setattr(gn_training, "train", interrupted)
     with pytest.raises(KeyboardInterrupt):
         _run(tiny, out, models=models, folds="1,2")
     assert (out / "models/reference/fold_2/result.json").exists()
     assert not (out / "models/no-temporal/fold_1/result.json").exists()
-    monkeypatch.setattr(
-        reproduce_module.graph_network, "train", lambda *a, **kw: calls.append(a[1].fold) or real_train(*a, **kw)
-    )
+    monkeypatch.setattr(gn_training, "train", lambda *a, **kw: calls.append(a[1].fold) or real_train(*a, **kw))
     stamp = (out / "models/reference/fold_1/weights.pt").stat().st_mtime_ns
     first = _run(tiny, out, models=models, folds="1,2")
     assert first.ran == [("no-temporal", 1), ("no-temporal", 2)] and len(first.skipped) == 2
@@ -200,8 +200,8 @@ def test_extended_models_run_through_the_same_command(tiny, tmp_path):
     assert result.ran == [("long-context", 1)]
     preds = load_predictions(out / "predictions" / "long-context.npz")
     assert set(preds) == set(tiny.fold(1).test)
-    model, meta = checkpoints.load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
-    with pytest.raises(CheckpointError, match="a long-context checkpoint .* baselines.checkpoints.load_checkpoint"):
+    model, meta = registry.load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
+    with pytest.raises(CheckpointError, match="cannot load the weights .* baselines.registry.load_checkpoint"):
         load_checkpoint(out / "models/long-context/fold_1")  # the graph network's loader builds graph networks only
     assert isinstance(model, LongContextModel) and meta["config"]["sequence"]["seq_hidden"] == 8
     assert parse_models("table-node,head-node") == ("table-node", "head-node")
@@ -238,7 +238,7 @@ def test_stopping_record_reads_each_pair_and_offsets_a_second_stage(tmp_path):
     ]
     write("reference", 2, rule)
     write("long-context", 2, two)
-    record = reproduce_module.stopping_record(tmp_path, [("reference", 2), ("long-context", 2)])
+    record = RunFolder(tmp_path).stopping_record([("reference", 2), ("long-context", 2)], ValueError)
     assert record["reference"]["2"] == {
         "stopped_by": "rule",
         "best_iteration": 50,

@@ -106,7 +106,7 @@ def test_study_on_a_tiny_grid_writes_cells_resumes_and_reports(sim_mini, tmp_pat
 def test_presets_are_the_committed_studys_choices():
     """``quick`` and ``cpu`` are what :func:`choose` picks from the committed cells (validation columns only)."""
 
-    from baselines.graph_network import experiment
+    from baselines.registry import experiment
     from baselines.study import BUDGETS, summarize
 
     rows = summarize(load_cells(REPO / "baselines" / "results" / "study"))

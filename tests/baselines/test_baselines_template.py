@@ -7,9 +7,10 @@ import pytest
 import torch
 from builders import make_recording
 
-from baselines.graph_network import experiment, predict
+from baselines.graph_network import predict
 from baselines.graph_network.agent import GraphNetworkAgent
 from baselines.graph_network.training import build_model
+from baselines.registry import experiment
 from baselines.template import FEATURES, TemplateAgent, bag_of_relations, observation_features
 from bimanual_bench import vocab
 from bimanual_bench.data import Dataset
@@ -119,7 +120,8 @@ def test_presets_command_lists_every_preset_and_model_with_its_configuration(cap
     import json
 
     from baselines.cli import main
-    from baselines.graph_network.config import ALL_MODELS, PRESETS
+    from baselines.presets import PRESETS
+    from baselines.registry import ALL_MODELS
 
     assert main(["presets"]) == 0
     lines = capsys.readouterr().out.splitlines()

@@ -13,7 +13,6 @@ from builders import make_recording
 from baselines.graph_network import (
     CheckpointError,
     GraphInputs,
-    experiment,
     hand_samples,
     keep_one_in,
     load_checkpoint,
@@ -32,6 +31,7 @@ from baselines.graph_network.training import (
     piece_edges,
     validation_set,
 )
+from baselines.registry import experiment
 from bimanual_bench import samples as samples_module  # the trainer's samples: the benchmark's rule
 from bimanual_bench import vocab
 from bimanual_bench.data import Dataset

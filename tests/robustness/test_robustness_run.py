@@ -40,9 +40,10 @@ class NodeCount:
 
 
 def test_the_run_writes_one_file_per_model_and_cell_and_resumes(tmp_path, monkeypatch):
+    from baselines import registry
     from baselines import robustness as run
 
-    monkeypatch.setattr(run, "frame_baseline", lambda name: (lambda ds, keys, seed: NodeCount(), None, name))
+    monkeypatch.setattr(registry.get("template").family, "fit", lambda ds, keys, seed: NodeCount())
     cells = [CLEAN, "lost-hands/s5"]
     out = run.run_robustness(None, ["template"], dataset=MINI, out=tmp_path, cells=cells, processes=1, progress=False)
     files = sorted(p.name for p in (out / "template").iterdir())

@@ -13,14 +13,14 @@ def cmd_frame_baseline(args) -> int:
     from bimanual_bench.evaluation import evaluate, save_predictions
     from bimanual_bench.scoring import score
 
+    from ..registry import family
     from ..reproduce import pair_seed
-    from ..submission import frame_baseline
 
     check_out_file(args.out)
     set_threads(args.threads)
     with option_errors("--folds"):
         folds = parse_folds(args.folds)
-    fit = frame_baseline(args.command)[0]
+    fit = family(args.command).fit
     dataset = load(args.dataset, args.root)
     predictions = {}
     for fold in folds:
