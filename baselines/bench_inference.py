@@ -215,26 +215,18 @@ def _skip_reason(native: bool, asked: bool) -> str | None:
     )
 
 
-def run(args) -> int:
-    """The ``bench-inference`` command."""
+def _model(args, dataset):
+    """``(model, config, fold, source)``: the checkpoint of ``--checkpoint`` (its fold), else a seeded untrained
+    reference of ``--preset`` (default paper)."""
     import torch
 
-    import bimanual_bench
     from bimanual_bench.errors import BimanualBenchError
 
     from .experiment import ExperimentConfig
     from .graph_network import load_checkpoint
-    from .graph_network.agent import GraphNetworkAgent
     from .graph_network.training import build_model
     from .registry import experiment
 
-    max_seconds = getattr(args, "max_seconds", DEFAULT_MAX_SECONDS)
-    if not max_seconds > 0:
-        raise BimanualBenchError(f"--max-seconds must be positive, got {max_seconds}")
-    progress = not getattr(args, "quiet", False)
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    dataset = bimanual_bench.load_dataset(args.dataset, root=args.root, progress=False)
     if args.checkpoint:
         model, meta = load_checkpoint(args.checkpoint, dataset=dataset, preset=args.preset)
         config = ExperimentConfig.from_dict(meta["config"])
@@ -252,7 +244,26 @@ def run(args) -> int:
         source = f"untrained (seed {args.seed})"
     if config.model.features != "all":
         raise BimanualBenchError(f"the online agent runs models on all relations, not {config.model.features!r}")
-    model.eval()
+    return model.eval(), config, fold, source
+
+
+def run(args) -> int:
+    """The ``bench-inference`` command."""
+    import torch
+
+    import bimanual_bench
+    from bimanual_bench.errors import BimanualBenchError
+
+    from .graph_network.agent import GraphNetworkAgent
+
+    max_seconds = getattr(args, "max_seconds", DEFAULT_MAX_SECONDS)
+    if not max_seconds > 0:
+        raise BimanualBenchError(f"--max-seconds must be positive, got {max_seconds}")
+    progress = not getattr(args, "quiet", False)
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    dataset = bimanual_bench.load_dataset(args.dataset, root=args.root, progress=False)
+    model, config, fold, source = _model(args, dataset)
     native = bfloat16_native()
     skipped = _skip_reason(native, getattr(args, "reduced", False))
     agents = {"fast": GraphNetworkAgent(model, config, precision="float32")}
@@ -284,6 +295,24 @@ def run(args) -> int:
         )
         if not agree["recordings"]:
             agree["agreement"] = None  # JSON null (NaN is not JSON)
+    result = _result(med, p95, scores, agree, observations, timed, config, dataset, fold, source, native, skipped,
+                     max_seconds, start, trained=bool(args.checkpoint))  # fmt: skip
+    if not args.checkpoint and agree and agree["agreement"] is not None:
+        warnings.warn(
+            "agreement measured on an untrained model says little about a trained one: pass --checkpoint DIR",
+            stacklevel=1,
+        )
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        print()
+        return 0
+    _print_result(result, med, p95, trained=bool(args.checkpoint))
+    return 0
+
+
+def _result(med, p95, scores, agree, observations, timed, config, dataset, fold, source, native, skipped, max_seconds,
+            start, *, trained: bool) -> dict:  # fmt: skip
+    """The figures of one measurement (``--json``'s document)."""
     budget_reached = timed < len(observations) or bool(agree and agree["budget_reached"])
     m = config.model
     result = {
@@ -293,7 +322,7 @@ def run(args) -> int:
         "ratio": med["straightforward"] / med["fast"],
         "reduced_ratio": med["straightforward"] / med["reduced"] if "reduced" in med else None,
         "agreement": agree["agreement"] if agree else None,
-        "trained": bool(args.checkpoint),
+        "trained": trained,
         "fast_p95_ms": p95["fast"],
         "reduced_p95_ms": p95.get("reduced"),
         "straightforward_p95_ms": p95["straightforward"],
@@ -320,24 +349,21 @@ def run(args) -> int:
         "fold": fold,
         "machine": machine(),
     }
-    if not args.checkpoint and agree and agree["agreement"] is not None:
-        warnings.warn(
-            "agreement measured on an untrained model says little about a trained one: pass --checkpoint DIR",
-            stacklevel=1,
-        )
-    if args.json:
-        json.dump(result, sys.stdout, indent=2)
-        print()
-        return 0
+    return result
+
+
+def _print_result(result: dict, med: dict, p95: dict, *, trained: bool) -> None:
+    """The text report of :func:`run` (``--json`` prints ``result`` itself)."""
+    m, agree, skipped = result["model"], result["agreement_detail"], result["reduced_skipped"]
     print(
-        f"bench-inference: {source}, preset {config.preset} ({m.num_layers} x {m.latent_size}, {m.num_steps} steps, "
-        f"window {m.window})"
+        f"bench-inference: {m['source']}, preset {m['preset']} ({m['num_layers']} x {m['latent_size']}, "
+        f"{m['num_steps']} steps, window {m['window']})"
     )
     print(
-        f"{dataset.id} fold {fold} test: {timed} frames, both hands per call "
+        f"{result['dataset']} fold {result['fold']} test: {result['frames']} frames, both hands per call "
         f"(~{result['nodes_per_frame']:.0f} nodes, {result['edges_per_frame']:.0f} edges per window graph)"
     )
-    print(f"machine: {result['machine']}; bfloat16 matrix units: {'yes' if native else 'no'}\n")
+    print(f"machine: {result['machine']}; bfloat16 matrix units: {'yes' if result['bfloat16_native'] else 'no'}\n")
     print(f"  {'path':34s} {'median ms':>10s} {'p95 ms':>10s}")
     for name, label in zip(AGENTS, ("fast (float32, exact)", "reduced (bfloat16)", "straightforward (float32)")):
         if name in med:
@@ -357,18 +383,18 @@ def run(args) -> int:
         print(
             f"  top-1 agreement bfloat16 vs float32: {100 * agree['agreement']:.2f} % of {agree['samples']} samples "
             f"({agree['frames']} frames of {agree['recordings']} test recordings)"
-            + ("" if args.checkpoint else " [untrained model]")
+            + ("" if trained else " [untrained model]")
         )
         print(
             f"  batched frames/s: float32 {agree['float32_batched_frames_per_s']:.0f}, "
             f"bfloat16 {agree['bfloat16_batched_frames_per_s']:.0f}"
         )
-    if budget_reached:
-        parts = [f"{timed} of {len(observations)} frames timed"]
+    if result["budget_reached"]:
+        parts = [f"{result['frames']} of {result['frames_requested']} frames timed"]
         if agree:
             parts.append(f"{agree['recordings']} of {agree['recordings_requested']} agreement recordings")
-        print(f"  budget of --max-seconds {max_seconds:g} reached: {', '.join(parts)} (raise it to measure more)")
-    return 0
+        budget = f"--max-seconds {result['max_seconds']:g}"
+        print(f"  budget of {budget} reached: {', '.join(parts)} (raise it to measure more)")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

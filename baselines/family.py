@@ -11,8 +11,10 @@ implements :class:`FrameFamily` instead. :class:`TorchFamily` gives a torch fami
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -64,6 +66,29 @@ class TorchFamily:
         return load_checkpoint(directory, build=self.build, **expected)
 
 
+class ModuleFamily(TorchFamily):
+    """A torch family whose ``build_model``, ``train`` and ``predict`` are functions of one module (looked up at
+    each call, so a test's monkeypatch of the module applies), with ``agent(model, config, device=...)``."""
+
+    def __init__(self, module: ModuleType, code: str, agent: Callable) -> None:
+        self.module, self.code, self._agent = module, code, agent
+
+    def __repr__(self) -> str:
+        return f"ModuleFamily({self.module.__name__})"
+
+    def build(self, config: ExperimentConfig) -> torch.nn.Module:
+        return self.module.build_model(config)
+
+    def train(self, dataset, fold, config: ExperimentConfig, **kwargs):
+        return self.module.train(dataset, fold, config, **kwargs)
+
+    def predict(self, model, dataset, keys, config: ExperimentConfig, **kwargs) -> dict[str, np.ndarray]:
+        return self.module.predict(model, dataset, keys, config, **kwargs)
+
+    def agent(self, model, config: ExperimentConfig, device: str = "cpu"):
+        return self._agent(model, config, device=device)
+
+
 @runtime_checkable
 class FrameFamily(Protocol):
     """A per-frame baseline trained inside ``submit`` (and ``robustness``) from a fold's training recordings.
@@ -79,3 +104,20 @@ class FrameFamily(Protocol):
     def fit(self, dataset, keys: Sequence[str], *, seed: int) -> Any: ...
 
     def parameters(self, agent) -> int: ...
+
+
+@dataclass
+class AgentClassFamily:
+    """A :class:`FrameFamily` of an agent class with ``fit(dataset, keys, *, seed)`` (the template, logistic);
+    ``count`` gives a fitted agent's parameter count."""
+
+    agent_class: type
+    code: str
+    command: str
+    count: Callable[[Any], int]
+
+    def fit(self, dataset, keys: Sequence[str], *, seed: int):
+        return self.agent_class.fit(dataset, keys, seed=seed)
+
+    def parameters(self, agent) -> int:
+        return self.count(agent)

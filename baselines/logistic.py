@@ -85,19 +85,3 @@ class LogisticAgent:
             return np.zeros((0, 2, vocab.NUM_ACTIONS), dtype=np.float32)
         x = observations_features(observations).reshape(-1, FEATURES)
         return self._scores(x).reshape(len(observations), 2, -1)
-
-
-class LogisticFamily:
-    """Logistic regression as a per-frame family (:class:`~baselines.family.FrameFamily`) of the registry."""
-
-    code = "baselines/logistic.py"
-    command = "logistic"
-
-    def fit(self, dataset, keys, *, seed: int) -> LogisticAgent:
-        return LogisticAgent.fit(dataset, keys, seed=seed)
-
-    def parameters(self, agent: LogisticAgent) -> int:
-        return agent.parameters
-
-
-FAMILY = LogisticFamily()

@@ -32,12 +32,11 @@ from torch.nn import functional as F
 
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.evaluation import TorchAgent
-from bimanual_bench.samples import LEFT, hand_samples
+from bimanual_bench.samples import hand_samples
 from bimanual_bench.torch import HandSamples, graph_tensors
 
 from .experiment import ExperimentConfig
-from .family import TorchFamily
-from .graph_network.graph_tables import scene_graphs
+from .graph_network.graph_tables import sample_batch, scene_graphs
 from .graph_network.model import NUM_ACTIONS
 from .trainer import TrainResult, by_recording, start_training, training_stopping
 
@@ -184,7 +183,6 @@ def predict(
         raise ValueError(f"pyg-gine predicts in float32 only, got precision {precision!r}")
     _, to_pyg = _pyg()
     model.eval()
-    m = config.model
     graphs = scene_graphs(dataset, config)
     keys = list(keys)
     samples = hand_samples(dataset, keys)
@@ -192,30 +190,7 @@ def predict(
     chunk = config.train.predict_batch
     for start in range(0, len(samples), chunk):
         part = samples.take(slice(start, start + chunk))
-        batch = graphs.batch(
-            part.frames, window=m.window, mirror=part.hands == LEFT, features=m.features, mirroring=m.mirroring
-        )
+        batch = sample_batch(graphs, part, config)
         data = to_pyg(graph_tensors(batch)).to(device)
         scores[start : start + len(part)] = torch.softmax(model(data), -1).cpu().numpy()
     return by_recording(scores, dataset, keys)
-
-
-class GINEFamily(TorchFamily):
-    """``pyg-gine`` as a model family of :mod:`baselines.registry` (this module's functions)."""
-
-    code = "baselines/pyg_gine.py"
-
-    def build(self, config: ExperimentConfig) -> GINEClassifier:
-        return build_model(config)
-
-    def train(self, dataset, fold, config: ExperimentConfig, **kwargs) -> TrainResult:
-        return train(dataset, fold, config, **kwargs)
-
-    def predict(self, model, dataset, keys, config: ExperimentConfig, **kwargs) -> dict[str, np.ndarray]:
-        return predict(model, dataset, keys, config, **kwargs)
-
-    def agent(self, model, config: ExperimentConfig, device: str = "cpu") -> TorchAgent:
-        return agent(model, config, device)
-
-
-FAMILY = GINEFamily()

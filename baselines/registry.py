@@ -47,14 +47,27 @@ import torch
 
 from bimanual_bench.errors import BimanualBenchError
 
+from . import pyg_gine
 from .experiment import ConfigError, ExperimentConfig, ModelConfig, SequenceConfig, TrainConfig, check_values
-from .family import FrameFamily, ModelFamily
-from .graph_network.family import FAMILY as GRAPH_NETWORK
-from .logistic import FAMILY as LOGISTIC
-from .long_context.family import FAMILY as LONG_CONTEXT
+from .family import AgentClassFamily, FrameFamily, ModelFamily, ModuleFamily
+from .graph_network import training as graph_network_training
+from .graph_network.agent import GraphNetworkAgent
+from .logistic import LogisticAgent
+from .long_context import training as long_context_training
+from .long_context.agent import LongContextAgent
 from .presets import PRESETS
-from .pyg_gine import FAMILY as PYG_GINE
-from .template import FAMILY as TEMPLATE
+from .template import TemplateAgent
+
+GRAPH_NETWORK = ModuleFamily(graph_network_training, "baselines/graph_network", GraphNetworkAgent)
+"""The graph network: the reference, the paper's ablations and the context-node models."""
+LONG_CONTEXT = ModuleFamily(long_context_training, "baselines/long_context", LongContextAgent)
+"""The long-context model (built on the graph network)."""
+PYG_GINE = ModuleFamily(pyg_gine, "baselines/pyg_gine.py", pyg_gine.agent)
+"""The PyTorch Geometric GINE model."""
+TEMPLATE = AgentClassFamily(
+    TemplateAgent, "baselines/template.py", "template", lambda a: sum(p.numel() for p in a.net.parameters())
+)
+LOGISTIC = AgentClassFamily(LogisticAgent, "baselines/logistic.py", "logistic", lambda a: a.parameters)
 
 RELATIONS_ONLY = {"symbolic_relations": True, "boxes_3d": False, "poses": False, "rgb": False}
 """A leaderboard entry's ``inputs`` for a model that reads the symbolic relations only."""

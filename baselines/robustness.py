@@ -33,9 +33,9 @@ from .run_folder import RunFolder
 def run_folder(run: str | Path) -> Path:
     """The reproduce run of ``run``: itself, or the first ``seed_<s>/`` of a ``reproduce --seeds`` folder."""
     run = Path(run)
-    if (run / "run.json").is_file():
+    if RunFolder(run).is_run():
         return run
-    seeds = sorted((p for p in run.glob("seed_*") if (p / "run.json").is_file()), key=lambda p: int(p.name[5:]))
+    seeds = sorted((p for p in run.glob("seed_*") if RunFolder(p).is_run()), key=lambda p: int(p.name[5:]))
     if not seeds:
         raise UsageError(f"{run}: not a reproduce run folder (no run.json, no seed_<s>/run.json)")
     return seeds[0]

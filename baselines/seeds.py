@@ -26,6 +26,8 @@ from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.jsonread import read_json_file
 from bimanual_bench.scoring.bootstrap import mean_std
 
+from .run_folder import RunFolder
+
 SEEDS_FORMAT = "bimanual-bench-baselines/seeds"
 SEED_DIR = re.compile(r"seed_(0|[1-9][0-9]*)")
 FIGURES = ("top1_macro_f1", "top3_macro_f1", "f1@10", "f1@25", "f1@50")
@@ -44,12 +46,12 @@ def run_folders(run: str | Path) -> list[tuple[int | None, Path]]:
     """The run folders of ``run``: ``[(None, run)]`` for an ordinary run folder (it holds ``run.json``), else
     ``[(s, run/seed_<s>), ...]`` by increasing seed for a multi-seed folder."""
     run = Path(run)
-    if (run / "run.json").is_file():
+    if RunFolder(run).is_run():
         return [(None, run)]
     found = sorted((int(m.group(1)), p) for p in run.glob("seed_*") if p.is_dir() and (m := SEED_DIR.fullmatch(p.name)))
     if not found:
         raise SeedsError(f"{run}: not a reproduce run folder (no run.json) nor a multi-seed one (no seed_<s>/ folders)")
-    lacking = [str(p) for _, p in found if not (p / "run.json").is_file()]
+    lacking = [str(p) for _, p in found if not RunFolder(p).is_run()]
     if lacking:
         raise SeedsError(f"{run}: seed folder(s) without run.json (not reproduce run folders): {lacking}")
     return found
@@ -60,7 +62,7 @@ def check_seeds(seeds, out: str | Path) -> Path:
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise SeedsError(f"--seeds must be a positive number of seeds, got {seeds!r}")
     out = Path(out)
-    if (out / "run.json").exists():
+    if RunFolder(out).run_json.exists():
         raise SeedsError(
             f"{out} is an ordinary run folder (it holds run.json); --seeds writes {out}/seed_<s>/ folders: "
             "use another --out"

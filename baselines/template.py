@@ -124,19 +124,3 @@ class TemplateAgent:
     def act_batch(self, observations, infos) -> np.ndarray:
         x = torch.from_numpy(observations_features(observations))  # [T, 2, 256]
         return torch.softmax(self.net(x), -1).numpy()
-
-
-class TemplateFamily:
-    """The template as a per-frame family of :mod:`baselines.registry` (:class:`baselines.family.FrameFamily`)."""
-
-    code = "baselines/template.py"
-    command = "template"
-
-    def fit(self, dataset, keys, *, seed: int) -> TemplateAgent:
-        return TemplateAgent.fit(dataset, keys, seed=seed)
-
-    def parameters(self, agent: TemplateAgent) -> int:
-        return sum(p.numel() for p in agent.net.parameters())
-
-
-FAMILY = TemplateFamily()

@@ -52,6 +52,11 @@ def check_out_file(path: str | None, option: str = "--out") -> None:
             break
 
 
+def comma_list(text: str) -> list[str]:
+    """``"a, b,,c"`` -> ``["a", "b", "c"]``: the names of a comma-separated option (``--models``, ``--cells``)."""
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
 def load(name: str, root: str | None):
     """The dataset of ``--dataset`` (and ``--root``)."""
     import bimanual_bench

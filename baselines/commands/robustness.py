@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from . import DEVICES, add_common, set_threads
+from . import DEVICES, add_common, comma_list, set_threads
 
 
 def cmd_robustness(args) -> int:
@@ -12,10 +12,10 @@ def cmd_robustness(args) -> int:
 
     set_threads(args.threads)
     if args.models:
-        models = [m.strip() for m in args.models.split(",") if m.strip()]
+        models = comma_list(args.models)
     else:
         models = run_models(run_folder(args.run)) if args.run else []
-    cells = [c.strip() for c in args.cells.split(",") if c.strip()] if args.cells else list(ALL_CELLS)
+    cells = comma_list(args.cells) if args.cells else list(ALL_CELLS)
     run_robustness(
         args.run,
         models,

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from . import add_common, load, set_threads
+from . import add_common, comma_list, load, set_threads
 
 
 def cmd_submit(args) -> int:
     from ..submission import submit_baselines
 
     set_threads(args.threads)
-    names = [n.strip() for n in args.models.split(",") if n.strip()]
+    names = comma_list(args.models)
     dataset = load(args.dataset, args.root)
     submit_baselines(
         names,

@@ -44,7 +44,7 @@ from bimanual_bench.samples import LEFT, RIGHT, Samples, hand_samples, keep_one_
 
 from ..experiment import ExperimentConfig
 from ..trainer import TrainResult, by_recording, start_training, training_stopping
-from .graph_tables import scene_graphs
+from .graph_tables import sample_batch, scene_graphs
 from .model import NUM_ACTIONS, EncodeProcessDecode, GraphInputs, training_loss
 from .split_weights import resolve_precision
 
@@ -61,13 +61,7 @@ def _filtered(graphs, samples: Samples, config: ExperimentConfig):
     samples = samples.take(samples.labels >= 0)
     if len(samples) == 0:
         return None
-    batch = graphs.batch(
-        samples.frames,
-        window=config.model.window,
-        mirror=samples.hands == LEFT,
-        features=config.model.features,
-        mirroring=config.model.mirroring,
-    )
+    batch = sample_batch(graphs, samples, config)
     keep = batch.n_edge > 0
     sub = tuple(vocab.ACTION_ID[a] for a in t.subsampled_actions)
     keep[keep] = keep_one_in(samples.labels[keep], sub, t.keep_one_in)
@@ -169,9 +163,7 @@ class ValidationBatches(Sequence):
 
     def _build(self, part: Samples):
         mc = self._config.model
-        b = self._graphs.batch(
-            part.frames, window=mc.window, mirror=part.hands == LEFT, features=mc.features, mirroring=mc.mirroring
-        )
+        b = sample_batch(self._graphs, part, self._config)
         inputs = GraphInputs.from_batch(b, self._device).prepare(mc.num_steps, training=False)
         return inputs, torch.from_numpy(part.labels).to(self._device)
 
@@ -336,13 +328,7 @@ def predict(
         """The chunk's graphs with edges, as forward passes of at most :func:`piece_edges` edges:
         ``[(inputs, rows of the chunk)]``."""
         part = samples.take(slice(start, start + chunk))
-        b = graphs.batch(
-            part.frames,
-            window=config.model.window,
-            mirror=part.hands == LEFT,
-            features=config.model.features,
-            mirroring=config.model.mirroring,
-        )
+        b = sample_batch(graphs, part, config)
         passes = batch_passes(b, np.flatnonzero(b.n_edge > 0), config, device)
         return [(inputs.prepare(config.model.num_steps, training=False), rows) for inputs, rows in passes]
 

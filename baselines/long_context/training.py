@@ -41,9 +41,9 @@ from tqdm.auto import tqdm
 
 from baselines.early_stopping import EarlyStopping
 from baselines.experiment import ExperimentConfig
-from baselines.graph_network.graph_tables import scene_graphs
+from baselines.graph_network.graph_tables import sample_batch, scene_graphs
 from baselines.graph_network.model import GraphInputs
-from baselines.graph_network.training import LEFT, hand_samples, keep_one_in
+from baselines.graph_network.training import hand_samples, keep_one_in
 from baselines.graph_network.training import train as train_frames
 from baselines.trainer import TrainResult, by_recording
 from bimanual_bench import vocab
@@ -81,13 +81,7 @@ def frame_embeddings(
 
     def build(start: int):
         part = samples.take(slice(start, start + chunk))
-        b = graphs.batch(
-            part.frames,
-            window=config.model.window,
-            mirror=part.hands == LEFT,
-            features=config.model.features,
-            mirroring=config.model.mirroring,
-        )
+        b = sample_batch(graphs, part, config)
         return GraphInputs.from_batch(b, device).prepare(config.model.num_steps, training=False)
 
     bar = tqdm(total=n, desc=desc, unit="sample", disable=not progress, leave=False)
@@ -159,45 +153,10 @@ def smoothing_loss(logits: torch.Tensor, present: torch.Tensor, tau: float = 4.0
     return change.clamp(max=tau * tau).mean(dim=-1)[pairs].mean()
 
 
-# -- training -----------------------------------------------------------------------------------------------------
-def train(
-    dataset,
-    fold,
-    config: ExperimentConfig,
-    *,
-    seed: int,
-    device: str | torch.device = "cpu",
-    progress: bool = True,
-    desc: str = "train",
-) -> TrainResult:
-    """Train the long-context model on ``fold.train``, selecting states by validation loss on ``fold.validation``.
-
-    Same signature and result type as :func:`baselines.graph_network.train` (``result.model`` is a
-    :class:`~.model.LongContextModel`; ``history`` holds both stages' checks, tagged by ``"stage"``).
-    """
-    if config.sequence is None:
-        raise ValueError(f"{config.model_name!r} has no sequence configuration; use baselines.graph_network.train")
-    check_disjoint(fold)
-    t0 = time.perf_counter()
-    s = config.sequence
-
-    # stage 1: the frame encoder, by the paper's recipe
-    frames = train_frames(dataset, fold, config, seed=seed, device=device, progress=progress, desc=f"{desc} frames")
-    with torch.random.fork_rng(devices=[]):  # the GRU's initialisation from its own seed, global state untouched
-        torch.manual_seed(int(np.random.SeedSequence([seed, 3]).generate_state(1)[0]))
-        model = build_model(config)
-    model.load_frame_model(frames.model)
-    model.to(device)
-
-    # stage 2: the GRU on the frozen encoder's embeddings
-    emb = frame_embeddings(model, dataset, fold.train, config, device=device, progress=progress, desc=f"{desc} embed")
-    train_seqs = _Sequences(emb, dataset, config)
-    val_emb = frame_embeddings(model, dataset, fold.validation, config, device=device)
-    val_seqs = _Sequences(val_emb, dataset, config)
-    val_batch = val_seqs.batch(range(len(val_seqs)), device=device)
-    if not bool(val_batch[2].any()):
-        raise ValueError(f"fold {fold.fold}: no usable validation frames (labelled)")
-    rng = np.random.default_rng([seed, 4])
+def _train_sequence(model, train_seqs: _Sequences, val_batch, s, rng, device, progress: bool, desc: str):
+    """Stage 2: the GRU trained on the frozen encoder's embeddings of ``train_seqs`` until its stopping rule, with
+    ``rng``'s windows and batches; the finished :class:`~baselines.early_stopping.EarlyStopping` (best state
+    loaded)."""
     params = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(params, lr=s.seq_learning_rate)
 
@@ -243,6 +202,48 @@ def train(
         if stop.step(float(loss.detach()), int(m.sum())):
             stop.check(validate())
     stop.finish()
+    return stop
+
+
+# -- training -----------------------------------------------------------------------------------------------------
+def train(
+    dataset,
+    fold,
+    config: ExperimentConfig,
+    *,
+    seed: int,
+    device: str | torch.device = "cpu",
+    progress: bool = True,
+    desc: str = "train",
+) -> TrainResult:
+    """Train the long-context model on ``fold.train``, selecting states by validation loss on ``fold.validation``.
+
+    Same signature and result type as :func:`baselines.graph_network.train` (``result.model`` is a
+    :class:`~.model.LongContextModel`; ``history`` holds both stages' checks, tagged by ``"stage"``).
+    """
+    if config.sequence is None:
+        raise ValueError(f"{config.model_name!r} has no sequence configuration; use baselines.graph_network.train")
+    check_disjoint(fold)
+    t0 = time.perf_counter()
+    s = config.sequence
+
+    # stage 1: the frame encoder, by the paper's recipe
+    frames = train_frames(dataset, fold, config, seed=seed, device=device, progress=progress, desc=f"{desc} frames")
+    with torch.random.fork_rng(devices=[]):  # the GRU's initialisation from its own seed, global state untouched
+        torch.manual_seed(int(np.random.SeedSequence([seed, 3]).generate_state(1)[0]))
+        model = build_model(config)
+    model.load_frame_model(frames.model)
+    model.to(device)
+
+    # stage 2: the GRU on the frozen encoder's embeddings
+    emb = frame_embeddings(model, dataset, fold.train, config, device=device, progress=progress, desc=f"{desc} embed")
+    train_seqs = _Sequences(emb, dataset, config)
+    val_emb = frame_embeddings(model, dataset, fold.validation, config, device=device)
+    val_seqs = _Sequences(val_emb, dataset, config)
+    val_batch = val_seqs.batch(range(len(val_seqs)), device=device)
+    if not bool(val_batch[2].any()):
+        raise ValueError(f"fold {fold.fold}: no usable validation frames (labelled)")
+    stop = _train_sequence(model, train_seqs, val_batch, s, np.random.default_rng([seed, 4]), device, progress, desc)
     return TrainResult(
         model,
         stop.best_iteration,

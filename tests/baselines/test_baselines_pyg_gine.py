@@ -21,7 +21,7 @@ TINY = {"latent_size": 8, "num_steps": 1, "max_iterations": 6, "eval_every": 2, 
 
 def test_pyg_gine_is_a_model_of_reproduce():
     assert "pyg-gine" in ALL_MODELS and parse_models("pyg-gine") == ("pyg-gine",)
-    assert registry.family("pyg-gine") is pyg_gine.FAMILY
+    assert registry.family("pyg-gine").module is pyg_gine
     config = experiment("pyg-gine", "quick")
     assert (config.model.window, config.model.features) == (10, "all")  # the reference's graphs
     reference = experiment("reference", "quick").train
