@@ -6,7 +6,9 @@ The commands never ask which family a model is: they call these methods of its s
 
 :class:`ModelFamily` is the protocol of the families trained per (model, fold) pair by ``reproduce``; a family whose
 models are trained inside ``submit`` from the training recordings alone (the per-frame ``template`` and ``logistic``)
-implements :class:`FrameFamily` instead. :class:`TorchFamily` gives a torch family its checkpoint loader.
+implements :class:`FrameFamily` instead. :class:`TorchFamily` gives a torch family its checkpoint loader;
+:class:`ModuleFamily` makes a family of one module's ``build_model`` / ``train`` / ``predict`` (the graph network, the
+long-context model, pyg-gine), :class:`AgentClassFamily` one of an agent class with ``fit`` (template, logistic).
 """
 
 from __future__ import annotations

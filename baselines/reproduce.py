@@ -4,7 +4,8 @@ For each (model, fold) pair: train on the fold's training recordings with early 
 recordings (:func:`baselines.graph_network.train`), then — only then — predict both hands of every frame of the
 fold's test subject. The pooled predictions of each model are scored by :func:`bimanual_bench.scoring.score`.
 
-Layout of ``--out``::
+Layout of ``--out`` (its records and paths: :class:`baselines.run_folder.RunFolder`; the tables and figures:
+:mod:`baselines.run_tables`)::
 
     run.json                         dataset id + content hash, preset, seed, overrides (fixed for the folder);
                                      after the pairs, "training": per (model, fold) stopped by the rule or the

@@ -201,7 +201,7 @@ def test_extended_models_run_through_the_same_command(tiny, tmp_path):
     preds = load_predictions(out / "predictions" / "long-context.npz")
     assert set(preds) == set(tiny.fold(1).test)
     model, meta = registry.load_checkpoint(out / "models/long-context/fold_1", dataset=tiny, fold=1)
-    with pytest.raises(CheckpointError, match="cannot load the weights .* baselines.registry.load_checkpoint"):
+    with pytest.raises(CheckpointError, match=r"(?s)cannot load the weights .* baselines.registry.load_checkpoint"):
         load_checkpoint(out / "models/long-context/fold_1")  # the graph network's loader builds graph networks only
     assert isinstance(model, LongContextModel) and meta["config"]["sequence"]["seq_hidden"] == 8
     assert parse_models("table-node,head-node") == ("table-node", "head-node")
