@@ -20,13 +20,13 @@ from bimanual_bench import vocab
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.samples import recording_frames
 
-from .template import FEATURES, hand_features, observation_features, observations_features
+from .template import FEATURES, WINDOW, hand_features, observation_features, observations_features
 
 
 class LogisticAgent:
     """Logistic regression over the bag of hand relations; an agent for :func:`bimanual_bench.evaluate`."""
 
-    window = 1  # the current frame only
+    window = WINDOW  # the current frame only
 
     def __init__(self, classifier) -> None:
         self.classifier = classifier

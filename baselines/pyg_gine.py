@@ -31,13 +31,13 @@ from torch import nn
 from torch.nn import functional as F
 
 from bimanual_bench.errors import BimanualBenchError
-from bimanual_bench.samples import LEFT, hand_samples
-from bimanual_bench.splits import check_disjoint
+from bimanual_bench.samples import hand_samples
 from bimanual_bench.torch import HandSamples, TorchAgent, graph_tensors
 
-from .graph_network.config import ExperimentConfig
+from .experiment import ExperimentConfig
+from .graph_network.graph_tables import sample_batch, scene_graphs
 from .graph_network.model import NUM_ACTIONS
-from .graph_network.training import TrainResult, training_stopping
+from .trainer import TrainResult, by_recording, start_training, training_stopping
 
 
 def _pyg():
@@ -131,13 +131,8 @@ def train(
     """Train ``config``'s GINE model on ``fold.train``, selecting the state by validation loss on ``fold.validation``
     (``fold``: a :class:`bimanual_bench.splits.Fold`; its test recordings are not read)."""
     _, to_pyg = _pyg()
-    check_disjoint(fold)
-    if not fold.train or not fold.validation:
-        raise ValueError(f"fold {fold.fold} has no training or no validation recordings")
-    t0 = time.perf_counter()
+    model, t0 = start_training(fold, config, build_model, seed=seed, device=device)
     tc = config.train
-    torch.manual_seed(seed)
-    model = build_model(config).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=tc.learning_rate)
     train_set = _samples(dataset, fold, "train", config, seed)
     val_set = _samples(dataset, fold, "validation", config, seed + 1)
@@ -187,24 +182,14 @@ def predict(
         raise ValueError(f"pyg-gine predicts in float32 only, got precision {precision!r}")
     _, to_pyg = _pyg()
     model.eval()
-    m = config.model
-    graphs = dataset.context_scene_graphs(m.context) if m.context else dataset.scene_graphs
+    graphs = scene_graphs(dataset, config)
     keys = list(keys)
     samples = hand_samples(dataset, keys)
     scores = np.zeros((len(samples), NUM_ACTIONS), dtype=np.float32)
     chunk = config.train.predict_batch
     for start in range(0, len(samples), chunk):
         part = samples.take(slice(start, start + chunk))
-        batch = graphs.batch(
-            part.frames, window=m.window, mirror=part.hands == LEFT, features=m.features, mirroring=m.mirroring
-        )
+        batch = sample_batch(graphs, part, config)
         data = to_pyg(graph_tensors(batch)).to(device)
         scores[start : start + len(part)] = torch.softmax(model(data), -1).cpu().numpy()
-    frames = len(samples) // 2
-    per_frame = np.stack([scores[:frames], scores[frames:]], axis=1)
-    out, offset = {}, 0
-    for key in keys:
-        t = dataset[key].num_frames
-        out[key] = per_frame[offset : offset + t]
-        offset += t
-    return out
+    return by_recording(scores, dataset, keys)
