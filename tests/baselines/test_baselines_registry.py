@@ -22,8 +22,8 @@ from baselines.run_folder import RunFolder
 from baselines.submission import submit_baselines
 from baselines.template import FEATURES, hand_features, observations_features
 from baselines.trainer import TrainResult, by_recording, start_training
-from bimanual_bench.evaluation import load_predictions
 from bimanual_bench.leaderboard import verify
+from bimanual_bench.predictions import load_predictions
 from bimanual_bench.samples import hand_samples
 from bimanual_bench.scoring import score
 from bimanual_bench.splits import FOLDS
