@@ -7,8 +7,8 @@
 The frames and the model are ``bench-inference --preset paper``'s: the untrained paper-size reference (seed 0),
 both hands of every frame of the agreement recording of fold 1 of ``bimacs-sim-v2`` (600 frames asked: whole
 recordings, spread as bench-inference spreads them), batched as ``predict`` batches them. The pass is
-:func:`baselines.graph_network.fast.run` rewritten with a dtype per *site*; a variant names the sites that run in
-float32, every other one runs in bfloat16 (``""``: the shipped reduced path, whose agreement equals
+:func:`baselines.graph_network.split_weights.run` rewritten with a dtype per *site*; a variant names the sites that
+run in float32, every other one runs in bfloat16 (``""``: the shipped reduced path, whose agreement equals
 bench-inference's; all sites: float32, agreement 1):
 
 - ``edge_lin``: the per-edge products (the edge's own term and the edge MLP's Linear), ``edge_ln``: its LayerNorm;
@@ -42,9 +42,9 @@ def agreement_passes(subset: int | None):
     """The agreement recording's samples with edges as prepared forward passes, and the model."""
     import bimanual_bench
     from baselines.bench_inference import DEFAULT_AGREEMENT_FRAMES
-    from baselines.graph_network import experiment
-    from baselines.graph_network.context import scene_graphs
+    from baselines.graph_network.graph_tables import scene_graphs
     from baselines.graph_network.training import LEFT, batch_passes, build_model, hand_samples
+    from baselines.registry import experiment
 
     ds = bimanual_bench.load_dataset("bimacs-sim-v2", progress=False)
     config = experiment("reference", "paper")
@@ -76,7 +76,7 @@ class SitePass:
     """:func:`fast.run` with a dtype per site (float32 for the sites named, bfloat16 for the others)."""
 
     def __init__(self, model) -> None:
-        from baselines.graph_network.fast import split_weights
+        from baselines.graph_network.split_weights import split_weights
 
         with torch.no_grad():
             self.w32 = split_weights(model).to(F32)

@@ -10,8 +10,8 @@ does), and the online latency of both hands of one frame (``GraphNetworkAgent`` 
 ``to_input=to_pyg``, the frames of ``bench-inference``). The two alternate round by round (A B A B ...) and the
 medians are compared, so load on a shared machine hits both alike. Prints a Markdown table.
 
-Commit d318d6a is not a third column: its forward and backward code (``baselines/graph_network/fast.py`` and
-``model.py``) is byte-identical to this tree's (``git diff d318d6a HEAD -- baselines/graph_network/fast.py
+Commit d318d6a is not a third column: its forward and backward code (``baselines/graph_network/split_weights.py`` and
+``model.py``) is byte-identical to this tree's (``git diff d318d6a HEAD -- baselines/graph_network/split_weights.py
 baselines/graph_network/model.py`` is empty).
 """
 
@@ -63,12 +63,12 @@ def main(argv: list[str] | None = None) -> int:
 
     import bimanual_bench
     from baselines.bench_inference import machine, online_observations, time_agents
-    from baselines.graph_network import experiment
     from baselines.graph_network.agent import GraphNetworkAgent
     from baselines.graph_network.training import _filtered, build_model, hand_samples, make_pieces
+    from baselines.registry import experiment
     from benchmarks.pyg_peer import PygAgent, PygEncodeProcessDecode
-    from bimanual_bench.evaluation import TorchAgent
     from bimanual_bench.pyg import to_pyg
+    from bimanual_bench.torch import TorchAgent
 
     ds = bimanual_bench.load_dataset("bimacs-sim-mini-v2", progress=False)
     pool = hand_samples(ds, list(ds.fold(1).train))

@@ -16,8 +16,8 @@ from bimanual_bench.samples import LEFT, hand_samples
 
 pytest.importorskip("torch_geometric")
 from benchmarks.pyg_peer import PygAgent, PygEncodeProcessDecode  # noqa: E402
-from bimanual_bench.evaluation import TorchAgent  # noqa: E402
 from bimanual_bench.pyg import to_pyg  # noqa: E402
+from bimanual_bench.torch import TorchAgent  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -87,9 +87,9 @@ def test_peer_gradients_equal_reference_at_float64(windows):
 
 def test_peer_online_agent_scores_as_the_reference(windows):
     """Both hands of one frame through bimanual_bench's TorchAgent with to_pyg: the reference's softmax."""
-    from baselines.graph_network import experiment
     from baselines.graph_network.agent import GraphNetworkAgent
     from baselines.graph_network.training import build_model
+    from baselines.registry import experiment
     from bimanual_bench.env import BimanualActionsEnv
 
     ds = bimanual_bench.load_dataset("bimacs-sim-mini-v2", progress=False)
