@@ -14,8 +14,7 @@ VENV ?= .venv
 # fetch a multi-GB CUDA build for pyproject.toml's range. On the project's machines torch==2.13.0 is a local CPU wheel;
 # elsewhere: make test TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cpu"
 TORCH_SPEC ?= torch==2.13.0
-# The suite on every core (pytest-xdist): each worker has its own dataset cache and one torch thread (conftest.py).
-PYTEST_ARGS ?= -n auto
+PYTEST_ARGS ?=
 OUT ?= runs/quick
 
 BIN := $(VENV)/bin

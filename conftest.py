@@ -8,13 +8,7 @@ from __future__ import annotations
 
 import os
 
-if os.environ.get("PYTEST_XDIST_WORKER"):
-    # Workers of `pytest -n N` share the cores: one OpenMP/torch thread each (set before any test imports torch),
-    # and no spin-waiting on cores another worker uses.
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-import pytest  # noqa: E402
+import pytest
 
 from bimanual_bench.cache import CACHE_ENV
 
