@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bimanual_bench.errors import KitFormatError
@@ -178,7 +178,7 @@ def canonical_keyframes(draw):
     return out
 
 
-@settings(database=None)
+@settings(database=None, suppress_health_check=[HealthCheck.too_slow])  # slow draws on a loaded machine
 @given(canonical_keyframes())
 def test_encode_inverts_decode(keyframes):
     labels = decode_labels(keyframes, keyframes[-1] + 1)

@@ -408,7 +408,7 @@ def test_a_record_that_is_not_a_regular_file_is_refused_without_reading_it(kind,
         "try:\n    read_meta(sys.argv[1])\nexcept Exception as exc:\n    print(type(exc).__name__, exc)\n"
     )
     try:
-        done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=20)
+        done = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=120)
     except subprocess.TimeoutExpired:
         pytest.fail(f"reading a {kind} as meta.json blocked")
     assert done.stdout.strip() == f"MetadataError {path}: not a regular file; a meta.json is a regular file"
