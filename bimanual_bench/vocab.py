@@ -121,26 +121,16 @@ OBJECT_ID: dict[str, int] = {name: i for i, name in enumerate(OBJECTS)}
 RELATION_ID: dict[str, int] = {name: i for i, name in enumerate(RELATIONS)}
 TASK_ID: dict[str, int] = {name: i + 1 for i, name in enumerate(TASKS)}
 
-CONVERSE: tuple[int, ...] = tuple(
-    RELATION_ID[name]
-    for name in (
-        "contact",
-        "below",
-        "above",
-        "right of",
-        "left of",
-        "in front of",
-        "behind of",
-        "surround",
-        "inside",
-        "moving together",
-        "halting together",
-        "fixed moving together",
-        "getting close",
-        "moving apart",
-        "stable",
-    )
+_CONVERSE_PAIRS: tuple[tuple[str, str], ...] = (
+    ("above", "below"),
+    ("left of", "right of"),
+    ("behind of", "in front of"),
+    ("inside", "surround"),
 )
+"""The relations whose converse is another relation; every other relation is its own converse."""
+_SWAP: dict[str, str] = {a: b for pair in _CONVERSE_PAIRS for a, b in (pair, pair[::-1])}
+
+CONVERSE: tuple[int, ...] = tuple(RELATION_ID[_SWAP.get(name, name)] for name in RELATIONS)
 """``CONVERSE[r]`` is the relation that holds from object to subject when ``r`` holds from subject to object."""
 
 # Mirroring (the left hand's view, :func:`bimanual_bench.graphs.mirror_classes` and ``mirror_bits``): the one table

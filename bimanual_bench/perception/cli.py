@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import vocab
 from ..errors import KitFormatError
 
 
@@ -81,22 +80,11 @@ def extract_command(args: argparse.Namespace) -> int:
 
 def _drawing_from_files(inputs, derived: Path, n: int, detections):
     from ..kit.objects import read_objects_frame, read_relations_frame
-    from .show import FrameDrawing
+    from .show import drawing_of
 
     objects = read_objects_frame(derived, inputs.key, n)
     relations = read_relations_frame(derived, inputs.key, n, len(objects))
-    return FrameDrawing(
-        names=objects.instance_names,
-        class_ids=objects.class_ids,
-        colours=objects.colours,
-        boxes=objects.boxes,
-        past_boxes=objects.past_boxes,
-        relations=relations,
-        boxes_2d=detections.boxes_2d,
-        labels_2d=tuple("?" if c < 0 else vocab.OBJECTS[c] for c in detections.classes.tolist()),
-        colours_2d=detections.colours,
-        has_3d=detections.has_box,
-    )
+    return drawing_of(objects.instance_names, objects, relations, detections)
 
 
 def show_command(args: argparse.Namespace) -> int:

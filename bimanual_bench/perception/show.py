@@ -141,19 +141,23 @@ def render(rgb: np.ndarray, drawing: FrameDrawing, camera: Camera, *, title: str
     return np.concatenate([frame, panel], axis=1)
 
 
+def drawing_of(names, objects, relations, detections) -> FrameDrawing:
+    """A :class:`FrameDrawing` of a frame's 3D objects (``class_ids``, ``colours``, ``boxes``, ``past_boxes``: tracked
+    or read from ``3d_objects``), their ``names``, relations and 2D ``detections`` (unclassified ones: ``?``)."""
+    return FrameDrawing(
+        names=names,
+        class_ids=objects.class_ids,
+        colours=objects.colours,
+        boxes=objects.boxes,
+        past_boxes=objects.past_boxes,
+        relations=relations,
+        boxes_2d=detections.boxes_2d,
+        labels_2d=tuple(vocab.OBJECTS[c] if c >= 0 else "?" for c in detections.classes.tolist()),
+        colours_2d=detections.colours,
+        has_3d=detections.has_box,
+    )
+
+
 def drawing_from_result(result) -> FrameDrawing:
     """A :class:`FrameDrawing` of a :class:`~bimanual_bench.perception.pipeline.FrameResult`."""
-    det = result.detections
-    t = result.tracked
-    return FrameDrawing(
-        names=t.names,
-        class_ids=t.class_ids,
-        colours=t.colours,
-        boxes=t.boxes,
-        past_boxes=t.past_boxes,
-        relations=result.relations,
-        boxes_2d=det.boxes_2d,
-        labels_2d=tuple(vocab.OBJECTS[c] if c >= 0 else "?" for c in det.classes.tolist()),
-        colours_2d=det.colours,
-        has_3d=det.has_box,
-    )
+    return drawing_of(result.tracked.names, result.tracked, result.relations, result.detections)
