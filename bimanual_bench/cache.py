@@ -23,25 +23,12 @@ import numpy as np
 from .atomic import atomic_write
 from .errors import BimanualBenchError
 from .jsonread import open_regular_file
-from .recording import Recording, SkippedFrame
+from .recording import ARRAY_FIELDS, Recording, SkippedFrame
 
 FORMAT_VERSION = 1
 CACHE_ENV = "BIMANUAL_BENCH_CACHE"
 
-_ARRAYS = (
-    "fps",
-    "num_frames",
-    "frame_counts",
-    "class_ids",
-    "instance_ids",
-    "boxes",
-    "past_boxes",
-    "certainties",
-    "detector_class",
-    "colours",
-    "relations",
-    "labels",
-)
+_ARRAYS = ("fps", "num_frames", "frame_counts", *ARRAY_FIELDS[1:])  # frame_offsets stored as frame_counts
 
 
 class CacheError(BimanualBenchError):

@@ -49,6 +49,22 @@ class SkippedFrame:
     reason: str
 
 
+ARRAY_FIELDS: tuple[str, ...] = (
+    "frame_offsets",
+    "class_ids",
+    "instance_ids",
+    "boxes",
+    "past_boxes",
+    "certainties",
+    "detector_class",
+    "colours",
+    "relations",
+    "labels",
+)
+"""The fields of :class:`Recording` that are numpy arrays, in field order (the cache stores them in this order,
+``frame_offsets`` as per-frame counts)."""
+
+
 @dataclass(frozen=True, eq=False)
 class Recording:
     """One recording's tracked instances, relations and labels as flat arrays (see the module docstring)."""

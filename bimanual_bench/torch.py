@@ -194,7 +194,39 @@ class HandSamples(TorchDataset):
         )
 
 
-class TorchAgent:
+class BothHandsAgent:
+    """What every agent of scene graphs shares: both hands of a frame as one batch of two graphs
+    (:meth:`hand_graphs`) and :meth:`act_batch` in chunks of at most ``chunk`` frames (memory only).
+
+    A subclass sets ``features``, ``num_classes``, ``include_boxes``, ``mirroring`` and ``chunk`` and defines
+    ``_scores(observations) -> [len(observations), 2, 14]``.
+    """
+
+    features: str
+    num_classes: int
+    include_boxes: bool
+    mirroring: str
+    chunk: int
+
+    def hand_graphs(self, observations: Sequence) -> GraphBatch:
+        """The right hand's graph and the left hand's mirror image of every observation, as one batch."""
+        return both_hands(
+            observations,
+            features=self.features,
+            num_classes=self.num_classes,
+            include_boxes=self.include_boxes,
+            mirroring=self.mirroring,
+        )
+
+    def _scores(self, observations: Sequence) -> np.ndarray:
+        raise NotImplementedError
+
+    def act_batch(self, observations: Sequence, infos: Sequence[dict]) -> np.ndarray:
+        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
+        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
+
+
+class TorchAgent(BothHandsAgent):
     """Any ``torch.nn.Module`` that maps a batch of graphs to logits ``[num_graphs, 14]`` as an agent of
     :func:`bimanual_bench.evaluate`, online (``act``) and batched (``act_batch``).
 
@@ -237,13 +269,7 @@ class TorchAgent:
         self.model = model.to(device).eval()
 
     def _scores(self, observations: Sequence) -> np.ndarray:
-        batch = both_hands(
-            observations,
-            features=self.features,
-            num_classes=self.num_classes,
-            include_boxes=self.include_boxes,
-            mirroring=self.mirroring,
-        )
+        batch = self.hand_graphs(observations)
         inputs = self.to_input(batch)
         if hasattr(inputs, "to"):
             inputs = inputs.to(self.device)
@@ -257,12 +283,8 @@ class TorchAgent:
         scores = torch.softmax(logits.float(), dim=-1).cpu().numpy()
         return scores.reshape(len(observations), 2, NUM_ACTIONS)
 
-    def act_batch(self, observations: Sequence, infos: Sequence[dict]) -> np.ndarray:
-        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
-        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
-
     def act(self, observation, info: dict) -> np.ndarray:
         return self._scores([observation])[0]
 
 
-__all__ = ["GraphTensors", "HandSamples", "TorchAgent", "graph_tensors"]
+__all__ = ["BothHandsAgent", "GraphTensors", "HandSamples", "TorchAgent", "graph_tensors"]

@@ -15,15 +15,15 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from bimanual_bench.env import both_hands
 from bimanual_bench.graphs import BOX_FEATURE_MODES, class_count
+from bimanual_bench.torch import BothHandsAgent
 
 from ..experiment import ExperimentConfig
 from .model import NUM_ACTIONS, GraphInputs
 from .split_weights import resolve_precision
 
 
-class GraphNetworkAgent:
+class GraphNetworkAgent(BothHandsAgent):
     """Scores both hands of a frame: the graph for the right hand, the mirrored graph for the left.
 
     Both hands go through the model as one batch of two graphs, on the split-weight pass (:mod:`.split_weights`) in
@@ -55,18 +55,8 @@ class GraphNetworkAgent:
         self.chunk = max(1, config.train.predict_batch // 2)  # frames per forward pass of act_batch (memory only)
 
     @torch.no_grad()
-    def act_batch(self, observations, infos) -> np.ndarray:
-        parts = [self._scores(observations[i : i + self.chunk]) for i in range(0, len(observations), self.chunk)]
-        return np.concatenate(parts) if parts else np.zeros((0, 2, NUM_ACTIONS), dtype=np.float32)
-
     def _scores(self, observations) -> np.ndarray:
-        batch = both_hands(
-            observations,
-            features=self.features,
-            num_classes=self.num_classes,
-            include_boxes=self.include_boxes,
-            mirroring=self.mirroring,
-        )
+        batch = self.hand_graphs(observations)
         scores = np.zeros((batch.num_graphs, NUM_ACTIONS), dtype=np.float32)
         has_edges = batch.n_edge > 0
         if has_edges.any():

@@ -4,27 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from bimanual_bench.recording import ARRAY_FIELDS
 from bimanual_bench.sim import generate_dataset, generate_recording, iter_dataset, simulate
 
 KEYS = ("subject_2/task_3_k_pouring/take_1", "subject_5/task_8_w_hammering/take_4")
-ARRAYS = (
-    "frame_offsets",
-    "class_ids",
-    "instance_ids",
-    "boxes",
-    "past_boxes",
-    "certainties",
-    "detector_class",
-    "colours",
-    "relations",
-    "labels",
-)
 
 
 def _same_bits(a, b) -> bool:
     return all(
         getattr(a, n).dtype == getattr(b, n).dtype and getattr(a, n).tobytes() == getattr(b, n).tobytes()
-        for n in ARRAYS
+        for n in ARRAY_FIELDS
     )
 
 

@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from bimanual_bench import kit
+from bimanual_bench.kit.objects import BOX_FIELDS, INSTANCE_FIELDS
 from bimanual_bench.sim import cam_norm, generate_kit_tree, generate_recording, write_kit_tree
 
 KEYS = ["subject_1/task_9_w_sawing/take_0", "subject_3/task_3_k_pouring/take_7"]
@@ -34,16 +35,8 @@ def test_the_tree_has_every_store_the_benchmark_reads(tmp_path):
     assert kit.list_frames(tmp_path, key, "spatial_relations") == list(range(rec.num_frames))
     # a frame file looks like the manual's example
     frame = json.loads(kit.derived_frame_path(tmp_path, key, "3d_objects", 0).read_text())
-    assert set(frame[0]) == {
-        "bounding_box",
-        "certainty",
-        "class_index",
-        "class_name",
-        "colour",
-        "instance_name",
-        "past_bounding_box",
-    }
-    assert set(frame[0]["bounding_box"]) == {"x0", "x1", "y0", "y1", "z0", "z1"}
+    assert set(frame[0]) == set(INSTANCE_FIELDS)
+    assert set(frame[0]["bounding_box"]) == set(BOX_FIELDS)
     cn = kit.read_cam_norm(kit.cam_norm_path(tmp_path))
     assert cn == cam_norm(20200)
     entry = kit.cam_norm_for(cn, key)
