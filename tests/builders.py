@@ -98,3 +98,14 @@ def unpin_sim_datasets(monkeypatch) -> None:
 
     for i in registry.SIM_DATASETS:
         monkeypatch.setitem(registry.SPECS, i, dataclasses.replace(registry.SPECS[i], content_hash=None))
+
+
+class Spy:
+    """Wraps a function and counts its calls (to see whether a cached path ran it)."""
+
+    def __init__(self, func):
+        self.func, self.calls = func, 0
+
+    def __call__(self, *args, **kwargs):
+        self.calls += 1
+        return self.func(*args, **kwargs)

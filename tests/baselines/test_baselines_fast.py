@@ -215,25 +215,9 @@ def test_agent_paths_agree_on_environment_frames(tiny):
     np.testing.assert_allclose(agents["fast"].act_batch(observations, [{}] * 12), scores["fast"], rtol=0, atol=1e-6)
 
 
-def test_bench_inference_json(tiny, monkeypatch, capsys):
-    import bimanual_bench
-
-    monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: tiny)
-    args = argparse.Namespace(
-        threads=None,
-        dataset="tiny",
-        root=None,
-        checkpoint=None,
-        preset="quick",
-        fold=2,
-        seed=0,
-        frames=4,
-        agreement_frames=20,
-        json=True,
-        reduced=True,  # measured on any CPU (emulated where bfloat16 is not native)
-        max_seconds=600.0,
-        quiet=True,
-    )
+def test_bench_inference_json(tiny_bench, capsys):
+    # reduced: measured on any CPU (emulated where bfloat16 is not native)
+    args = _bench_args(agreement_frames=20, reduced=True)
     with pytest.warns(UserWarning, match="untrained"):
         assert bench_inference.run(args) == 0
     out = json.loads(capsys.readouterr().out)

@@ -11,7 +11,7 @@ import shutil
 import gymnasium as gym
 import numpy as np
 import pytest
-from builders import tiny_dataset, unpin_sim_datasets
+from builders import Spy, tiny_dataset, unpin_sim_datasets
 from gymnasium.utils.env_checker import check_env
 
 import bimanual_bench
@@ -37,17 +37,6 @@ KIT_KEYS = (
     "subject_2/task_1_k_cooking/take_7",
     "subject_2/task_3_k_pouring/take_0",
 )
-
-
-class Spy:
-    """Wraps a function and counts its calls."""
-
-    def __init__(self, func):
-        self.func, self.calls = func, 0
-
-    def __call__(self, *args, **kwargs):
-        self.calls += 1
-        return self.func(*args, **kwargs)
 
 
 @pytest.fixture(scope="module")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import textwrap
 from pathlib import Path
 
 import pytest
 
+import bimanual_bench.kit.metadata as kit_metadata
 from bimanual_bench.errors import KitFormatError
 from bimanual_bench.kit import (
     cam_norm_for,
@@ -27,15 +29,8 @@ from bimanual_bench.kit import (
 
 KEY = "subject_1/task_9_w_sawing/take_0"
 
-# The metadata.csv example of the format notes.
-METADATA_CSV = """name,type,value
-fps,unsigned int,30
-framesPerChunk,unsigned int,100
-frameCount,unsigned int,427
-frameWidth,unsigned int,640
-frameHeight,unsigned int,480
-extension,string,.png
-"""
+# The metadata.csv example of the format notes (the ``::`` block of bimanual_bench.kit.metadata's docstring).
+METADATA_CSV = textwrap.dedent(kit_metadata.__doc__.split("::\n\n", 1)[1].split("\n\n", 1)[0]) + "\n"
 
 
 # --- paths -----------------------------------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 from builders import FIXTURES as FIXTURE_DIR
-from builders import make_recording
+from builders import Spy, make_recording
 
 from bimanual_bench import cache, kit
 from bimanual_bench.cli import main
@@ -63,15 +63,6 @@ def tree(tmp_path, monkeypatch):
     root = tmp_path / "kit"
     shutil.copytree(FIXTURES, root)
     return root
-
-
-class Spy:
-    def __init__(self, func):
-        self.func, self.calls = func, 0
-
-    def __call__(self, *args, **kwargs):
-        self.calls += 1
-        return self.func(*args, **kwargs)
 
 
 def test_prepare_reports_each_planted_anomaly_exactly(tree):
