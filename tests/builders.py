@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -109,3 +110,46 @@ class Spy:
     def __call__(self, *args, **kwargs):
         self.calls += 1
         return self.func(*args, **kwargs)
+
+
+def submission_meta(method: str, description: str, code: str, **fields) -> dict:
+    """A valid ``meta.json`` of a leaderboard submission (symbolic relations only, no parameters or seeds, a
+    validation top-1 macro F1 of 0.05 on every fold); ``fields`` add or replace fields."""
+    from bimanual_bench.leaderboard import INPUTS
+
+    return {
+        "method": method,
+        "description": description,
+        "code": code,
+        "paper": None,
+        "inputs": {k: k == "symbolic_relations" for k in INPUTS},
+        "parameters": 0,
+        "seeds": [],
+        "validation": {str(k): {"top1_macro_f1": 0.05} for k in range(1, 7)},
+        **fields,
+    }
+
+
+RELATION_BIT: dict[str, int] = {name: 1 << i for i, name in enumerate(vocab.RELATIONS)}
+"""Each relation's bit of an edge mask, by name (bit ``r`` is ``vocab.RELATIONS[r]``), written here for the tests."""
+
+
+def train_reading_recordings(train, monkeypatch, dataset, fold, config, **kwargs):
+    """``train(dataset, fold, config, **kwargs)``, checking that it read only training and validation recordings
+    (through :func:`bimanual_bench.samples.recording_frames`, the trainers' one reader of frames) and some."""
+    from bimanual_bench import samples
+
+    read = []
+    original = samples.recording_frames
+    monkeypatch.setattr(samples, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
+    result = train(dataset, fold, config, **kwargs)
+    assert read and not set(read) & set(fold.test)
+    assert set(read) <= set(fold.train) | set(fold.validation)
+    return result
+
+
+def board_copy(template: Path, tmp_path: Path) -> Path:
+    """A fresh copy (``tmp_path / "lb"``) of a leaderboard folder built once per module, for one test to change."""
+    lb = tmp_path / "lb"
+    shutil.copytree(template, lb)
+    return lb

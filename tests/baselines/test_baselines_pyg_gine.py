@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from builders import train_reading_recordings
 
 pytest.importorskip("torch_geometric")
 
@@ -13,7 +14,6 @@ from baselines import pyg_gine, registry  # noqa: E402
 from baselines.registry import ALL_MODELS, experiment  # noqa: E402
 from baselines.reproduce import parse_models, reproduce  # noqa: E402
 from bimanual_bench import evaluate  # noqa: E402
-from bimanual_bench import samples as samples_module  # noqa: E402
 from bimanual_bench.predictions import load_predictions  # noqa: E402
 from bimanual_bench.torch import TorchAgent  # noqa: E402
 
@@ -31,14 +31,9 @@ def test_pyg_gine_is_a_model_of_reproduce():
 
 
 def test_train_reads_no_test_recording_and_keeps_best_state(tiny, monkeypatch):
-    read = []
-    original = samples_module.recording_frames
-    monkeypatch.setattr(samples_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
     fold = tiny.fold(3)
     config = experiment("pyg-gine", "quick", **TINY)
-    result = pyg_gine.train(tiny, fold, config, seed=5, progress=False)
-    assert read and not set(read) & set(fold.test)
-    assert set(read) <= set(fold.train) | set(fold.validation)
+    result = train_reading_recordings(pyg_gine.train, monkeypatch, tiny, fold, config, seed=5, progress=False)
     vals = [h["val_loss"] for h in result.history]
     assert result.best_val_loss == min(vals) and result.iterations == 6
     assert result.best_iteration == result.history[int(np.argmin(vals))]["iteration"]

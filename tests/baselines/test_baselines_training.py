@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from builders import make_recording
+from builders import make_recording, train_reading_recordings
 
 from baselines.graph_network import (
     CheckpointError,
@@ -32,7 +32,6 @@ from baselines.graph_network.training import (
     validation_set,
 )
 from baselines.registry import experiment
-from bimanual_bench import samples as samples_module  # the trainer's samples: the benchmark's rule
 from bimanual_bench import vocab
 from bimanual_bench.data import Dataset
 
@@ -127,14 +126,9 @@ def test_edgeless_graph_scores_zero():
 
 
 def test_train_reads_no_test_recording_and_keeps_best_state(tiny, monkeypatch):
-    read = []
-    original = samples_module.recording_frames
-    monkeypatch.setattr(samples_module, "recording_frames", lambda ds, keys: read.extend(keys) or original(ds, keys))
     fold = tiny.fold(3)
     config = experiment("reference", "quick", **TINY)
-    result = train(tiny, fold, config, seed=5, progress=False)
-    assert read and not set(read) & set(fold.test)
-    assert set(read) <= set(fold.train) | set(fold.validation)
+    result = train_reading_recordings(train, monkeypatch, tiny, fold, config, seed=5, progress=False)
     vals = [h["val_loss"] for h in result.history]
     assert result.best_val_loss == min(vals)
     assert result.best_iteration == result.history[int(np.argmin(vals))]["iteration"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from builders import FIXTURES, make_recording, tiny_dataset
+from builders import FIXTURES, RELATION_BIT, make_recording, tiny_dataset
 
 from bimanual_bench import cache, vocab
 from bimanual_bench.context_boxes import ContextError, context_provider, kit_context_boxes, table_from_cam_norm
@@ -24,7 +24,7 @@ from bimanual_bench.kit.detections import BODY_25_JOINTS, PoseFrame
 from bimanual_bench.perception.head import FACE_KEYPOINTS, HEAD_SIZE_MM, head_box_from_pose
 from bimanual_bench.perception.relations import compute_relation_bits
 
-B = {name: 1 << i for i, name in enumerate(vocab.RELATIONS)}
+B = RELATION_BIT
 T = int(TEMPORAL_BIT)
 TABLE, HEAD = CONTEXT_CLASS["table"], CONTEXT_CLASS["head"]
 SIM_KEY = "subject_3/task_3_k_pouring/take_2"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from builders import make_recording
+from builders import RELATION_BIT, make_recording
 
 from bimanual_bench import vocab
 from bimanual_bench.graphs import (
@@ -15,7 +15,7 @@ from bimanual_bench.graphs import (
     scene_graph,
 )
 
-B = {name: 1 << i for i, name in enumerate(vocab.RELATIONS)}
+B = RELATION_BIT
 T = int(TEMPORAL_BIT)
 HAND, BOWL, WHISK = "RightHand_1", "bowl_2", "whisk_3"
 

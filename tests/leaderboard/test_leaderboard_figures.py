@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+from builders import board_copy
 from site_helpers import LEADERBOARDS
 from test_leaderboard_submit import DATASET
 from test_leaderboard_verify import entry_template  # noqa: F401 (a fixture)
@@ -64,9 +65,7 @@ def test_the_committed_figures_are_embedded_and_current(committed):
 @pytest.fixture
 def rendered(entry_template, tmp_path):  # noqa: F811 (the fixture imported above)
     """A rendered leaderboard of one entry of the mini dataset (cheap to re-score)."""
-    lb = tmp_path / "lb"
-    shutil.copytree(entry_template, lb)
-    return lb
+    return board_copy(entry_template, tmp_path)
 
 
 def test_verify_finds_a_changed_figure(rendered):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from builders import board_copy
 from test_leaderboard_submit import DATASET, META, snapshot
 
 from bimanual_bench.cli import main
@@ -53,9 +54,7 @@ def board_template(sub, tmp_path_factory):
 @pytest.fixture
 def board(board_template, tmp_path):
     """A leaderboard with one valid entry ``first``, copied fresh for every test."""
-    lb = tmp_path / "lb"
-    shutil.copytree(board_template, lb)
-    return lb
+    return board_copy(board_template, tmp_path)
 
 
 def run(argv, capsys) -> tuple[int, str]:

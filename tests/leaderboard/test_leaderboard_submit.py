@@ -8,12 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from builders import submission_meta
 
 from bimanual_bench import evaluate
 from bimanual_bench.cli import main
 from bimanual_bench.errors import BimanualBenchError
 from bimanual_bench.leaderboard import (
-    INPUTS,
     MAX_ENTRY_BYTES,
     RULES,
     load_entries,
@@ -38,16 +38,11 @@ class CountingAgent:
         return scores
 
 
-META = {
-    "method": "Counting agent",
-    "description": "One-hot scores from the node and edge counts of the current scene graph.",
-    "code": "https://example.org/counting",
-    "paper": None,
-    "inputs": {k: k == "symbolic_relations" for k in INPUTS},
-    "parameters": 0,
-    "seeds": [],
-    "validation": {str(k): {"top1_macro_f1": 0.05} for k in range(1, 7)},
-}
+META = submission_meta(
+    "Counting agent",
+    "One-hot scores from the node and edge counts of the current scene graph.",
+    "https://example.org/counting",
+)
 
 
 @pytest.fixture(scope="module")

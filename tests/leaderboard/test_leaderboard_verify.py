@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-from builders import REPO
+from builders import REPO, board_copy
 from test_leaderboard_submit import DATASET, META, CountingAgent
 
 from bimanual_bench import evaluate, load_dataset
@@ -30,9 +29,7 @@ def entry_template(tmp_path_factory):
 
 @pytest.fixture
 def board(entry_template, tmp_path):
-    lb = tmp_path / "lb"
-    shutil.copytree(entry_template, lb)
-    return lb
+    return board_copy(entry_template, tmp_path)
 
 
 def _run_verify(lb: Path, capsys) -> tuple[int, str]:

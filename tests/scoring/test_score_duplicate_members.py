@@ -10,6 +10,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from builders import submission_meta
 from test_score_cli import check_error, random_predictions, run
 
 from bimanual_bench.predictions import load_predictions
@@ -40,23 +41,14 @@ def test_a_member_twice_is_refused_by_score(tiny, sim_mini, tmp_path, capsys):
 
 def test_score_reads_the_compact_format_the_leaderboard_stores(sim_mini, tmp_path, capsys):
     """Issue 26, item 15: ``score`` refused a stored entry's ``predictions.npz`` (compact top-3 ids)."""
-    from bimanual_bench.leaderboard import INPUTS, make_submission
+    from bimanual_bench.leaderboard import make_submission
     from bimanual_bench.scoring import score
 
     rng = np.random.default_rng(1)
     preds = {k: rng.random((sim_mini[k].num_frames, 2, 14), dtype=np.float32) for k in sim_mini.keys}
-    meta = {
-        "method": "Random",
-        "description": "Random scores.",
-        "code": "https://example.org/random",
-        "paper": None,
-        "inputs": {k: k == "symbolic_relations" for k in INPUTS},
-        "parameters": 0,
-        "seeds": [],
-        "validation": {str(k): {"top1_macro_f1": 0.05} for k in range(1, 7)},
-        "latency_ms_median": 1.0,
-        "latency_ms_p95": 2.0,
-    }
+    meta = submission_meta(
+        "Random", "Random scores.", "https://example.org/random", latency_ms_median=1.0, latency_ms_p95=2.0
+    )
     sub = make_submission(preds, meta, tmp_path / "compact.npz", dataset=sim_mini)
     code, out, err = run(["score", str(sub.predictions), "--dataset", "bimacs-sim-mini-v1"], capsys)
     assert code == 0, err
