@@ -24,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 from bench_inputs import synthetic_recording  # noqa: E402
 
-from baselines.graph_network import GraphInputs, training_loss
+from baselines.graph_network import GraphInputs  # noqa: E402
+from baselines.graph_network.model import adam_losses  # noqa: E402
 from baselines.graph_network.training import build_model  # noqa: E402
 from baselines.registry import experiment  # noqa: E402
 from bimanual_bench.graphs import SceneGraphs  # noqa: E402
@@ -47,15 +48,7 @@ def curve(data: list, *, straightforward: bool, threads: int) -> np.ndarray:
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     model = build_model(experiment("reference", "paper")).train()
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    losses = []
-    for g, y in data:
-        loss = training_loss(model(g, naive=straightforward), y)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-    return np.array(losses)
+    return adam_losses(model, data, naive=straightforward)
 
 
 def main(argv: list[str] | None = None) -> int:

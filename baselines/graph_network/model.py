@@ -390,5 +390,19 @@ def training_loss(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
     return step_losses(logits, targets).mean()
 
 
+def adam_losses(model: EncodeProcessDecode, batches, *, naive: bool, lr: float = 1e-3) -> np.ndarray:
+    """The :func:`training_loss` of each of ``batches`` (``(inputs, labels)``) over plain Adam steps (learning rate
+    ``lr``) of ``model``: the loss curve the fused and the straightforward (``naive``) forward passes must share."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    losses = []
+    for g, y in batches:
+        loss = training_loss(model(g, naive=naive), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    return np.array(losses)
+
+
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())

@@ -19,6 +19,7 @@ from builders import REPO
 from baselines import bench_inference
 from baselines.graph_network import EncodeProcessDecode, GraphInputs, training_loss
 from baselines.graph_network.agent import GraphNetworkAgent
+from baselines.graph_network.model import adam_losses
 from baselines.graph_network.split_weights import resolve_precision
 from baselines.graph_network.training import build_model
 from baselines.registry import experiment
@@ -116,16 +117,7 @@ def _loss_curve(naive: bool, dtype, steps: int = 20) -> np.ndarray:
         g = GraphInputs.from_batch(_Batch(rng, sizes))
         g.node_types, g.edge_codes = g.node_types.to(dtype), g.edge_codes.to(dtype)
         batches.append((g, torch.from_numpy(rng.integers(0, 14, len(sizes)))))
-    model = _model(16, 16, 3, seed=2, dtype=dtype)
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    losses = []
-    for g, y in batches:
-        loss = training_loss(model(g, naive=naive), y)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-    return np.array(losses)
+    return adam_losses(_model(16, 16, 3, seed=2, dtype=dtype), batches, naive=naive)
 
 
 def test_loss_curve_equal_over_20_adam_steps():
