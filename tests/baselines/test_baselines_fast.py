@@ -19,6 +19,7 @@ from builders import REPO
 from baselines import bench_inference
 from baselines.graph_network import EncodeProcessDecode, GraphInputs, training_loss
 from baselines.graph_network.agent import GraphNetworkAgent
+from baselines.graph_network.model import adam_losses
 from baselines.graph_network.split_weights import resolve_precision
 from baselines.graph_network.training import build_model
 from baselines.registry import experiment
@@ -116,16 +117,7 @@ def _loss_curve(naive: bool, dtype, steps: int = 20) -> np.ndarray:
         g = GraphInputs.from_batch(_Batch(rng, sizes))
         g.node_types, g.edge_codes = g.node_types.to(dtype), g.edge_codes.to(dtype)
         batches.append((g, torch.from_numpy(rng.integers(0, 14, len(sizes)))))
-    model = _model(16, 16, 3, seed=2, dtype=dtype)
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-    losses = []
-    for g, y in batches:
-        loss = training_loss(model(g, naive=naive), y)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
-    return np.array(losses)
+    return adam_losses(_model(16, 16, 3, seed=2, dtype=dtype), batches, naive=naive)
 
 
 def test_loss_curve_equal_over_20_adam_steps():
@@ -215,25 +207,9 @@ def test_agent_paths_agree_on_environment_frames(tiny):
     np.testing.assert_allclose(agents["fast"].act_batch(observations, [{}] * 12), scores["fast"], rtol=0, atol=1e-6)
 
 
-def test_bench_inference_json(tiny, monkeypatch, capsys):
-    import bimanual_bench
-
-    monkeypatch.setattr(bimanual_bench, "load_dataset", lambda *a, **k: tiny)
-    args = argparse.Namespace(
-        threads=None,
-        dataset="tiny",
-        root=None,
-        checkpoint=None,
-        preset="quick",
-        fold=2,
-        seed=0,
-        frames=4,
-        agreement_frames=20,
-        json=True,
-        reduced=True,  # measured on any CPU (emulated where bfloat16 is not native)
-        max_seconds=600.0,
-        quiet=True,
-    )
+def test_bench_inference_json(tiny_bench, capsys):
+    # reduced: measured on any CPU (emulated where bfloat16 is not native)
+    args = _bench_args(agreement_frames=20, reduced=True)
     with pytest.warns(UserWarning, match="untrained"):
         assert bench_inference.run(args) == 0
     out = json.loads(capsys.readouterr().out)
