@@ -62,5 +62,5 @@ first-run: $(STAMP)
 # Mutation testing (docs/setup.md): each mutant against its own package's tests, one worker; the table of the run
 # goes into docs/setup.md's block "mutation". By hand before a release, not in CI.
 mutate: $(STAMP)
-	OMP_NUM_THREADS=1 $(BIN)/python tools/mutate.py run --max-children 1
+	OMP_NUM_THREADS=1 $(BIN)/python tools/mutate.py run --max-children 2
 	$(BIN)/python tools/readme_tables.py --block mutation=mutants/kill_rates.md

@@ -38,59 +38,129 @@ MUTANTS = REPO / "mutants"
 SURVIVORS = REPO / "tools" / "mutate_survivors.toml"
 
 MODULES: dict[str, tuple[str, ...]] = {
-    "bimanual_bench.scoring": ("tests/scoring/",),
-    "bimanual_bench.splits": ("tests/data/",),
-    "bimanual_bench.registry": ("tests/data/",),
-    "bimanual_bench.atomic": ("tests/data/",),
-    "bimanual_bench.samples": ("tests/adapters/", "tests/env/"),
-    "bimanual_bench.env": ("tests/env/",),
-    "bimanual_bench.graphs": ("tests/graphs/",),
-    "bimanual_bench.leaderboard.predictions": ("tests/leaderboard/",),
-    "bimanual_bench.leaderboard.entries": ("tests/leaderboard/",),
-    "bimanual_bench.jsonread": ("tests/test_hardening_regular_files.py",),
-    "baselines.early_stopping": ("tests/baselines/test_baselines_early_stopping.py",),
+    "bimanual_bench/scoring/*": ("tests/scoring/",),
+    "bimanual_bench/splits.py": ("tests/data/test_splits.py",),
+    "bimanual_bench/registry.py": ("tests/data/test_registry.py", "tests/data/test_data.py"),
+    "bimanual_bench/atomic.py": ("tests/data/test_atomic.py", "tests/data/test_cache.py"),
+    "bimanual_bench/samples.py": ("tests/adapters/test_torch_dataset.py", "tests/env/"),
+    "bimanual_bench/env.py": ("tests/env/",),
+    "bimanual_bench/graphs.py": ("tests/graphs/",),
+    "bimanual_bench/leaderboard/predictions.py": (
+        "tests/leaderboard/test_leaderboard_predictions.py",
+        "tests/leaderboard/test_leaderboard_hardening.py",
+    ),
+    "bimanual_bench/leaderboard/entries.py": (
+        "tests/leaderboard/test_leaderboard_submit.py",
+        "tests/leaderboard/test_leaderboard_verify.py",
+        "tests/leaderboard/test_leaderboard_hardening.py",
+        "tests/leaderboard/test_leaderboard_hardening_two.py",
+        "tests/leaderboard/test_leaderboard_seeds.py",
+        "tests/leaderboard/test_leaderboard_robustness.py",
+    ),
+    "bimanual_bench/jsonread.py": ("tests/test_hardening_regular_files.py",),
+    "baselines/early_stopping.py": ("tests/baselines/test_baselines_early_stopping.py",),
 }
-"""Each mutated module (or package) and the test paths its mutants run against."""
+"""The one list to edit when a module moves: each mutated source file (or ``folder/*``, relative to the repository)
+and its own test files, the only tests its mutants run against. mutmut's ``only_mutate`` and its test selection are
+made from it (:func:`configure`), so pyproject.toml's ``[tool.mutmut]`` does not repeat it."""
+
+PYTEST_ARGS = ["-m", "not slow", "-o", "addopts=", "-p", "no:benchmark", "-p", "no:cacheprovider"]
+"""Added to every pytest run of mutmut's: tests marked ``slow`` never run against mutants (nor in the stats run); the
+project's ``addopts`` (``-ra --benchmark-disable``) and the benchmark and cache plugins only cost each mutant's
+pytest start-up time."""
+
+MAX_TEST_SECONDS = 2.0
+"""A test that took longer than this in the stats run is not run against mutants (:func:`restrict`): a surviving
+mutant runs all its tests, so one 15-s test among a module's hundreds of mutants costs more than the rest together.
+The tests left out are recorded in ``mutants/run.json`` and named in the table."""
 
 KILLED = {1, 3}  # a failing test; pytest's internal error
 TIMEOUT = {36, -24, 24, 152, 255}
 NO_TESTS = {5, 33}
 
 
+def module_name(source: str) -> str:
+    """The dotted module (or package) name of a :data:`MODULES` key: ``bimanual_bench/scoring/*`` →
+    ``bimanual_bench.scoring``, ``bimanual_bench/splits.py`` → ``bimanual_bench.splits``."""
+    path = source.removesuffix("/*").removesuffix(".py")
+    return path.replace("/", ".")
+
+
 def module_of(name: str) -> str:
     """The :data:`MODULES` key of a mutant or mangled function name (``pkg.mod.x_func__mutmut_3``)."""
     dotted = name.partition("__mutmut_")[0].rpartition(".")[0]
-    for key in sorted(MODULES, key=len, reverse=True):
-        if dotted == key or dotted.startswith(key + "."):
+    for key in sorted(MODULES, key=lambda k: len(module_name(k)), reverse=True):
+        mod = module_name(key)
+        if dotted == mod or dotted.startswith(mod + "."):
             return key
     raise KeyError(f"{name}: in none of the mutated modules {sorted(MODULES)}")
 
 
-def restrict(tests_by_function: dict[str, set[str]]) -> None:
-    """Keep, for each function, only the tests under its module's test paths (in place)."""
+def test_paths() -> list[str]:
+    """Every test path of :data:`MODULES`, once each, in order: the stats run's selection."""
+    return list(dict.fromkeys(path for paths in MODULES.values() for path in paths))
+
+
+def restrict(
+    tests_by_function: dict[str, set[str]],
+    duration_by_test: dict[str, float],
+    max_seconds: float = MAX_TEST_SECONDS,
+) -> list[str]:
+    """Keep, for each function, only the tests under its module's test paths that took at most ``max_seconds``
+    in the stats run (in place); returns the tests left out for their time."""
+    slow = sorted(t for t, seconds in duration_by_test.items() if seconds > max_seconds)
     for name, tests in tests_by_function.items():
         paths = MODULES[module_of(name)]
-        tests_by_function[name] = {t for t in tests if t.startswith(paths)}
+        tests_by_function[name] = {t for t in tests if t.startswith(paths) and t not in slow}
+    return slow
+
+
+def configure() -> None:
+    """mutmut's configuration from pyproject.toml, with ``only_mutate``, the test selection and the pytest
+    arguments from :data:`MODULES` and :data:`PYTEST_ARGS`."""
+    import dataclasses
+
+    from mutmut import configuration
+
+    loaded = configuration.config()
+    configuration._config = dataclasses.replace(
+        loaded,
+        only_mutate=list(MODULES),
+        pytest_add_cli_args_test_selection=test_paths(),
+        pytest_add_cli_args=[*loaded.pytest_add_cli_args, *PYTEST_ARGS],
+    )
 
 
 def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> int:
     """``mutmut run`` with :func:`restrict` applied to its test selection; ``patterns``: only the mutants whose
-    names match (``bimanual_bench.splits.*``), run again even where they have a result."""
+    names match (``bimanual_bench.splits.*``), run again even where they have a result.
+
+    Two changes to how mutmut runs a mutant make each one cost about 0.4 s of pytest start-up instead of 1.5 s on
+    the loaded project machine: the fork server freezes its heap after warming up (``gc.freeze``), so the
+    ``gc.collect`` pytest makes at the end of each session does not walk torch's and the collected tests' objects
+    in every mutant's process; and a mutant's tests run fastest first (mutmut's fork server runs them in set
+    order), so a killed mutant stops (``-x``) after the cheapest failing test."""
+    import gc
+
     import mutmut.__main__ as mm
+    from mutmut.runners.harness import PytestRunner
     from mutmut.state import state
 
     if not resume and MUTANTS.exists():
         shutil.rmtree(MUTANTS)
+    os.chdir(REPO)  # mutmut reads pyproject.toml and writes mutants/ in the working directory
+    configure()
+    left_out: list[str] = []
     original = mm.collect_or_load_stats
 
     def collect_then_restrict(*args, **kwargs):
         original(*args, **kwargs)
-        restrict(state().tests_by_mangled_function_name)
+        left_out[:] = restrict(state().tests_by_mangled_function_name, state().duration_by_test)
 
     mm.collect_or_load_stats = collect_then_restrict
 
     # A fresh stats run has just run every selected test on the unmutated code and stops the run if one fails
-    # (mutmut's run_stats_collection), so mutmut's "clean tests" run after it would only repeat it (~10 min here).
+    # (mutmut's run_stats_collection), so mutmut's "clean tests" run after it would only repeat it.
     stats_ran = []
     original_stats = mm.run_stats_collection
 
@@ -106,10 +176,24 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
         runner.run_clean_tests = lambda tests: 0 if stats_ran and all(stats_ran) else clean(tests)
         return runner
 
+    original_warm_up = PytestRunner.warm_up
+    original_run_tests = PytestRunner.run_tests
+
+    def warm_up_then_freeze(self):
+        original_warm_up(self)
+        preload_session_fixtures()
+        gc.collect()
+        gc.freeze()
+
+    def run_fastest_first(self, *, mutant_name, tests):
+        durations = state().duration_by_test
+        return original_run_tests(self, mutant_name=mutant_name, tests=sorted(tests, key=lambda t: durations.get(t, 0)))
+
     mm.run_stats_collection = stats_then_note
     mm.get_mutant_runner = runner_without_repeat
+    PytestRunner.warm_up = warm_up_then_freeze
+    PytestRunner.run_tests = run_fastest_first
     start = time.monotonic()
-    os.chdir(REPO)  # mutmut reads pyproject.toml and writes mutants/ in the working directory
     mm.cli(["run", "--max-children", str(max_children), *(patterns or [])], standalone_mode=False)
     seconds = round(time.monotonic() - start)
     (MUTANTS / "run.json").write_text(
@@ -120,10 +204,39 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
                 "cpu": cpu_name(),
                 "resumed": resume,
                 "patterns": patterns or [],
+                "max_test_seconds": MAX_TEST_SECONDS,
+                "tests_left_out": left_out,
             }
         )
     )
     return 0
+
+
+def preload_session_fixtures() -> None:
+    """Fill ``tests/conftest.py``'s ``PRELOADED`` in the fork server (after its warm-up has imported the tests), so
+    that the mutants' sessions, forked from it, share one ``sim_mini`` instead of each generating the mini dataset
+    (~5 s a session). It is made by the unmutated code, in a cache folder of its own (``mutants/preloaded-cache``)."""
+    conftest = next(
+        (
+            m
+            for m in list(sys.modules.values())
+            if getattr(m, "__file__", None) == str(MUTANTS / "tests" / "conftest.py")
+        ),
+        None,
+    )
+    if conftest is None or not hasattr(conftest, "PRELOADED"):
+        (MUTANTS / "preloaded.txt").write_text("nothing: tests/conftest.py's PRELOADED not found\n")
+        return
+    before = os.environ.get("BIMANUAL_BENCH_CACHE")
+    os.environ["BIMANUAL_BENCH_CACHE"] = str(MUTANTS / "preloaded-cache")
+    try:
+        conftest.PRELOADED["sim_mini"] = conftest.bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)
+    finally:
+        if before is None:
+            os.environ.pop("BIMANUAL_BENCH_CACHE")
+        else:
+            os.environ["BIMANUAL_BENCH_CACHE"] = before
+    (MUTANTS / "preloaded.txt").write_text("sim_mini\n")
 
 
 def cpu_name() -> str:
@@ -208,7 +321,8 @@ def table(codes: dict[str, int | None], survivors: dict[str, dict], run_info: di
         "|---|" + "---:|" * (len(cols) + 1),
     ]
     for key, c in rows:
-        out.append(f"| {key if key.startswith('*') else f'`{key}`'} | " + " | ".join(str(c[k]) for k in cols))
+        shown = key if key.startswith("*") else f"`{module_name(key)}`"
+        out.append(f"| {shown} | " + " | ".join(str(c[k]) for k in cols))
         out[-1] += f" | {rate(c)} |"
     out += [
         "",
@@ -236,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="mutmut run over MODULES (each mutant against its package's tests), then table")
     r.add_argument("--resume", action="store_true", help="keep the mutants/ folder of an earlier run")
-    r.add_argument("--max-children", type=int, default=1, help="worker processes (default 1)")
+    r.add_argument("--max-children", type=int, default=2, help="worker processes (default 2)")
     r.add_argument("patterns", nargs="*", help="only these mutants (fnmatch on names; implies keeping mutants/)")
     r.add_argument("--out", type=Path, default=MUTANTS / "kill_rates.md", help="where the table goes")
     t = sub.add_parser("table", help="the table of the last run")
