@@ -12,6 +12,11 @@ from bimanual_bench.recording import Recording
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "tests" / "fixtures"
 
+PRELOADED: dict[str, object] = {}
+"""Session fixtures' values made once for many sessions: ``tools/mutate.py``'s fork server fills ``sim_mini`` before
+it forks a pytest session per mutant (each would otherwise generate the mini dataset again, ~5 s). Empty otherwise.
+Here, not in conftest.py: pytest replaces ``sys.modules["conftest"]`` with each conftest it imports."""
+
 
 def make_recording(
     frames: list[list[str]],

@@ -7,13 +7,9 @@ modules import their helpers as ``from builders import ...``.
 from __future__ import annotations
 
 import pytest
-from builders import tiny_dataset
+from builders import PRELOADED, tiny_dataset
 
 import bimanual_bench
-
-PRELOADED: dict[str, object] = {}
-"""Session fixtures' values made once for many sessions: ``tools/mutate.py``'s fork server fills ``sim_mini`` before
-it forks a pytest session per mutant (each would otherwise generate the mini dataset again, ~5 s). Empty otherwise."""
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +20,7 @@ def tiny():
 
 @pytest.fixture(scope="session")
 def sim_mini():
-    """The shipped ``bimacs-sim-mini-v1``, generated into the session's cache once (or :data:`PRELOADED`'s)."""
+    """The shipped ``bimacs-sim-mini-v1``, generated into the session's cache once (or ``builders.PRELOADED``'s)."""
     if "sim_mini" in PRELOADED:
         return PRELOADED["sim_mini"]
     return bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)

@@ -39,12 +39,6 @@ SURVIVORS = REPO / "tools" / "mutate_survivors.toml"
 
 MODULES: dict[str, tuple[str, ...]] = {
     "bimanual_bench/scoring/*": ("tests/scoring/",),
-    "bimanual_bench/splits.py": ("tests/data/test_splits.py",),
-    "bimanual_bench/registry.py": ("tests/data/test_registry.py", "tests/data/test_data.py"),
-    "bimanual_bench/atomic.py": ("tests/data/test_atomic.py", "tests/data/test_cache.py"),
-    "bimanual_bench/samples.py": ("tests/adapters/test_torch_dataset.py", "tests/env/"),
-    "bimanual_bench/env.py": ("tests/env/",),
-    "bimanual_bench/graphs.py": ("tests/graphs/",),
     "bimanual_bench/leaderboard/predictions.py": (
         "tests/leaderboard/test_leaderboard_predictions.py",
         "tests/leaderboard/test_leaderboard_hardening.py",
@@ -58,16 +52,29 @@ MODULES: dict[str, tuple[str, ...]] = {
         "tests/leaderboard/test_leaderboard_robustness.py",
     ),
     "bimanual_bench/jsonread.py": ("tests/test_hardening_regular_files.py",),
+    "bimanual_bench/atomic.py": ("tests/data/test_atomic.py", "tests/data/test_cache.py"),
+    "bimanual_bench/splits.py": ("tests/data/test_splits.py",),
+    "bimanual_bench/registry.py": ("tests/data/test_registry.py", "tests/data/test_data.py"),
+    "bimanual_bench/env.py": ("tests/env/",),
+    "bimanual_bench/samples.py": ("tests/adapters/test_torch_dataset.py", "tests/env/"),
+    "bimanual_bench/graphs.py": ("tests/graphs/",),
     "baselines/early_stopping.py": ("tests/baselines/test_baselines_early_stopping.py",),
 }
 """The one list to edit when a module moves: each mutated source file (or ``folder/*``, relative to the repository)
-and its own test files, the only tests its mutants run against. mutmut's ``only_mutate`` and its test selection are
-made from it (:func:`configure`), so pyproject.toml's ``[tool.mutmut]`` does not repeat it."""
+and its own test files, the only tests its mutants run against, most important first (a run tests the modules in
+this order, so one stopped early has done the scorer and the guards). mutmut's ``only_mutate`` and its test
+selection are made from it (:func:`configure`), so pyproject.toml's ``[tool.mutmut]`` does not repeat it."""
 
-PYTEST_ARGS = ["-m", "not slow", "-o", "addopts=", "-p", "no:benchmark", "-p", "no:cacheprovider"]
+PYTEST_ARGS = [
+    *("-m", "not slow", "-o", "addopts=", "-p", "no:benchmark", "-p", "no:cacheprovider"),
+    "--deselect",
+    "tests/leaderboard/test_leaderboard_hardening.py::test_a_record_that_is_not_a_regular_file_is_refused_without_reading_it",
+]
 """Added to every pytest run of mutmut's: tests marked ``slow`` never run against mutants (nor in the stats run); the
 project's ``addopts`` (``-ra --benchmark-disable``) and the benchmark and cache plugins only cost each mutant's
-pytest start-up time."""
+pytest start-up time. The test deselected reads ``meta.json`` (``leaderboard/meta.py``, not mutated) in a subprocess
+with a 20-s limit, which a subprocess importing the mutated package on the loaded machine overran (the stats run
+stops at a failing test); mutmut could not select it anyway, as it runs nothing in-process."""
 
 MAX_TEST_SECONDS = 2.0
 """A test that took longer than this in the stats run is not run against mutants (:func:`restrict`): a surviving
@@ -189,6 +196,11 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
         durations = state().duration_by_test
         return original_run_tests(self, mutant_name=mutant_name, tests=sorted(tests, key=lambda t: durations.get(t, 0)))
 
+    # mutmut runs the mutants in order of their tests' total time; run them module by module in MODULES' order.
+    original_estimate = mm.estimated_worst_case_time
+    rank = {key: i for i, key in enumerate(MODULES)}
+    mm.estimated_worst_case_time = lambda name: (rank[module_of(name)], original_estimate(name))
+
     mm.run_stats_collection = stats_then_note
     mm.get_mutant_runner = runner_without_repeat
     PytestRunner.warm_up = warm_up_then_freeze
@@ -196,10 +208,13 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
     start = time.monotonic()
     mm.cli(["run", "--max-children", str(max_children), *(patterns or [])], standalone_mode=False)
     seconds = round(time.monotonic() - start)
-    (MUTANTS / "run.json").write_text(
+    info = MUTANTS / "run.json"
+    earlier = json.loads(info.read_text()).get("parts", []) if resume and info.exists() else []
+    info.write_text(
         json.dumps(
             {
                 "seconds": seconds,
+                "parts": [*earlier, {"seconds": seconds, "patterns": patterns or [], "load": os.getloadavg()[0]}],
                 "max_children": max_children,
                 "cpu": cpu_name(),
                 "resumed": resume,
@@ -213,30 +228,28 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
 
 
 def preload_session_fixtures() -> None:
-    """Fill ``tests/conftest.py``'s ``PRELOADED`` in the fork server (after its warm-up has imported the tests), so
+    """Fill ``tests/builders.py``'s ``PRELOADED`` in the fork server (after its warm-up has imported the tests), so
     that the mutants' sessions, forked from it, share one ``sim_mini`` instead of each generating the mini dataset
-    (~5 s a session). It is made by the unmutated code, in a cache folder of its own (``mutants/preloaded-cache``)."""
-    conftest = next(
-        (
-            m
-            for m in list(sys.modules.values())
-            if getattr(m, "__file__", None) == str(MUTANTS / "tests" / "conftest.py")
-        ),
-        None,
-    )
-    if conftest is None or not hasattr(conftest, "PRELOADED"):
-        (MUTANTS / "preloaded.txt").write_text("nothing: tests/conftest.py's PRELOADED not found\n")
+    (~5 s a session). It is made by the unmutated code, in a cache folder of its own (``mutants/preloaded-cache``);
+    ``mutants/preloaded.txt`` says what was preloaded."""
+    builders = sys.modules.get("builders")
+    if getattr(builders, "__file__", None) != str(MUTANTS / "tests" / "builders.py") or not hasattr(
+        builders, "PRELOADED"
+    ):
+        (MUTANTS / "preloaded.txt").write_text(f"nothing: no tests/builders.py with PRELOADED ({builders!r})\n")
         return
+    import bimanual_bench
+
     before = os.environ.get("BIMANUAL_BENCH_CACHE")
     os.environ["BIMANUAL_BENCH_CACHE"] = str(MUTANTS / "preloaded-cache")
     try:
-        conftest.PRELOADED["sim_mini"] = conftest.bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)
+        builders.PRELOADED["sim_mini"] = bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)
     finally:
         if before is None:
             os.environ.pop("BIMANUAL_BENCH_CACHE")
         else:
             os.environ["BIMANUAL_BENCH_CACHE"] = before
-    (MUTANTS / "preloaded.txt").write_text("sim_mini\n")
+    (MUTANTS / "preloaded.txt").write_text(f"sim_mini from {bimanual_bench.__file__}\n")
 
 
 def cpu_name() -> str:
@@ -304,18 +317,27 @@ def table(codes: dict[str, int | None], survivors: dict[str, dict], run_info: di
     cols = ("mutants", "not run", "killed", "timeout", "survived", "equivalent", "no tests", "other")
     out = []
     if run_info:
-        minutes, seconds = divmod(run_info["seconds"], 60)
+        parts = run_info.get("parts") or [{"seconds": run_info["seconds"], "patterns": run_info.get("patterns", [])}]
+        minutes, seconds = divmod(sum(part["seconds"] for part in parts), 60)
         patterns = run_info.get("patterns") or []
         if patterns or run_info.get("resumed"):
             command = " ".join(["python tools/mutate.py run", *(["--resume"] if not patterns else []), *patterns])
-            scope = " (resumed: the time is this last part's; the counts are every part's)"
+            scope = f" in {len(parts)} parts (the time is their sum; the last part's command is shown)"
         else:
             command, scope = "make mutate", ""
+        loads = [part["load"] for part in parts if part.get("load") is not None]
+        load = f", load average {max(loads):.1f} at the end" if loads else ""
         out += [
-            f"`{command}`: {minutes} min {seconds:02d} s with {run_info['max_children']} worker on "
-            f"{run_info['cpu']}{scope}.",
-            "",
+            f"`{command}`: {minutes} min {seconds:02d} s with {run_info['max_children']} workers on "
+            f"{run_info['cpu']}{load}{scope}.",
         ]
+        left_out = run_info.get("tests_left_out") or []
+        if left_out:
+            out[-1] += (
+                f" {len(left_out)} tests of the modules' own files took over {run_info['max_test_seconds']} s in the"
+                " stats run and were not run against mutants (`mutants/run.json` names them)."
+            )
+        out += [""]
     out += [
         "| module | " + " | ".join(cols) + " | kill rate |",
         "|---|" + "---:|" * (len(cols) + 1),

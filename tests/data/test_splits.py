@@ -70,6 +70,7 @@ def test_parse_folds(text, folds):
         ("a", "'a' is not a fold number"),
         ("1,,2", "an empty item"),
         ("3-1", "'3-1' is not a fold number or a range"),
+        ("-1-3", "'-1-3' is not a fold number or a range"),  # split at the first '-': '' and '1-3', a bad item
         ([], "no folds given"),
         ([True], "unknown fold True"),
     ],

@@ -163,6 +163,17 @@ def test_confusion_matrix_rows_normalised():
     assert counts.sum() == 3 and counts[1, 1] == 1
 
 
+def test_confusion_matrix_defaults_to_top1_rates():
+    """Without arguments: top-1 predictions (approach is read as lift, not as its top-3 hit), rows as rates."""
+    rows = np.array([0, 0, 1, 1, 2])  # true idle twice, approach twice, retreat once
+    scores = _scores([{0: 0.9}, {1: 0.8, 0: 0.1}, {3: 0.5, 1: 0.3}, {1: 0.7}, {4: 0.6, 2: 0.3}])
+    cm = confusion_matrix(rows, scores)
+    assert cm[0, 0] == 0.5 and cm[0, 1] == 0.5  # counts 1 and 1 of 2: rates, not counts
+    assert cm[1, 3] == 0.5 and cm[1, 1] == 0.5  # top-1: the first approach frame is lift (top-2 would credit it)
+    assert cm[2, 4] == 1.0 and cm[2, 2] == 0.0
+    assert cm.sum() == 3.0
+
+
 @pytest.mark.parametrize(
     "y_true, y_score, message",
     [
