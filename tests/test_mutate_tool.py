@@ -70,3 +70,34 @@ def test_the_table_counts_equivalent_survivors_out_of_the_kill_rate():
     assert "| `bimanual_bench.splits` | 7 | 1 | 2 | 1 | 2 | 1 | 1 | 0 | 60.0 % |" in text
     assert "| `bimanual_bench.splits.x_f__mutmut_3` | yes | same value |" in text
     assert "| `bimanual_bench.splits.x_f__mutmut_4` | no | **no reason recorded** |" in text
+
+
+def test_the_table_header_gives_the_time_the_rate_and_the_tests_left_out():
+    info = {
+        "seconds": 600,
+        "max_children": 2,
+        "cpu": "AMD EPYC, 2 cores",
+        "resumed": True,
+        "patterns": [],
+        "max_test_seconds": 2.0,
+        "tests_left_out": ["tests/a.py::t1", "tests/a.py::t2"],
+        "parts": [
+            {"seconds": 300, "patterns": [], "load": 4.0, "mutants_run": 0, "mutants_seconds": None},
+            {
+                "seconds": 600,
+                "patterns": [],
+                "load": 8.5,
+                "mutants_seconds": 500,
+                "mutants_cpu_seconds": 400,
+                "mutants_run": 1000,
+            },
+        ],
+    }
+    header = mutate.table({"bimanual_bench.splits.x_f__mutmut_1": 1}, {}, info).splitlines()[0]
+    assert header == (
+        "`python tools/mutate.py run --resume`: 15 min 00 s with 2 workers on AMD EPYC, 2 cores, load average 8.5 at"
+        " the end in 2 parts (the time is their sum; the last part's command is shown). The 1000 mutants run took"
+        " 8 min 20 s of it: 2.00 mutants/s, and 0.40 CPU-s each (5.0 mutants/s where 2 cores are free). 2 tests of"
+        " the modules' own files took over 2.0 s in the stats run and were not run against mutants (`mutants/run.json`"
+        " names them)."
+    )

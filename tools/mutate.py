@@ -38,7 +38,7 @@ MUTANTS = REPO / "mutants"
 SURVIVORS = REPO / "tools" / "mutate_survivors.toml"
 
 MODULES: dict[str, tuple[str, ...]] = {
-    "bimanual_bench/scoring/*": ("tests/scoring/",),
+    "bimanual_bench/scoring/*": ("tests/scoring/", "tests/robustness/test_robustness_scoring.py"),
     "bimanual_bench/leaderboard/predictions.py": (
         "tests/leaderboard/test_leaderboard_predictions.py",
         "tests/leaderboard/test_leaderboard_hardening.py",
@@ -177,10 +177,19 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
 
     original_runner = mm.get_mutant_runner
 
+    cpu_at_start: list[float] = []
+
     def runner_without_repeat(*args, **kwargs):
         runner = original_runner(*args, **kwargs)
         clean = runner.run_clean_tests
         runner.run_clean_tests = lambda tests: 0 if stats_ran and all(stats_ran) else clean(tests)
+        startup = runner.startup
+
+        def startup_noting_the_time():  # the mutants' CPU time is what the processes use from here on
+            cpu_at_start[:] = [cpu_seconds(), time.monotonic()]
+            startup()
+
+        runner.startup = startup_noting_the_time
         return runner
 
     original_warm_up = PytestRunner.warm_up
@@ -205,16 +214,40 @@ def run(resume: bool, max_children: int, patterns: list[str] | None = None) -> i
     mm.get_mutant_runner = runner_without_repeat
     PytestRunner.warm_up = warm_up_then_freeze
     PytestRunner.run_tests = run_fastest_first
+    # The mutants this part runs (for its rate): a pattern's matches, or on --resume those without a result.
+    import fnmatch
+
+    before = verdicts() if MUTANTS.exists() else {}
+    todo = (
+        {n for n in before if any(fnmatch.fnmatch(n, pat) for pat in patterns)}
+        if patterns
+        else ({n for n, code in before.items() if code is None} if resume else None)
+    )
     start = time.monotonic()
     mm.cli(["run", "--max-children", str(max_children), *(patterns or [])], standalone_mode=False)
     seconds = round(time.monotonic() - start)
+    ran = [
+        n for n, code in verdicts().items() if code is not None and code not in NO_TESTS and (todo is None or n in todo)
+    ]
+    mutants_cpu = round(cpu_seconds() - cpu_at_start[0]) if cpu_at_start else None
+    mutants_wall = round(time.monotonic() - cpu_at_start[1]) if cpu_at_start else None
     info = MUTANTS / "run.json"
     earlier = json.loads(info.read_text()).get("parts", []) if resume and info.exists() else []
     info.write_text(
         json.dumps(
             {
                 "seconds": seconds,
-                "parts": [*earlier, {"seconds": seconds, "patterns": patterns or [], "load": os.getloadavg()[0]}],
+                "parts": [
+                    *earlier,
+                    {
+                        "seconds": seconds,
+                        "patterns": patterns or [],
+                        "load": os.getloadavg()[0],
+                        "mutants_seconds": mutants_wall,
+                        "mutants_cpu_seconds": mutants_cpu,
+                        "mutants_run": len(ran),
+                    },
+                ],
                 "max_children": max_children,
                 "cpu": cpu_name(),
                 "resumed": resume,
@@ -250,6 +283,15 @@ def preload_session_fixtures() -> None:
         else:
             os.environ["BIMANUAL_BENCH_CACHE"] = before
     (MUTANTS / "preloaded.txt").write_text(f"sim_mini from {bimanual_bench.__file__}\n")
+
+
+def cpu_seconds() -> float:
+    """CPU seconds used so far by this process and its waited-for descendants (mutmut's fork server, its
+    mutants' processes)."""
+    import resource
+
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def cpu_name() -> str:
@@ -331,6 +373,16 @@ def table(codes: dict[str, int | None], survivors: dict[str, dict], run_info: di
             f"`{command}`: {minutes} min {seconds:02d} s with {run_info['max_children']} workers on "
             f"{run_info['cpu']}{load}{scope}.",
         ]
+        timed = [part for part in parts if part.get("mutants_run") and part.get("mutants_seconds")]
+        if timed:
+            n = sum(part["mutants_run"] for part in timed)
+            wall = sum(part["mutants_seconds"] for part in timed)
+            cpu = sum(part["mutants_cpu_seconds"] for part in timed)
+            out[-1] += (
+                f" The {n} mutants run took {wall // 60} min {wall % 60:02d} s of it: {n / wall:.2f} mutants/s, and"
+                f" {cpu / n:.2f} CPU-s each ({run_info['max_children'] / (cpu / n):.1f} mutants/s where"
+                f" {run_info['max_children']} cores are free)."
+            )
         left_out = run_info.get("tests_left_out") or []
         if left_out:
             out[-1] += (

@@ -12,6 +12,7 @@ from bimanual_bench import load_dataset
 from bimanual_bench import robustness as rb
 from bimanual_bench.registry import CORRUPTIONS, SEVERITIES, TEST_CORRUPTIONS, VALIDATION_CORRUPTIONS
 from bimanual_bench.scoring import score
+from bimanual_bench.scoring.report import PredictionsError
 from bimanual_bench.scoring.robustness import ALL_CELLS, CLEAN, cell_name, cell_scores, corruption_errors
 
 MINI = "bimacs-sim-mini-v2"
@@ -151,3 +152,12 @@ def test_a_file_of_another_dataset_is_refused(mini, tmp_path):
 
 def test_every_cell_is_named_once():
     assert len(ALL_CELLS) == 1 + 10 * 5 and len(set(ALL_CELLS)) == len(ALL_CELLS) and ALL_CELLS[0] == CLEAN
+
+
+def test_a_cell_is_named_only_for_a_known_corruption_and_severity():
+    assert cell_name("camera-tilt", 5) == "camera-tilt/s5" and cell_name("depth-jitter", 1) == "depth-jitter/s1"
+    with pytest.raises(PredictionsError, match="unknown corruption 'blur'"):
+        cell_name("blur", 1)
+    for severity in (0, 6):
+        with pytest.raises(PredictionsError, match=f"severity must be one of \\[1, 2, 3, 4, 5\\], got {severity}"):
+            cell_name("camera-tilt", severity)

@@ -122,3 +122,46 @@ def test_entry_counts_match_the_official_scorer_on_the_mini_dataset(sim_mini):
     block = bs.bootstrap_block(counts, subjects, resamples=200)
     lo, hi = block["interval"]
     assert lo < official < hi and block["replicates"] == list(bs.replicates(counts, subjects, resamples=200))
+
+
+def test_percentile_interval_is_the_central_level_interval():
+    values = np.arange(101)  # integers: the percentiles are computed on floats
+    assert bs.percentile_interval(values) == pytest.approx((2.5, 97.5))  # 95 % by default: 2.5 % in each tail
+    assert bs.percentile_interval(values, 0.9) == pytest.approx((5.0, 95.0))
+    lo, hi = bs.percentile_interval(np.array([0, 1]), 0.5)  # linear interpolation between the two
+    assert (lo, hi) == (0.25, 0.75) and all(type(x) is float for x in (lo, hi))
+
+
+def test_bootstrap_block_records_its_method_and_parameters():
+    subjects, y_true, y_score = _example()
+    counts = _counts(y_true, y_score)
+    block = bs.bootstrap_block(counts, subjects, resamples=50, seed=7)
+    rep = bs.replicates(counts, subjects, resamples=50, seed=7)
+    assert block == {
+        "method": "stratified-recordings/1",
+        "metric": "top1_macro_f1",
+        "strata": "test subject",
+        "recordings": 10,
+        "runs": 1,
+        "resamples": 50,
+        "seed": 7,
+        "level": 0.95,
+        "interval": list(bs.percentile_interval(rep)),
+        "replicates": [float(x) for x in rep],
+    }
+    assert block["replicates"] != [float(x) for x in bs.replicates(counts, subjects, resamples=50)]  # seed 0
+    three = bs.bootstrap_block(np.stack([counts, counts, counts]), subjects, resamples=50, seed=7)
+    assert three["runs"] == 3 and three["replicates"] == pytest.approx(block["replicates"])  # mean of 3 equal runs
+
+
+def test_paired_test_p_value_and_level():
+    a = np.array([1.0, 2.0, 3.0, 4.0])
+    b = np.array([2.0, 1.0, 1.0, 1.0])  # d = -1, 1, 2, 3: one of four at or below 0
+    result = bs.paired_test(a, b)
+    assert result["interval"] == pytest.approx([-0.85, 2.925]) and not result["significant"]
+    assert result["p_value"] == 0.5  # 2 * min(1/4 at or below 0, 3/4 at or above)
+    assert bs.paired_test(a, b, 0.5)["interval"] == pytest.approx([0.5, 2.25])
+    with pytest.raises(bs.BootstrapError, match="equal 1-D"):
+        bs.paired_test([], [])  # equal shapes and 1-D, but empty
+    ints = bs.paired_test([1, 2, 3, 4], [2, 1, 1, 1])
+    assert ints == bs.paired_test(a, b)

@@ -264,3 +264,20 @@ def test_segment_counts_match_the_literal_greedy_loop():
         p = np.where(rng.random(n) < 0.3, rng.integers(0, 3, n), t)
         for overlap in (0.1, 0.25, 0.5):
             assert tuple(segment_counts(t, p, overlap)) == _literal_greedy(t, p, overlap)
+
+
+def test_segments_of_no_frame_and_of_one_frame_are_integer_arrays():
+    for labels, expected in (([], ([], [], [])), ([5], ([5], [0], [1])), ([2, 2, 7], ([2, 7], [0, 2], [2, 3]))):
+        out = segments(np.array(labels, dtype=np.int64))
+        assert [a.tolist() for a in out] == [list(e) for e in expected]
+        assert [a.dtype for a in out] == [np.int64] * 3
+    # labels of another integer type come back as int64 too (the scorer compares them with int64 classes)
+    assert [a.dtype for a in segments(np.array([1, 1, 3], dtype=np.int16))] == [np.int64] * 3
+
+
+def test_segmental_f1_overlap_bounds_and_edit_score_of_no_sequence():
+    assert segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=1.0, convention="per-sequence") == pytest.approx(0.0)
+    for bad in (0.0, -0.1, 1.01, 1.5):
+        with pytest.raises(ScoringError, match="overlap"):
+            segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=bad, convention="per-sequence")
+    assert edit_score([], []) == 0.0

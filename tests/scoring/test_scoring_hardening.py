@@ -114,3 +114,41 @@ def test_the_per_sequence_convention_averages_sequences_not_segments(tiny):
     assert seg["per-sequence"]["f1@50"] == pytest.approx(2 / n_sequences, abs=1e-12)
     assert seg["pooled"]["f1@50"] == pytest.approx(ref["pooled"]["f1@50"], abs=1e-12)
     assert seg["pooled"]["f1@50"] != pytest.approx(seg["per-sequence"]["f1@50"])
+
+
+def test_the_report_document_names_its_dataset_folds_and_conventions(tiny):
+    """``Report.to_dict`` (what ``scores.json`` and ``bimanual-bench score --out`` hold): every field by name, and
+    the note of a run where every class has support."""
+    preds = {k: v for k, v in _perfect(tiny).items() if k.startswith(("subject_2/", "subject_5/"))}
+    report = score(preds, tiny, folds=[2, 5])
+    doc = json.loads(json.dumps(report.to_dict()))
+    assert list(doc)[len(report.summary()) :] == [
+        "macro_averaging",
+        "classes_without_support",
+        "dataset",
+        "content_hash",
+        "folds",
+        "segmental_conventions",
+        "top1",
+        "top3",
+        "per_fold",
+        "segmental",
+        "confusion_top1",
+        "confusion_top3",
+    ]
+    assert doc["dataset"] == "tiny-test" and doc["content_hash"] == tiny.content_hash and doc["folds"] == [2, 5]
+    assert doc["segmental_conventions"] == {
+        "per-sequence": "F1@k per (recording, hand) sequence, averaged; every class counts",
+        "pooled": "TP/FP/FN summed over sequences; idle excluded as background",
+    }
+    assert list(doc["per_fold"]) == ["2", "5"]
+    assert report.top1["macro_averaging"] == "all-classes" and doc["classes_without_support"] == []
+    assert report.macro_note() == "macro averages over all 14 classes (every class has support)"
+
+
+def test_the_report_document_rounds_the_confusion_rates_to_six_places(tiny):
+    report = score(_tied_scores(tiny, 0), tiny)
+    doc = report.to_dict()
+    for name, matrix in (("confusion_top1", report.confusion_top1), ("confusion_top3", report.confusion_top3)):
+        assert doc[name] == matrix.round(6).tolist()
+        assert matrix.round(6).tolist() != matrix.round(7).tolist()  # rates such as 1/3: the places show
