@@ -3,7 +3,7 @@
 #   make reproduce    set up (once), then the main job: the paper's Tables I and II on bimacs-sim-v2
 #   make test         set up (once), then what CI runs: ruff, the tests and benchmarks, leaderboard verify
 #   make first-run    set up (once), then a one-minute run on bimacs-sim-mini-v2
-#   make mutate       set up (once), then mutation testing of the scorer and the data guards (hours; not in CI)
+#   make mutate       set up (once), then mutation testing of the scorer and the data guards (not in CI; docs/setup.md)
 #
 # Setting up makes the virtual environment .venv (or VENV=DIR) and installs the project into it; it runs again only
 # when pyproject.toml is newer than the environment's stamp file (.venv/.installed).

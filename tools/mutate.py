@@ -1,12 +1,13 @@
 """Mutation testing of the modules that decide scores and guard data (``make mutate``; docs/setup.md).
 
-    python tools/mutate.py run [--resume] [--max-children 1]     mutmut over MODULES, then the table
-    python tools/mutate.py table [--out FILE]                    the table of the last run (mutants/*.meta)
+    python tools/mutate.py run [--resume] [--max-children 2] [PATTERN ...]   mutmut over MODULES, then the table
+    python tools/mutate.py table [--out FILE]                                  the table of the last run
 
-``run`` is ``mutmut run`` (the configuration is ``[tool.mutmut]`` in pyproject.toml) with one change: each mutant
-runs against the tests of its own package only (:data:`MODULES`), not every test that happens to call the mutated
-function. mutmut 3 picks a mutant's tests by which tests call the function; this script keeps, of those, the ones
-under the module's test paths. Without ``--resume`` it starts afresh (``rm -rf mutants``), so the table is one
+``run`` is ``mutmut run`` (the rest of the configuration is ``[tool.mutmut]`` in pyproject.toml) with these changes:
+the files mutated and each one's tests come from :data:`MODULES` (a mutant runs only the tests of its module's own
+files that call the mutated function, none marked slow and none over :data:`MAX_TEST_SECONDS`); the fork server
+freezes its heap and preloads the mini dataset; a mutant's tests run fastest first; the modules run in
+:data:`MODULES`' order. Without ``--resume`` or patterns it starts afresh (``rm -rf mutants``), so the table is one
 whole run's.
 
 ``table`` counts each module's mutants by mutmut's verdict and writes a Markdown table: the kill rate is
@@ -401,8 +402,8 @@ def table(codes: dict[str, int | None], survivors: dict[str, dict], run_info: di
     out += [
         "",
         "Kill rate: (killed + timeout) / (mutants − not run − equivalent); *no tests*: no test of the module's"
-        " package calls the function; *other*: mutmut's suspicious or segfault. Survivors (`.venv/bin/mutmut show"
-        " NAME` prints the change):",
+        " own files (under the time limit) calls the function; *other*: mutmut's suspicious or segfault."
+        " Survivors (`.venv/bin/mutmut show NAME` prints the change):",
         "",
         "| survivor | equivalent | reason |",
         "|---|---|---|",

@@ -89,6 +89,8 @@ def test_clean_stale_removes_temporary_files_of_gone_writers_only(tmp_path):
         for p in (old_remote, legacy):
             os.utime(p, (day_ago, day_ago))
         assert atomic.stale_temp_files(path) == sorted([dead, old_remote, legacy])
+        with pytest.raises(subprocess.TimeoutExpired):  # asking whether the writer runs (signal 0) leaves it running
+            sleeper.wait(timeout=0.5)
         atomic.write_bytes_atomic(path, b"new", clean_stale=True)
         assert path.read_bytes() == b"new"
         kept = (just_written, live, own, remote, other_target, fresh_legacy)
@@ -108,3 +110,44 @@ def test_save_predictions_is_atomic(tmp_path):
     with pytest.raises((TypeError, ValueError)):
         save_predictions(path, {"a": np.ones((3, 2, 14)), "b": object()})
     assert set(load_predictions(path)) == {"a"} and _temps(tmp_path) == []
+
+
+def test_the_host_part_of_a_temporary_name_is_safe_and_never_empty(monkeypatch):
+    monkeypatch.setattr(atomic.socket, "gethostname", lambda: "node-7.cluster local")
+    assert atomic._host() == "node-7_cluster_local"  # letters, digits and '-' kept, the rest '_': no '.' in it
+    monkeypatch.setattr(atomic.socket, "gethostname", lambda: "N" * 70)
+    assert atomic._host() == "N" * 64
+    monkeypatch.setattr(atomic.socket, "gethostname", lambda: "")
+    assert atomic._host() == "host"
+    name = atomic._temp_name(atomic.Path("d.npz"), ".x")
+    host, pid, token, tmp = name[len(".d.npz.") :].split(".")[:4]
+    assert (host, pid, tmp, len(token)) == ("host", str(os.getpid()), "tmp", 8)
+    assert name.endswith(".tmp.x")
+
+
+def test_a_writer_is_read_only_from_names_of_this_modules_form():
+    prefix = ".d.npz."
+    assert atomic._writer(prefix + "h.12.ab.tmp", prefix) == ("h", 12)
+    assert atomic._writer(prefix + "h.12.ab.tmp.npz", prefix) == ("h", 12)  # a suffix after .tmp
+    for bad in ("h.12.ab", "h.12.ab.txt", "h.x12.ab.tmp", "h.12.tmp"):
+        assert atomic._writer(prefix + bad, prefix) is None, bad
+
+
+@pytest.mark.skipif(os.name == "nt", reason="a process's liveness is not checked on Windows (age only)")
+def test_the_age_limits_are_exclusive(tmp_path):
+    """A gone writer's file exactly PID_GRACE_SECONDS old, and a foreign one exactly STALE_SECONDS old, stay."""
+    path = tmp_path / "d.npz"
+    now = time.time()
+    at_grace = _orphan(path, _dead_pid())
+    past_grace = _orphan(path, _dead_pid())
+    at_stale = _orphan(path, 1, host="gone-node")
+    past_stale = _orphan(path, 1, host="gone-node")
+    for p, age in ((at_grace, atomic.PID_GRACE_SECONDS), (past_grace, atomic.PID_GRACE_SECONDS + 1)):
+        os.utime(p, (now - age, now - age))
+    for p, age in ((at_stale, atomic.STALE_SECONDS), (past_stale, atomic.STALE_SECONDS + 1)):
+        os.utime(p, (now - age, now - age))
+    assert atomic.stale_temp_files(path, now=now) == sorted([past_grace, past_stale])
+    for p in (at_grace, at_stale):  # the clock moved on since `now`: make these fresh for the cleaner
+        os.utime(p)
+    assert atomic.clean_stale_temp_files(path) == sorted([past_grace, past_stale])  # the paths removed
+    assert _temps(tmp_path) == sorted(p.name for p in (at_grace, at_stale))

@@ -26,6 +26,7 @@ def test_folds_are_disjoint_and_complete(fold):
 
 def test_fold_keeps_dataset_order():
     f = make_fold(ALL_KEYS, 2)
+    assert f.fold == 2
     assert list(f.train) == [k for k in ALL_KEYS if k in set(f.train)]
 
 
