@@ -7,7 +7,7 @@ modules import their helpers as ``from builders import ...``.
 from __future__ import annotations
 
 import pytest
-from builders import tiny_dataset
+from builders import PRELOADED, tiny_dataset
 
 import bimanual_bench
 
@@ -20,5 +20,7 @@ def tiny():
 
 @pytest.fixture(scope="session")
 def sim_mini():
-    """The shipped ``bimacs-sim-mini-v1``, generated into the session's cache once."""
+    """The shipped ``bimacs-sim-mini-v1``, generated into the session's cache once (or ``builders.PRELOADED``'s)."""
+    if "sim_mini" in PRELOADED:
+        return PRELOADED["sim_mini"]
     return bimanual_bench.load_dataset("bimacs-sim-mini-v1", progress=False)

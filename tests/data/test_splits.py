@@ -26,6 +26,7 @@ def test_folds_are_disjoint_and_complete(fold):
 
 def test_fold_keeps_dataset_order():
     f = make_fold(ALL_KEYS, 2)
+    assert f.fold == 2
     assert list(f.train) == [k for k in ALL_KEYS if k in set(f.train)]
 
 
@@ -70,6 +71,7 @@ def test_parse_folds(text, folds):
         ("a", "'a' is not a fold number"),
         ("1,,2", "an empty item"),
         ("3-1", "'3-1' is not a fold number or a range"),
+        ("-1-3", "'-1-3' is not a fold number or a range"),  # split at the first '-': '' and '1-3', a bad item
         ([], "no folds given"),
         ([True], "unknown fold True"),
     ],

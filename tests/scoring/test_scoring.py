@@ -163,6 +163,17 @@ def test_confusion_matrix_rows_normalised():
     assert counts.sum() == 3 and counts[1, 1] == 1
 
 
+def test_confusion_matrix_defaults_to_top1_rates():
+    """Without arguments: top-1 predictions (approach is read as lift, not as its top-3 hit), rows as rates."""
+    rows = np.array([0, 0, 1, 1, 2])  # true idle twice, approach twice, retreat once
+    scores = _scores([{0: 0.9}, {1: 0.8, 0: 0.1}, {3: 0.5, 1: 0.3}, {1: 0.7}, {4: 0.6, 2: 0.3}])
+    cm = confusion_matrix(rows, scores)
+    assert cm[0, 0] == 0.5 and cm[0, 1] == 0.5  # counts 1 and 1 of 2: rates, not counts
+    assert cm[1, 3] == 0.5 and cm[1, 1] == 0.5  # top-1: the first approach frame is lift (top-2 would credit it)
+    assert cm[2, 4] == 1.0 and cm[2, 2] == 0.0
+    assert cm.sum() == 3.0
+
+
 @pytest.mark.parametrize(
     "y_true, y_score, message",
     [
@@ -253,3 +264,20 @@ def test_segment_counts_match_the_literal_greedy_loop():
         p = np.where(rng.random(n) < 0.3, rng.integers(0, 3, n), t)
         for overlap in (0.1, 0.25, 0.5):
             assert tuple(segment_counts(t, p, overlap)) == _literal_greedy(t, p, overlap)
+
+
+def test_segments_of_no_frame_and_of_one_frame_are_integer_arrays():
+    for labels, expected in (([], ([], [], [])), ([5], ([5], [0], [1])), ([2, 2, 7], ([2, 7], [0, 2], [2, 3]))):
+        out = segments(np.array(labels, dtype=np.int64))
+        assert [a.tolist() for a in out] == [list(e) for e in expected]
+        assert [a.dtype for a in out] == [np.int64] * 3
+    # labels of another integer type come back as int64 too (the scorer compares them with int64 classes)
+    assert [a.dtype for a in segments(np.array([1, 1, 3], dtype=np.int16))] == [np.int64] * 3
+
+
+def test_segmental_f1_overlap_bounds_and_edit_score_of_no_sequence():
+    assert segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=1.0, convention="per-sequence") == pytest.approx(0.0)
+    for bad in (0.0, -0.1, 1.01, 1.5):
+        with pytest.raises(ScoringError, match="overlap"):
+            segmental_f1(SEQ_TRUE, SEQ_PRED, overlap=bad, convention="per-sequence")
+    assert edit_score([], []) == 0.0
