@@ -69,17 +69,10 @@ class GlobalModel(nn.Module):
 class PygEncodeProcessDecode(nn.Module):
     """Encode (independent MLPs), process (one shared ``MetaLayer`` ``num_steps`` times), decode the global."""
 
-    def __init__(
-        self,
-        node_size: int = 16,
-        *,
-        latent_size: int = 256,
-        num_layers: int = 2,
-        num_steps: int = 10,
-        edge_size: int = 16,
-        global_size: int = 14,
-        num_actions: int = 14,
-    ) -> None:
+    def __init__(self, node_size: int, edge_size: int, global_size: int, num_actions: int, sizes: tuple[int, int, int]):
+        """The reference's sizes, as :meth:`from_reference` reads them off a reference model (no defaults here: the
+        reference holds them); ``sizes``: latent size, layers per MLP, processing steps."""
+        latent_size, num_layers, num_steps = sizes
         super().__init__()
         n = latent_size
         self.num_steps, self.global_size = num_steps, global_size
@@ -113,15 +106,8 @@ class PygEncodeProcessDecode(nn.Module):
         """A peer of the reference ``EncodeProcessDecode`` ``model`` (its sizes), holding a copy of its weights."""
         enc = model.encoder["node"][0]
         layers = sum(isinstance(m, nn.Linear) for m in model.encoder["node"])
-        peer = cls(
-            enc.in_features,
-            latent_size=model.latent_size,
-            num_layers=layers,
-            num_steps=model.num_steps,
-            edge_size=model.encoder["edge"][0].in_features,
-            global_size=model.global_size,
-            num_actions=model.output.out_features,
-        )
+        sizes = (enc.in_features, model.encoder["edge"][0].in_features, model.global_size, model.output.out_features)
+        peer = cls(*sizes, (model.latent_size, layers, model.num_steps))
         peer.to(next(model.parameters()).dtype)  # before loading: a float32 copy would round float64 weights
         peer.load_reference(model.state_dict())
         return peer

@@ -20,10 +20,19 @@ def _v1_meta() -> dict:
     return json.loads((V1 / "centroids" / "meta.json").read_text())
 
 
-def test_v1_entries_have_no_field_and_read_as_lateral_bits():
+RERUN_V1 = {"reference", "no-temporal"}
+"""v1 entries re-run with three seeds (#32) after ``mirror-image`` became the default; symbolic models, which the rule
+does not change. Every other v1 entry predates the field."""
+
+
+def test_v1_entries_state_their_rule():
     metas = {p.parent.name: json.loads(p.read_text()) for p in sorted(V1.glob("*/meta.json"))}
-    assert "centroids" in metas and len(metas) > 5
-    assert all("mirroring" not in m and mirroring_of(m) == "lateral-bits" for m in metas.values())
+    assert "centroids" in metas and len(metas) > 5 and RERUN_V1 <= set(metas)
+    for name, meta in metas.items():
+        if name in RERUN_V1:
+            assert meta["mirroring"] == "mirror-image" == mirroring_of(meta), name
+        else:
+            assert "mirroring" not in meta and mirroring_of(meta) == "lateral-bits", name
 
 
 def test_the_field_is_checked():
@@ -57,9 +66,11 @@ def test_the_note_lists_each_rule_with_its_entries_best_first():
 def test_the_committed_table_states_v1s_rule():
     readme = (V1 / "README.md").read_text()
     line = next(x for x in readme.splitlines() if x.startswith("Mirroring of the left hand's view"))
-    assert line.endswith(
-        "every entry used `lateral-bits` (v1's rule: hand one-hots and *left of*/*right of* swapped, boxes unchanged)."
-    )
+    lateral, image = line.split("`lateral-bits` (v1's rule: hand one-hots and *left of*/*right of* swapped, boxes")[
+        1
+    ].split("; `mirror-image` (the mirror image: boxes reflected in x too): ")
+    assert "centroids" in lateral.split(": ", 1)[1].rstrip(".").split(", ")
+    assert sorted(image.rstrip(".").split(", ")) == sorted(RERUN_V1)
     assert mirroring_note([_entry("a", 0.1, mirroring="mirror-image")]).endswith(
         "every entry used `mirror-image` (the mirror image: boxes reflected in x too)."
     )

@@ -105,8 +105,8 @@ def test_the_ranked_table_shows_each_entry_with_its_numbers(committed):
 
 
 def test_an_entry_page_holds_its_table_i_folds_and_confusion(committed):
-    entry = next(e for e in committed["bimacs-sim-v1"] if e.name == "reference")
-    page = site_files({"bimacs-sim-v1": [entry]})["bimacs-sim-v1/entries/reference.html"].decode()
+    entry = next(e for e in committed["bimacs-sim-v1"] if e.name == "contact")  # a one-run entry: its report is whole
+    page = site_files({"bimacs-sim-v1": [entry]})["bimacs-sim-v1/entries/contact.html"].decode()
     cut = page.split('<th scope="row">cut</th>')[1].split("</tr>")[0]
     values = re.findall(r'<td class="num">([^<]+)</td>', cut)
     f1 = entry.scores["top1"]["per_class"]["cut"]
@@ -120,7 +120,7 @@ def test_an_entry_page_holds_its_table_i_folds_and_confusion(committed):
     assert f"{entry.meta['validation']['3']['top1_macro_f1']:.3f}" in fold3
     idle_row = page.split('<table class="confusion">')[1].split('<th scope="row">idle</th>')[1].split("</tr>")[0]
     assert re.findall(r">([0-9.]+)</td>", idle_row)[0] == f"{100 * entry.scores['confusion_top1'][0][0]:.1f}"
-    assert "1.4 / 2.12" in page and "124,942" in page  # latency, parameters
+    assert "1.47 / 2.66" in page and "124,942" in page  # latency (1.474 / 2.656 ms in its meta.json), parameters
 
 
 def test_hostile_metadata_is_text_and_no_javascript_url_is_a_link(hostile):
