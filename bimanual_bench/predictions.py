@@ -59,7 +59,7 @@ from .atomic import atomic_write
 from .errors import BimanualBenchError
 from .jsonread import open_regular_file
 from .splits import FOLDS, check_fold
-from .top3 import NO_ACTION, TOP_K, groups, scores_from_top3, top3_from_scores
+from .top3 import NO_ACTION, TOP_K, scores_from_top3, top3_from_scores
 from .vocab import NUM_ACTIONS
 
 FORMAT = "bimanual-bench-submission/1"
@@ -186,9 +186,19 @@ class CompactPredictions:
         """
         out = {k: np.zeros((dataset[k].num_frames, 2, NUM_ACTIONS), dtype=np.float32) for k in dataset.keys}
         full = scores_from_top3(self.top3)
-        for r, rows in groups(self.recording):
+        for r, rows in _groups(self.recording):
             out[self.keys[r]][self.frame[rows]] = full[rows]
         return out
+
+
+def _groups(ids: np.ndarray):
+    """``(id, rows)`` for every distinct value of ``ids``, ascending, with the rows holding it in their order: one
+    stable sort, not one full scan per value."""
+    order = np.argsort(ids, kind="stable")
+    ordered = ids[order]
+    bounds = np.flatnonzero(ordered[1:] != ordered[:-1]) + 1
+    for rows in np.split(order, bounds) if len(order) else ():
+        yield int(ids[rows[0]]), rows
 
 
 def labelled_mask(dataset, key: str) -> np.ndarray:
@@ -528,7 +538,7 @@ def parse_compact(arrays: Mapping[str, np.ndarray], dataset, *, where: str = "pr
     keep = labelled[sorted_glob]
     rows, rec_of = order[keep], np.searchsorted(offsets, sorted_glob[keep], side="right") - 1
     per_key = {}
-    for a, at in groups(rec_of):
+    for a, at in _groups(rec_of):
         sel = rows[at]
         per_key[dataset.keys[a]] = (frame[sel].astype(np.uint32), top3[sel])
     return _canonical(dataset, per_key)

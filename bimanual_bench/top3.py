@@ -12,16 +12,6 @@ NO_ACTION = 255
 """A second or third place that holds no action (its score tied across the third and fourth place)."""
 
 
-def groups(ids: np.ndarray):
-    """``(id, rows)`` for every distinct value of ``ids``, ascending, with the rows holding it in their order: one
-    stable sort, not one full scan per value."""
-    order = np.argsort(ids, kind="stable")
-    ordered = ids[order]
-    bounds = np.flatnonzero(ordered[1:] != ordered[:-1]) + 1
-    for rows in np.split(order, bounds) if len(order) else ():
-        yield int(ids[rows[0]]), rows
-
-
 def top3_from_scores(scores: np.ndarray) -> np.ndarray:
     """The three best action ids per row of ``scores [..., 14]``, best first (ties: lower id first); a second or
     third place whose score equals the fourth-best score is :data:`NO_ACTION` (in the top 3 only under some
