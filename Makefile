@@ -59,7 +59,7 @@ first-run: $(STAMP)
 	$(BIN)/bimanual-bench-baselines reproduce --dataset bimacs-sim-mini-v2 --preset quick --folds 1 \
 	    --models reference,no-temporal --out runs/first --threads 1
 
-# Mutation testing (docs/setup.md): each mutant against its own package's tests, one worker; the table of the run
+# Mutation testing (docs/setup.md): each mutant against its own module's test files, two workers; the table of the run
 # goes into docs/setup.md's block "mutation". By hand before a release, not in CI.
 mutate: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python tools/mutate.py run --max-children 2
