@@ -15,6 +15,9 @@ VENV ?= .venv
 # elsewhere: make test TORCH_SPEC="torch --index-url https://download.pytorch.org/whl/cpu"
 TORCH_SPEC ?= torch==2.13.0
 PYTEST_ARGS ?=
+# The suite runs on every core (pytest-xdist), each test file on one worker (its module fixtures built once);
+# PYTEST_WORKERS=0 runs it in this one process.
+PYTEST_WORKERS ?= auto
 OUT ?= runs/quick
 
 BIN := $(VENV)/bin
@@ -46,7 +49,7 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	@# pytest exits 5 when it collects nothing: that is a failure here too.
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS); status=$$?; \
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS); status=$$?; \
 	if [ $$status -eq 5 ]; then echo "make test: no tests were collected" >&2; exit 1; fi; exit $$status
 	@# Every leaderboard entry is re-scored from its predictions; a stored score that differs fails.
 	$(BIN)/bimanual-bench leaderboard verify

@@ -103,12 +103,14 @@ def _load_average(benchmark):
     benchmark.extra_info["load_avg_1min"] = round(os.getloadavg()[0], 2)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def dataset(full, tmp_path_factory):
     """``bimacs-sim-v1`` with a warm cache: the simulator's for full runs, a small synthetic stand-in by default.
 
     Full runs use ``$BIMANUAL_BENCH_CACHE`` when set (so a second run finds it warm), else a temporary folder; a
     simulator that is not importable is replaced by synthetic recordings of the same size (540, about 221k frames).
+    Module-scoped: its patches (the cache folder, the stand-in generator, the registry's pins dropped) end with this
+    module, so a test module run after it in the same process (pytest-xdist) sees the real registry and cache.
     """
     with pytest.MonkeyPatch.context() as mp:
         if not (full and os.environ.get(cache.CACHE_ENV)):
@@ -126,7 +128,7 @@ def dataset(full, tmp_path_factory):
                 mp.setitem(registry.SPECS, i, dataclasses.replace(registry.SPECS[i], content_hash=None))
             source = "synthetic"
         ds = load_dataset(DATASET, progress=False)  # generated and cached unless the cache already holds it
-        yield ds, cache.cache_dir() / f"{DATASET}.npz", source  # the patches hold while the session uses it
+        yield ds, cache.cache_dir() / f"{DATASET}.npz", source  # the patches hold while this module uses it
 
 
 # --- (a) loading from a warm cache vs. the JSON reader ---------------------------------------------------------------
