@@ -53,7 +53,11 @@ MODULES: dict[str, tuple[str, ...]] = {
         "tests/leaderboard/test_leaderboard_robustness.py",
     ),
     "bimanual_bench/jsonread.py": ("tests/test_hardening_regular_files.py",),
-    "bimanual_bench/atomic.py": ("tests/data/test_atomic.py", "tests/data/test_cache.py"),
+    "bimanual_bench/atomic.py": (
+        "tests/data/test_atomic.py",
+        "tests/data/test_atomic_folders.py",
+        "tests/data/test_cache.py",
+    ),
     "bimanual_bench/splits.py": ("tests/data/test_splits.py",),
     "bimanual_bench/registry.py": ("tests/data/test_registry.py", "tests/data/test_data.py"),
     "bimanual_bench/env.py": ("tests/env/",),
