@@ -232,3 +232,38 @@ def test_the_generator_version_follows_the_simulated_specs_values(monkeypatch):
     real = {k: v for k, v in registry.SPECS.items() if v.sim is None}
     monkeypatch.setattr(sim, "SPECS", {k: v for k, v in registry.SPECS.items() if k not in real})
     assert sim._generator_version() == before
+
+
+# --- the robustness track's corruptions (the registry holds them, as it holds the datasets) -----------------------
+
+
+def test_severities_are_the_ints_one_to_five_and_nothing_else():
+    assert registry.SEVERITIES == (1, 2, 3, 4, 5)
+    for s in registry.SEVERITIES:
+        got = registry.check_severity(s)
+        assert got == s and type(got) is int
+    for bad in (0, 6, -1, True, False, 3.0, "3", None):
+        with pytest.raises(
+            registry.DatasetError, match=rf"severity must be one of \[1, 2, 3, 4, 5\], got {re.escape(repr(bad))}"
+        ):
+            registry.check_severity(bad)
+
+
+def test_a_corruptions_level_is_its_severitys_entry():
+    spec = registry.get_corruption("depth-jitter")
+    assert [spec.level(s) for s in registry.SEVERITIES] == list(spec.levels) == [1.5, 2.0, 3.0, 4.0, 6.0]
+    with pytest.raises(registry.DatasetError, match="severity must be one of"):
+        spec.level(0)
+    with pytest.raises(registry.DatasetError, match=r"unknown corruption 'fog'; expected one of \['depth-jitter'"):
+        registry.get_corruption("fog")
+    with pytest.raises(ValueError, match="corruption x: 5 rising levels expected, got \\(1.0, 2.0\\)"):
+        registry.CorruptionSpec("x", ("jitter_mm",), "scale", (1.0, 2.0), False, "")
+    with pytest.raises(ValueError, match="corruption x: 5 rising levels expected"):
+        registry.CorruptionSpec("x", ("jitter_mm",), "scale", (1.0, 3.0, 2.0, 4.0, 5.0), False, "")
+    with pytest.raises(ValueError, match="corruption x: unknown rule 'add'"):
+        registry.CorruptionSpec("x", ("jitter_mm",), "add", (1.0, 2.0, 3.0, 4.0, 5.0), False, "")
+
+
+def test_the_real_datas_id_with_and_without_the_label_fixes():
+    assert registry.real_dataset_id() == registry.REAL_DATASET == "bimacs-v1"
+    assert registry.real_dataset_id(fixed_labels=True) == registry.FIXED_LABELS_DATASET == "bimacs-v1-fixed-labels"
