@@ -175,7 +175,10 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
     symbolic = g.triples is not None
     per_node = (lambda x: x) if g.identity_types else (lambda x: g.op("node_of_type") @ x)
     of_graph, graph_sum = g.op("node_of_graph"), g.op("graph_nodes")
-    edge_inputs, receive = g.op("edge_inputs"), g.op("receive")
+    # the per-edge incidences, built only where used: a 1-step model on symbolic nodes needs neither (its edge
+    # update is per triple), and building them was a tenth of its forward pass
+    per_edge = not symbolic or w.num_steps > 1
+    edge_inputs, receive = (g.op("edge_inputs"), g.op("receive")) if per_edge else (None, None)
 
     # encoder: per distinct edge pattern, per node type, one global row (the input global is the constant zeros)
     e0 = w.encoder["edge"](g.edge_codes.to(few))  # [C, N]
@@ -204,7 +207,8 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
     outputs = [u] if steps_out == "all" or w.num_steps == 1 else []
 
     # steps 2..: the latent₀ terms are constants; the node and global latents' terms are per node and per graph
-    node_c = per_node(torch.cat([recv_c, own_c, send_c], 1)).to(dtype)  # [V, 3N]
+    if w.num_steps > 1:  # a 1-step model has no later step: its [V, 3N] gather was the largest of its pass
+        node_c = per_node(torch.cat([recv_c, own_c, send_c], 1)).to(dtype)  # [V, 3N]
     for step in range(1, w.num_steps):
         nodes = torch.addmm(node_c, v, w.node_w)  # [V, 3N]: receiver, own and sender terms
         glob = torch.mm(u, w.graph_w)  # [B, 3N]: the global's terms in the edge, node and global updates

@@ -393,3 +393,15 @@ def test_benchmark_table_pairs_with_the_straightforward_implementation():
     assert text.splitlines()[0] == "| benchmark | median | throughput | vs straightforward |"
     assert "Machine: " in text and "torch" in text and "Run 2026-01-02 03:04:05 UTC" in text
     assert text.endswith("`python -m pytest benchmarks --benchmark-enable --benchmark-json=FILE -q`")
+
+
+def test_one_step_symbolic_pass_builds_no_per_edge_incidence():
+    # the quick preset's model (1 step, symbolic nodes) evaluates its edge update per triple: building the [E, 2V + K]
+    # edge-input incidence and the per-edge receive sums for it was a tenth of its forward pass, for nothing
+    g = GraphInputs.from_batch(_Batch(np.random.default_rng(5), SIZES["window-like"]))
+    with torch.no_grad():
+        _model(16, 16, 1).inference(torch.float32)(g)
+    assert "edge_inputs" not in g._ops and "receive" not in g._ops
+    with torch.no_grad():
+        _model(16, 16, 2).inference(torch.float32)(g)
+    assert {"edge_inputs", "receive"} <= set(g._ops)
