@@ -165,6 +165,13 @@ def split_weights(model) -> Weights:
     )
 
 
+def graph_sums(graph_sum, received: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``graph_sum @ [received, v]`` (``[B, 2N]``) as two sums of ``[V, N]`` rows, then joined: each column's sum is
+    the same (the same rows in the same order), without the ``[V, 2N]`` concatenation, which cost the 1-step model
+    more than the sums (``embedding_bag`` is also several times faster on rows of ``N`` than of ``2N``)."""
+    return torch.cat([graph_sum @ received, graph_sum @ v], 1)
+
+
 def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
     """Logits ``[steps, B, actions]`` of every step (``steps_out="last"``: ``[1, B, actions]``) of ``w`` on ``g``.
 
@@ -203,7 +210,7 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
         received = receive @ e  # [V, N]
         key_c = code_c.to(dtype)  # one row per edge pattern
     v = w.node_mlp.rest(torch.addmm(per_node(own_1).to(dtype), received, w.recv_w))
-    u = w.global_mlp.rest(torch.addmm(glob_1, (graph_sum @ torch.cat([received, v], 1)).to(few), w.sum_w))
+    u = w.global_mlp.rest(torch.addmm(glob_1, graph_sums(graph_sum, received, v).to(few), w.sum_w))
     outputs = [u] if steps_out == "all" or w.num_steps == 1 else []
 
     # steps 2..: the latent₀ terms are constants; the node and global latents' terms are per node and per graph
@@ -220,7 +227,7 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
         e = w.edge_mlp.rest(pre)
         received = receive @ e
         v = w.node_mlp.rest(torch.addmm(recv_own[:, n:], received, w.recv_w))
-        sums = (graph_sum @ torch.cat([received, v], 1)).to(few)  # [B, 2N]: the graph's Σ e′ and Σ v′
+        sums = graph_sums(graph_sum, received, v).to(few)  # [B, 2N]: the graph's Σ e′ and Σ v′
         u = w.global_mlp.rest(torch.addmm(glob[:, 2 * n :] + glob_c, sums, w.sum_w))
         if steps_out == "all" or step == w.num_steps - 1:
             outputs.append(u)

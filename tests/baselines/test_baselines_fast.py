@@ -405,3 +405,17 @@ def test_one_step_symbolic_pass_builds_no_per_edge_incidence():
     with torch.no_grad():
         _model(16, 16, 2).inference(torch.float32)(g)
     assert {"edge_inputs", "receive"} <= set(g._ops)
+
+
+@pytest.mark.parametrize("latent", [12, 64, 128, 256])
+def test_graph_sums_of_halves_equal_the_sum_of_the_concatenation_bit_for_bit(latent):
+    # the global update's (Σ e′, Σ v′) are two sums of [V, N] rows since the [V, 2N] concatenation was dropped:
+    # each column adds the same rows in the same order, so the result must not change in any bit
+    from baselines.graph_network.model import Incidence
+    from baselines.graph_network.split_weights import graph_sums
+
+    rng = np.random.default_rng(latent)
+    node_graph = torch.from_numpy(np.repeat(np.arange(300), rng.integers(1, 90, 300)))
+    received, v = torch.randn(len(node_graph), latent), torch.randn(len(node_graph), latent)
+    graph_sum = Incidence.segment_sum(node_graph, 300)
+    assert torch.equal(graph_sums(graph_sum, received, v), graph_sum @ torch.cat([received, v], 1))
