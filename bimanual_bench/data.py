@@ -252,7 +252,10 @@ def load_corrupted(
     :data:`bimanual_bench.registry.CORRUPTIONS`), generated on demand and kept in memory until the next one.
 
     Deterministic: the same content hash every time, its own for each (corruption, severity). ``processes``
-    generates in a process pool (default: up to 4, the machine's cores); the output is the same either way.
+    generates in a process pool (default: up to 4, the machine's cores); the output is the same either way. Serial
+    generation (``processes=1``) keeps each recording's noise-free stages (script, scene, motion: the same in every
+    cell) in this process's memo for the next cell (:func:`bimanual_bench.sim.generate.staged`; about 80 MB for
+    ``bimacs-sim-v2``, at most 256 MiB).
     """
     spec = get_spec(name)
     if not spec.corruptions:
@@ -274,7 +277,7 @@ def load_corrupted(
     if processes is None:
         processes = max(1, min(4, os.cpu_count() or 1))
     recordings = sim.generate_dataset(
-        name, noise=params, progress=progress, processes=processes, desc=f"simulating {name} {cell}"
+        name, noise=params, progress=progress, processes=processes, desc=f"simulating {name} {cell}", reuse_stages=True
     )
     digest = cache.content_hash(*cache.pack(recordings))
     out = Dataset(name, tuple(recordings), digest, source=f"generated: {name} {cell}", spec=spec, corruption=key[1:])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,16 +22,17 @@ from ..perception.relations import compute_relation_bits
 from ..recording import Recording, parse_key, recording_number
 from ..registry import get_sim_spec
 from .datasets import check_keys, recording_fps
-from .motion import simulate_motion
+from .motion import Trajectories, simulate_motion
 from .noise import NOISE_PRESETS, NoiseParams, observe
 from .scripts import RecordingScript, sample_script
-from .subjects import SUBJECTS
+from .subjects import SUBJECTS, Subject
 from .world import (
     CAMERA_TILT_DEG,
     KITCHEN_OBJECTS,
     KITCHEN_TASKS,
     TABLE_TOP_Y,
     WORKSHOP_OBJECTS,
+    Body,
     build_scene,
     make_body,
 )
@@ -109,25 +111,61 @@ def relations_of(frame_offsets: np.ndarray, boxes: np.ndarray, past_boxes: np.nd
     return bits[keep[:, :, None] & keep[:, None, :]]
 
 
-def simulate(key: str, *, seed: int, noise: NoiseParams | str = "default") -> Recording:
-    """One simulated recording, by key, seed and noise (a preset name or :class:`NoiseParams`)."""
+@dataclass(frozen=True, eq=False)
+class Staged:
+    """The noise-free stages of one recording: script, scene, body and motion (and the labels they give).
+
+    They draw only from the script, scene and motion streams, so they are the same under every perception noise
+    with the same ``label_jitter_s``: each corrupted version of a dataset is :func:`perceive` of the same stages.
+    Their arrays are read-only (:func:`stage` marks them), so reusing them cannot carry one version into another.
+    """
+
+    key: str
+    fps: int
+    subject: Subject
+    body: Body
+    traj: Trajectories
+    context: tuple[str, ...]
+    labels: np.ndarray
+    keyframes: tuple
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes of its arrays (what :data:`STAGED_MEMO_BYTES` bounds)."""
+        t = self.traj
+        return t.boxes.nbytes + t.held.nbytes + t.class_ids.nbytes + self.labels.nbytes
+
+
+def stage(key: str, *, seed: int, label_jitter_s: float) -> Staged:
+    """The noise-free stages of recording ``key`` (the first half of :func:`simulate`)."""
     subject_id, task, _ = parse_key(key)
-    params = _noise(None, noise)
     subject = SUBJECTS[vocab.SUBJECTS[subject_id - 1]]
     fps = recording_fps(key)
     rng = streams(seed, key)
-    script = sample_script(task, subject, fps, rng["script"], label_jitter_s=params.label_jitter_s)
+    script = sample_script(task, subject, fps, rng["script"], label_jitter_s=label_jitter_s)
     table_y = camera_setup(seed, subject_id)["offset_h"] + 10.0
     body = make_body(subject, table_y, rng["scene"])
     objects = build_scene(task, script.used_classes(), body, rng["scene"])
     traj = simulate_motion(task, script, objects, body, subject, rng["motion"])
     pool = KITCHEN_OBJECTS if task in KITCHEN_TASKS else WORKSHOP_OBJECTS
     context = tuple(sorted({o.class_name for o in objects} | set(pool)))
-    obs = observe(traj, body, subject, fps, params, rng["perception"], context=context)
-    relations = relations_of(obs.frame_offsets, obs.boxes, obs.past_boxes)
     T = script.num_frames
     keyframes = tuple(h.keyframes for h in script.hands)
     labels = np.stack([decode_labels(list(kf), T, hand=hand) for kf, hand in zip(keyframes, vocab.HANDS)])
+    for a in (traj.boxes, traj.held, traj.class_ids, labels, body.torso, body.mouth, body.rest):
+        a.setflags(write=False)
+    return Staged(key, fps, subject, body, traj, context, labels, keyframes)
+
+
+def perceive(staged: Staged, *, seed: int, noise: NoiseParams) -> Recording:
+    """The recording of ``staged`` under perception noise ``noise`` (the second half of :func:`simulate`): the
+    perception stream's draws, the pipeline's output and the relations."""
+    key, fps = staged.key, staged.fps
+    obs = observe(
+        staged.traj, staged.body, staged.subject, fps, noise, streams(seed, key)["perception"], context=staged.context
+    )
+    relations = relations_of(obs.frame_offsets, obs.boxes, obs.past_boxes)
+    T = staged.labels.shape[1]
     return Recording(
         key=key,
         fps=float(fps),
@@ -141,10 +179,45 @@ def simulate(key: str, *, seed: int, noise: NoiseParams | str = "default") -> Re
         detector_class=obs.detector_class,
         colours=obs.colours,
         relations=relations,
-        labels=labels,
-        label_keyframes=keyframes,
+        labels=staged.labels.copy(),
+        label_keyframes=staged.keyframes,
         metadata=default_metadata(T, fps),
     )
+
+
+STAGED_MEMO_BYTES = 256 * 2**20
+"""The most the process's memo of noise-free stages (:func:`simulate` with ``reuse_stages``) holds: 256 MiB. All
+540 recordings of ``bimacs-sim-v2`` take about 80 MB (their true boxes, float64 ``[E, T, 6]``), so they fit."""
+_STAGED: dict[tuple[str, int, float], Staged] = {}
+
+
+def staged(key: str, *, seed: int, label_jitter_s: float) -> Staged:
+    """:func:`stage`, kept in the process's memo (oldest first out beyond :data:`STAGED_MEMO_BYTES`)."""
+    memo_key = (key, int(seed), float(label_jitter_s))
+    hit = _STAGED.get(memo_key)
+    if hit is None:
+        hit = _STAGED[memo_key] = stage(key, seed=seed, label_jitter_s=label_jitter_s)
+        total = sum(s.nbytes for s in _STAGED.values())
+        while total > STAGED_MEMO_BYTES and len(_STAGED) > 1:
+            total -= _STAGED.pop(next(iter(_STAGED))).nbytes
+    return hit
+
+
+def clear_staged() -> None:
+    """Empty the process's memo of noise-free stages."""
+    _STAGED.clear()
+
+
+def simulate(key: str, *, seed: int, noise: NoiseParams | str = "default", reuse_stages: bool = False) -> Recording:
+    """One simulated recording, by key, seed and noise (a preset name or :class:`NoiseParams`).
+
+    ``reuse_stages`` takes the noise-free stages (script, scene, motion) from the process's memo (:func:`staged`):
+    generating many noise versions of the same recordings (the robustness track) then simulates motion once per
+    recording. The output is the same, bit for bit, either way.
+    """
+    params = _noise(None, noise)
+    make = staged if reuse_stages else stage
+    return perceive(make(key, seed=seed, label_jitter_s=params.label_jitter_s), seed=seed, noise=params)
 
 
 def generate_recording(dataset_id: str, key: str, *, seed: int | None = None) -> Recording:
@@ -154,9 +227,9 @@ def generate_recording(dataset_id: str, key: str, *, seed: int | None = None) ->
     return simulate(key, seed=ds.seed if seed is None else seed, noise=ds.noise)
 
 
-def _generate_one(args: tuple[str, int, str | NoiseParams]) -> Recording:
-    key, seed, noise = args
-    return simulate(key, seed=seed, noise=noise)
+def _generate_one(args: tuple[str, int, str | NoiseParams, bool]) -> Recording:
+    key, seed, noise, reuse_stages = args
+    return simulate(key, seed=seed, noise=noise, reuse_stages=reuse_stages)
 
 
 def iter_dataset(
@@ -168,11 +241,14 @@ def iter_dataset(
     progress: bool = False,
     noise: NoiseParams | None = None,
     desc: str | None = None,
+    reuse_stages: bool = False,
 ) -> Iterator[Recording]:
     """The recordings of a simulated dataset one by one, in key order (optionally only ``keys``).
 
     ``processes > 1`` generates in a process pool (the output is the same, bit for bit). ``noise`` replaces the
     dataset's noise (a corrupted version of it: :mod:`.corruptions`); the scripts, scenes and motions stay its own.
+    ``reuse_stages`` (serial generation only) keeps those noise-free stages in this process's memo for the next
+    noise version (:func:`simulate`).
     """
     from tqdm import tqdm
 
@@ -180,7 +256,8 @@ def iter_dataset(
     seed = ds.seed if seed is None else int(seed)
     keys = ds.keys if keys is None else tuple(keys)
     check_keys(dataset_id, keys)
-    jobs = [(k, seed, ds.noise if noise is None else noise) for k in keys]
+    reuse = bool(reuse_stages) and processes <= 1  # a pool's processes end with the call: nothing to reuse
+    jobs = [(k, seed, ds.noise if noise is None else noise, reuse) for k in keys]
     bar = tqdm(total=len(jobs), desc=desc or f"simulating {dataset_id}", unit="rec", disable=not progress)
     try:
         if processes <= 1:
@@ -204,6 +281,11 @@ def generate_dataset(
     processes: int = 1,
     noise: NoiseParams | None = None,
     desc: str | None = None,
+    reuse_stages: bool = False,
 ) -> list[Recording]:
-    """All recordings of a simulated dataset in memory, in key order (``noise``: as for :func:`iter_dataset`)."""
-    return list(iter_dataset(dataset_id, seed=seed, progress=progress, processes=processes, noise=noise, desc=desc))
+    """All recordings of a simulated dataset in memory, in key order (``noise``, ``reuse_stages``: as for
+    :func:`iter_dataset`)."""
+    it = iter_dataset(
+        dataset_id, seed=seed, progress=progress, processes=processes, noise=noise, desc=desc, reuse_stages=reuse_stages
+    )
+    return list(it)
