@@ -254,7 +254,7 @@ def load_corrupted(
     Deterministic: the same content hash every time, its own for each (corruption, severity). ``processes``
     generates in a process pool (default: up to 4, the machine's cores); the output is the same either way. Serial
     generation (``processes=1``) keeps each recording's noise-free stages (script, scene, motion: the same in every
-    cell) in this process's memo for the next cell (:func:`bimanual_bench.sim.generate.staged`; about 80 MB for
+    cell) in this process's memo for the next cell (:func:`bimanual_bench.sim.generate.staged`; about 70 MB for
     ``bimacs-sim-v2``, at most 256 MiB).
     """
     spec = get_spec(name)

@@ -187,7 +187,7 @@ def perceive(staged: Staged, *, seed: int, noise: NoiseParams) -> Recording:
 
 STAGED_MEMO_BYTES = 256 * 2**20
 """The most the process's memo of noise-free stages (:func:`simulate` with ``reuse_stages``) holds: 256 MiB. All
-540 recordings of ``bimacs-sim-v2`` take about 80 MB (their true boxes, float64 ``[E, T, 6]``), so they fit."""
+540 recordings of ``bimacs-sim-v2`` take about 70 MB (their true boxes, float64 ``[E, T, 6]``), so they fit."""
 _STAGED: dict[tuple[str, int, float], Staged] = {}
 
 
