@@ -165,6 +165,13 @@ def split_weights(model) -> Weights:
     )
 
 
+def graph_sums(graph_sum, received: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``graph_sum @ [received, v]`` (``[B, 2N]``) as two sums of ``[V, N]`` rows, then joined: each column's sum is
+    the same (the same rows in the same order), without the ``[V, 2N]`` concatenation, which cost the 1-step model
+    more than the sums (``embedding_bag`` is also several times faster on rows of ``N`` than of ``2N``)."""
+    return torch.cat([graph_sum @ received, graph_sum @ v], 1)
+
+
 def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
     """Logits ``[steps, B, actions]`` of every step (``steps_out="last"``: ``[1, B, actions]``) of ``w`` on ``g``.
 
@@ -175,7 +182,10 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
     symbolic = g.triples is not None
     per_node = (lambda x: x) if g.identity_types else (lambda x: g.op("node_of_type") @ x)
     of_graph, graph_sum = g.op("node_of_graph"), g.op("graph_nodes")
-    edge_inputs, receive = g.op("edge_inputs"), g.op("receive")
+    # the per-edge incidences, built only where used: a 1-step model on symbolic nodes needs neither (its edge
+    # update is per triple), and building them was a tenth of its forward pass
+    per_edge = not symbolic or w.num_steps > 1
+    edge_inputs, receive = (g.op("edge_inputs"), g.op("receive")) if per_edge else (None, None)
 
     # encoder: per distinct edge pattern, per node type, one global row (the input global is the constant zeros)
     e0 = w.encoder["edge"](g.edge_codes.to(few))  # [C, N]
@@ -200,11 +210,12 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
         received = receive @ e  # [V, N]
         key_c = code_c.to(dtype)  # one row per edge pattern
     v = w.node_mlp.rest(torch.addmm(per_node(own_1).to(dtype), received, w.recv_w))
-    u = w.global_mlp.rest(torch.addmm(glob_1, (graph_sum @ torch.cat([received, v], 1)).to(few), w.sum_w))
+    u = w.global_mlp.rest(torch.addmm(glob_1, graph_sums(graph_sum, received, v).to(few), w.sum_w))
     outputs = [u] if steps_out == "all" or w.num_steps == 1 else []
 
     # steps 2..: the latent₀ terms are constants; the node and global latents' terms are per node and per graph
-    node_c = per_node(torch.cat([recv_c, own_c, send_c], 1)).to(dtype)  # [V, 3N]
+    if w.num_steps > 1:  # a 1-step model has no later step: its [V, 3N] gather was the largest of its pass
+        node_c = per_node(torch.cat([recv_c, own_c, send_c], 1)).to(dtype)  # [V, 3N]
     for step in range(1, w.num_steps):
         nodes = torch.addmm(node_c, v, w.node_w)  # [V, 3N]: receiver, own and sender terms
         glob = torch.mm(u, w.graph_w)  # [B, 3N]: the global's terms in the edge, node and global updates
@@ -216,7 +227,7 @@ def run(w: Weights, g, *, steps_out: str = "all") -> torch.Tensor:
         e = w.edge_mlp.rest(pre)
         received = receive @ e
         v = w.node_mlp.rest(torch.addmm(recv_own[:, n:], received, w.recv_w))
-        sums = (graph_sum @ torch.cat([received, v], 1)).to(few)  # [B, 2N]: the graph's Σ e′ and Σ v′
+        sums = graph_sums(graph_sum, received, v).to(few)  # [B, 2N]: the graph's Σ e′ and Σ v′
         u = w.global_mlp.rest(torch.addmm(glob[:, 2 * n :] + glob_c, sums, w.sum_w))
         if steps_out == "all" or step == w.num_steps - 1:
             outputs.append(u)
