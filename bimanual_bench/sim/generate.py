@@ -189,27 +189,27 @@ STAGED_MEMO_BYTES = 256 * 2**20
 """The most the process's memo of noise-free stages (:func:`simulate` with ``reuse_stages``) holds: 256 MiB. All
 540 recordings of ``bimacs-sim-v2`` take about 70 MB (their true boxes, float64 ``[E, T, 6]``), so they fit."""
 _STAGED: dict[tuple[str, int, float], Staged] = {}
-_STAGED_BYTES = [0]  # what _STAGED holds
+_staged_bytes = 0  # the bytes _STAGED holds, kept by staged() and clear_staged(), its only writers
 
 
 def staged(key: str, *, seed: int, label_jitter_s: float) -> Staged:
     """:func:`stage`, kept in the process's memo (oldest first out beyond :data:`STAGED_MEMO_BYTES`)."""
+    global _staged_bytes
     memo_key = (key, int(seed), float(label_jitter_s))
     hit = _STAGED.get(memo_key)
     if hit is None:
-        if not _STAGED:
-            _STAGED_BYTES[0] = 0
         hit = _STAGED[memo_key] = stage(key, seed=seed, label_jitter_s=label_jitter_s)
-        _STAGED_BYTES[0] += hit.nbytes
-        while _STAGED_BYTES[0] > STAGED_MEMO_BYTES and len(_STAGED) > 1:
-            _STAGED_BYTES[0] -= _STAGED.pop(next(iter(_STAGED))).nbytes
+        _staged_bytes += hit.nbytes
+        while _staged_bytes > STAGED_MEMO_BYTES and len(_STAGED) > 1:
+            _staged_bytes -= _STAGED.pop(next(iter(_STAGED))).nbytes
     return hit
 
 
 def clear_staged() -> None:
     """Empty the process's memo of noise-free stages."""
+    global _staged_bytes
     _STAGED.clear()
-    _STAGED_BYTES[0] = 0
+    _staged_bytes = 0
 
 
 def simulate(key: str, *, seed: int, noise: NoiseParams | str = "default", reuse_stages: bool = False) -> Recording:
